@@ -1,0 +1,118 @@
+"""Array containers that travel between pipeline stages.
+
+Columns of numpy arrays; ragged data as points plus offsets (item ``i`` owns rows
+``offsets[i]:offsets[i+1]``). Everything is SI in the robot frame (z down) except the
+extruder position, which stays in the G-code's millimetres of filament (``e_mm``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+BOUNDARY, FILL, TRAVEL = 0, 1, 2
+FEATURE_NAMES = ("boundary", "fill", "travel")
+FEATURE_CODES = {n: i for i, n in enumerate(FEATURE_NAMES)}
+
+
+@dataclass(frozen=True)
+class Events:
+    """Non-motion commands (M104, M106, T0, macros ...) kept in order.
+
+    after_path: (K,) int64, the event happens after this many paths have run (0 = before
+    the first path). line: (K,) int64 G-code line. text: the command text, K strings.
+    """
+
+    after_path: np.ndarray
+    line: np.ndarray
+    text: tuple[str, ...]
+
+    @staticmethod
+    def empty() -> "Events":
+        return Events(np.zeros(0, np.int64), np.zeros(0, np.int64), ())
+
+
+@dataclass(frozen=True)
+class Dwells:
+    """Pauses at rest between paths: G4, and E-only moves (retract, prime).
+
+    after_path: (D,) int64 as in Events; duration_s: (D,); e_start_mm, e_end_mm: (D,) the
+    extruder moves linearly between them during the dwell; line: (D,) int64.
+    """
+
+    after_path: np.ndarray
+    duration_s: np.ndarray
+    e_start_mm: np.ndarray
+    e_end_mm: np.ndarray
+    line: np.ndarray
+
+    @staticmethod
+    def empty() -> "Dwells":
+        z = np.zeros(0)
+        return Dwells(np.zeros(0, np.int64), z, z, z, np.zeros(0, np.int64))
+
+
+@dataclass(frozen=True)
+class Toolpaths:
+    """Polylines to follow, in the robot frame, one per run of same-feature motion.
+
+    points_m: (N, 3) vertices. offsets: (P+1,) int64. kind: (P,) int8 (BOUNDARY, FILL,
+    TRAVEL). e_mm: (N,) extruder position at each vertex. line: (N,) int64 G-code line of
+    the move that ends at the vertex. speed_cap_mps: (N,) cap on the speed of the segment
+    that ends at the vertex (inf = none; entry 0 of a path unused). exact: (N,) bool, the
+    vertex must be passed through exactly (G-code vertices of boundary paths).
+    """
+
+    points_m: np.ndarray
+    offsets: np.ndarray
+    kind: np.ndarray
+    e_mm: np.ndarray
+    line: np.ndarray
+    speed_cap_mps: np.ndarray
+    exact: np.ndarray
+    dwells: Dwells = field(default_factory=Dwells.empty)
+    events: Events = field(default_factory=Events.empty)
+    smoothing_deviation_m: float = 0.0   # largest fill deviation from the G-code polyline
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n_paths(self) -> int:
+        return len(self.offsets) - 1
+
+    @staticmethod
+    def single(points_m: np.ndarray, speed_cap_mps: np.ndarray | None = None,
+               kind: int = BOUNDARY) -> "Toolpaths":
+        """One path from an (N, 3) array of points (an xyz path file)."""
+        p = np.ascontiguousarray(points_m, dtype=float)
+        n = len(p)
+        cap = np.full(n, np.inf) if speed_cap_mps is None else np.asarray(speed_cap_mps, float)
+        return Toolpaths(p, np.array([0, n], np.int64), np.array([kind], np.int8),
+                         np.zeros(n), np.arange(1, n + 1, dtype=np.int64), cap,
+                         np.zeros(n, bool))
+
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """A run of consecutive controller-rate samples (the writers' input).
+
+    index: (K,) int64 sample numbers; sample k is at exactly k / rate_hz seconds.
+    t_s: (K,) = index / rate_hz. position_m: (K, 3). length_m: (K, N) cable lengths.
+    e_mm: (K,) extruder. feature: (K,) int8. gcode_line: (K,) int64 (0 = none).
+    speed_mps: (K,). tension_n: (K, N). motor_counts: (K, N) or None.
+    """
+
+    index: np.ndarray
+    t_s: np.ndarray
+    position_m: np.ndarray
+    length_m: np.ndarray
+    e_mm: np.ndarray
+    feature: np.ndarray
+    gcode_line: np.ndarray
+    speed_mps: np.ndarray
+    tension_n: np.ndarray
+    motor_counts: np.ndarray | None = None
+    events: tuple = ()
+    paths: tuple = ()
+
+    def __len__(self) -> int:
+        return len(self.index)
