@@ -1,0 +1,86 @@
+"""Numba helpers shared by the sweeps: the feasible u-interval of one point's bounds."""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+INF = np.inf
+
+
+@nb.njit(cache=True, inline="always")
+def u_interval(A, B, C, Q, R, i, x):
+    """[u_min, u_max] allowed at point i and x = s'^2 (u_min > u_max: infeasible)."""
+    lo = -INF
+    hi = INF
+    for j in range(A.shape[1]):
+        a = A[i, j]
+        r = C[i, j] - B[i, j] * x
+        if a > 1e-300:
+            v = r / a
+            if v < hi:
+                hi = v
+        elif a < -1e-300:
+            v = r / a
+            if v > lo:
+                lo = v
+        elif r < 0.0:
+            return INF, -INF
+    if R[i] < INF and Q[i, 0] > 0.0:
+        q0 = Q[i, 0]
+        q1 = Q[i, 1] * x
+        q2 = Q[i, 2] * x * x - R[i]
+        disc = q1 * q1 - 4.0 * q0 * q2
+        if disc < 0.0:
+            return INF, -INF
+        sq = np.sqrt(disc)
+        r_hi = (-q1 + sq) / (2.0 * q0)
+        r_lo = (-q1 - sq) / (2.0 * q0)
+        if r_hi < hi:
+            hi = r_hi
+        if r_lo > lo:
+            lo = r_lo
+    return lo, hi
+
+
+@nb.njit(cache=True, inline="always")
+def interp_interval(A, B, C, Q, R, i, x, frac):
+    """u-interval at a fraction ``frac`` of the way from point i to i+1 (finite values).
+
+    The intersection of both points' intervals (conservative); if that is empty, the
+    nearer point's; if that is empty too (x is above the point's envelope), the hardest
+    braking it asks for, so a sweep slows down rather than stalls.
+    """
+    lo, hi = u_interval(A, B, C, Q, R, i, x)
+    if i + 1 < A.shape[0] and frac > 0.0:
+        lo2, hi2 = u_interval(A, B, C, Q, R, i + 1, x)
+        if max(lo, lo2) <= min(hi, hi2):
+            return max(lo, lo2), min(hi, hi2)
+        if frac >= 0.5:
+            lo, hi = lo2, hi2
+    if lo <= hi:
+        return lo, hi
+    # rows with a tiny u coefficient ask for absurd values here: bound the answer
+    brake = min(max(min(hi, lo), -20.0), 20.0) if np.isfinite(min(hi, lo)) else 0.0
+    return brake, brake
+
+
+@nb.njit(cache=True)
+def span_interval(A, B, C, Q, R, i_from, i_to, x):
+    """u-interval valid at every knot i_from..i_to (inclusive) at x, finite values.
+
+    A time step of the sweeps covers up to a few knots; the acceleration it holds must be
+    allowed on all of them (the curvature can jump inside the step). Empty: the hardest
+    braking any of them asks for, bounded.
+    """
+    lo = -INF
+    hi = INF
+    for i in range(i_from, i_to + 1):
+        l2, h2 = u_interval(A, B, C, Q, R, i, x)
+        if l2 > lo:
+            lo = l2
+        if h2 < hi:
+            hi = h2
+    if lo <= hi:
+        return lo, hi
+    brake = min(max(min(hi, lo), -20.0), 20.0) if np.isfinite(min(hi, lo)) else 0.0
+    return brake, brake

@@ -1,0 +1,289 @@
+"""AREST (paper 2.4): acceleration from and to rest on an equal-time grid.
+
+The equal-length grid has no time resolution where the speed is low (a 1 mm segment
+takes 20 ms at 5 cm/s), so the trajectory is integrated in time with the planner's step,
+twice:
+
+1. From rest at the END, backwards in time, under the ACON backward bound (the tension
+   rows see the reversed direction of acceleration);
+2. from rest at the START, forwards in time, under the curve of step 1.
+
+Each sweep ramps the tangential acceleration at the jerk limit towards the largest value
+the bounds allow, and looks ahead: when ramping the acceleration down at the jerk limit
+to the ceiling's own slope would overshoot the ceiling, it starts ramping down now. So
+the sweeps meet their ceilings tangentially (no jerk spike where an acceleration ends
+at a speed limit, or where braking begins) and follow them where they must. Kinks that
+remain are JCON's work.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._bounds_kernels import span_interval
+
+INF = np.inf
+
+
+@nb.njit(cache=True, inline="always")
+def _grid_index(s_grid, a, b, i, sg):
+    while i < b - 2 and s_grid[i + 1] <= sg:
+        i += 1
+    while i > a and s_grid[i] > sg:
+        i -= 1
+    return i
+
+
+@nb.njit(cache=True, inline="always")
+def _frac(s_grid, i, sg):
+    h = s_grid[i + 1] - s_grid[i]
+    return min(max((sg - s_grid[i]) / h, 0.0), 1.0) if h > 0 else 0.0
+
+
+@nb.njit(cache=True)
+def _ceil(cs, cx, k, sq):
+    """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
+    n = len(cs)
+    sq = min(max(sq, cs[0]), cs[n - 1])
+    while k < n - 2 and cs[k + 1] <= sq:
+        k += 1
+    while k > 0 and cs[k] > sq:
+        k -= 1
+    h = cs[k + 1] - cs[k]
+    slope = (cx[k + 1] - cx[k]) / h if h > 0 else 0.0
+    f = (sq - cs[k]) / h if h > 0 else 0.0
+    f = min(max(f, 0.0), 1.0)
+    return cx[k] + f * (cx[k + 1] - cx[k]), slope, k
+
+
+@nb.njit(cache=True)
+def _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse):
+    """Would a step at a_new, then a ramp down at jmax to the ceiling's slope, cross it?"""
+    sgn = -1.0 if reverse else 1.0
+    v1 = v + 0.5 * (acc + a_new) * dt
+    r1 = r + v * dt + (2.0 * acc + a_new) * dt * dt / 6.0
+    a_c = 0.0
+    tr = 0.0
+    for _it in range(3):
+        tr = max(a_new - a_c, 0.0) / jmax
+        rl = r1 + v1 * tr + 0.5 * a_new * tr * tr - jmax * tr ** 3 / 6.0
+        xc, slope, kc = _ceil(cs, cx, kc, (L - rl) if reverse else rl)
+        a_c = 0.5 * slope * sgn
+    if tr <= 0.0:
+        return False
+    for q in range(1, 9):
+        tau = tr * q / 8.0
+        vq = v1 + a_new * tau - 0.5 * jmax * tau * tau
+        rq = r1 + v1 * tau + 0.5 * a_new * tau * tau - jmax * tau ** 3 / 6.0
+        if rq >= L:
+            return True
+        xc, slope, kc = _ceil(cs, cx, kc, (L - rq) if reverse else rq)
+        if vq * vq > xc:
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _next_knot(cs, r, L, reverse):
+    """Index of the ceiling's first knot beyond distance r in the sweep's direction, or -1."""
+    if reverse:
+        q = np.searchsorted(cs, L - r - 1e-12, side="left") - 1
+        return q if q >= 0 else -1
+    q = np.searchsorted(cs, r + 1e-12, side="right")
+    return q if q < len(cs) else -1
+
+
+@nb.njit(cache=True)
+def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_r, max_steps):
+    """One time-domain sweep from rest. Returns (s, v), s increasing along the path.
+
+    Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
+    (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
+    beyond ``splice_r`` on, the ceiling's own knots are taken to the end. Also returns
+    the distance r at which the sweep first touched its ceiling (L if never).
+    """
+    first_touch = -1.0
+    L = s_grid[b - 1] - s_grid[a]
+    out_r = np.empty(max_steps + 2)
+    out_v = np.empty(max_steps + 2)
+    out_r[0] = 0.0
+    out_v[0] = 0.0
+    r = 0.0
+    v = 0.0
+    acc = 0.0
+    n = 1
+    i = b - 2 if reverse else a
+    kc = len(cs) - 2 if reverse else 0
+    for _ in range(max_steps):
+        sg = s_grid[a] + (L - r if reverse else r)
+        i = _grid_index(s_grid, a, b, i, sg)
+        # knots this step may cross (ahead by up to 1.5 v dt plus the next knot)
+        reach = 1.5 * v * dt + 0.5 * 4.0 * dt * dt + 1e-9
+        if reverse:
+            j0 = _grid_index(s_grid, a, b, i, max(sg - reach, s_grid[a]))
+            j1 = min(i + 1, b - 1)
+        else:
+            j0 = i
+            j1 = min(_grid_index(s_grid, a, b, i, min(sg + reach, s_grid[b - 1])) + 1, b - 1)
+        lo, hi = span_interval(A, B, C, Q, R, j0, j1, v * v)
+        amax = -lo if reverse else hi
+        amin = -hi if reverse else lo
+        a_new = min(acc + jmax * dt, amax) if jmax < INF else amax
+        if a_new < amin:
+            # acceleration and tension come before jerk: leave a braking the bounds
+            # no longer allow faster than the jerk ramp would
+            a_new = amin
+        if r >= splice_r:
+            x_here, slope_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            a_here = 0.5 * slope_here * (-1.0 if reverse else 1.0)
+            close = v * v >= (1.0 - 4e-3) * x_here
+            matched = jmax == INF or abs(acc - a_here) <= 2.0 * jmax * dt
+            if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
+                # at the end curve's pure stop: take it from here
+                first_touch = r if first_touch < 0.0 else first_touch
+                break
+        if jmax < INF and a_new > amin and _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse):
+            a_new = max(acc - jmax * dt, amin)
+        v_new = v + 0.5 * (acc + a_new) * dt
+        if v_new < 0.0:
+            v_new = 0.0
+        r_new = r + 0.5 * (v + v_new) * dt + (acc - a_new) * dt * dt / 12.0
+        xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
+        touched = False
+        if v_new * v_new > xc:
+            if first_touch < 0.0:
+                first_touch = r
+            touched = True
+            x_here, _, _ = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            if snap and v * v >= x_here * (1.0 - 1e-9) - 1e-12:
+                # on the ceiling: step onto its own next knot (its equal-time samples)
+                q = _next_knot(cs, r, L, reverse)
+                if q >= 0:
+                    r_new = (L - cs[q]) if reverse else cs[q]
+                    v_new = np.sqrt(max(cx[q], 0.0))
+                    dtq = 2.0 * (r_new - r) / (v + v_new) if v + v_new > 0 else dt
+                    a_new = (v_new - v) / dtq if dtq > 0 else 0.0
+                else:
+                    r_new = L
+                    v_new = 0.0
+            elif snap:
+                # below it: end the step where the free motion meets the ceiling
+                t_lo = 0.0
+                t_hi = dt
+                for _it in range(40):
+                    tm = 0.5 * (t_lo + t_hi)
+                    jr = (a_new - acc) / dt
+                    vm = v + acc * tm + 0.5 * jr * tm * tm
+                    rm = r + v * tm + 0.5 * acc * tm * tm + jr * tm ** 3 / 6.0
+                    xm, _, kc = _ceil(cs, cx, kc, (L - rm) if reverse else rm)
+                    if vm * vm > xm:
+                        t_hi = tm
+                    else:
+                        t_lo = tm
+                jr = (a_new - acc) / dt
+                v_new = max(v + acc * t_lo + 0.5 * jr * t_lo * t_lo, 0.0)
+                r_new = r + v * t_lo + 0.5 * acc * t_lo * t_lo + jr * t_lo ** 3 / 6.0
+                a_new = acc + jr * t_lo
+                if t_lo <= 1e-9:
+                    # already touching: next step follows the ceiling
+                    q = _next_knot(cs, r, L, reverse)
+                    if q < 0:
+                        r_new = L
+                        v_new = 0.0
+                    else:
+                        r_new = (L - cs[q]) if reverse else cs[q]
+                        v_new = min(np.sqrt(max(cx[q], 0.0)), v + max(a_new, 0.0) * dt)
+            else:
+                for _it in range(3):   # follow the ceiling
+                    v_new = np.sqrt(max(xc, 0.0))
+                    r_new = r + 0.5 * (v + v_new) * dt
+                    xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
+                v_new = min(v_new, np.sqrt(max(xc, 0.0)))
+                a_new = (v_new - v) / dt
+        if touched and r_new >= splice_r and r_new < L - 1e-12:
+            out_r[n] = r_new
+            out_v[n] = v_new
+            n += 1
+            r, v, acc = r_new, v_new, a_new
+            break
+        if r_new >= L - 1e-12:
+            out_r[n] = L
+            out_v[n] = 0.0 if not reverse else v_new
+            n += 1
+            break
+        if v_new <= 1e-9:
+            # the ceiling comes to rest ahead (the end curve's stop): take its samples
+            if reverse:
+                for q in range(len(cs) - 1, -1, -1):
+                    if L - cs[q] > r + 1e-12:
+                        out_r[n] = L - cs[q]
+                        out_v[n] = np.sqrt(max(cx[q], 0.0))
+                        n += 1
+                        if n >= len(out_r):
+                            break
+            else:
+                for q in range(len(cs)):
+                    if cs[q] > r + 1e-12:
+                        out_r[n] = cs[q]
+                        out_v[n] = np.sqrt(max(cx[q], 0.0))
+                        n += 1
+                        if n >= len(out_r):
+                            break
+            break
+        out_r[n] = r_new
+        out_v[n] = v_new
+        n += 1
+        r, v, acc = r_new, v_new, a_new
+    if first_touch >= 0.0 and r >= splice_r and out_r[n - 1] < L:
+        # take the ceiling's own knots from here to the end (forward sweeps only),
+        # scaled to the speed reached so there is no jump (a uniformly slower stop
+        # stays within every limit: the feasible set is convex and contains rest)
+        x_here, _, kc = _ceil(cs, cx, kc, r)
+        ratio = min(v / np.sqrt(x_here), 1.0) if x_here > 0.0 else 1.0
+        for q in range(len(cs)):
+            if cs[q] > r + 1e-12:
+                out_r[n] = cs[q]
+                out_v[n] = ratio * np.sqrt(max(cx[q], 0.0))
+                n += 1
+    if out_r[n - 1] < L:
+        out_r[n] = L
+        out_v[n] = 0.0 if not reverse else out_v[n - 1]
+        n += 1
+    if first_touch < 0.0:
+        first_touch = L
+    rs = np.empty(n)
+    rv = np.empty(n)
+    for q in range(n):
+        if reverse:
+            rs[q] = L - out_r[n - 1 - q]
+            rv[q] = out_v[n - 1 - q]
+        else:
+            rs[q] = out_r[q]
+            rv[q] = out_v[q]
+    return rs, rv, first_touch
+
+
+def _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, reverse, splice_r, max_steps):
+    j = np.inf if jerk is None else float(jerk)
+    return _sweep(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, s_grid, a, b,
+                  np.ascontiguousarray(ceil_s, float), np.ascontiguousarray(ceil_v, float) ** 2,
+                  float(dt_s), j, reverse, True, float(splice_r), max_steps)
+
+
+def end_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, max_steps=20_000_000):
+    """(s, v, tail_start_s) of the reverse sweep from rest at the end of rows a:b.
+
+    tail_start_s: where the sweep first met its ceiling; beyond it (to the end) the curve
+    is a pure jerk-limited stop.
+    """
+    s, v, touch = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, True, np.inf, max_steps)
+    L = s_grid[b - 1] - s_grid[a]
+    return s, v, L - touch
+
+
+def forward_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, splice_from_s=np.inf,
+                  max_steps=20_000_000):
+    """(s, v) of the forward sweep from rest under (ceil_s, ceil_v); from its first touch
+    of the ceiling beyond ``splice_from_s`` it takes the ceiling's knots to the end."""
+    s, v, _ = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, False, splice_from_s, max_steps)
+    return s, v

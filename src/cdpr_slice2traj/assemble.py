@@ -1,0 +1,186 @@
+"""Assembly and controller-rate sampling: planned subpaths, dwells and events in order.
+
+Subtrajectories are joined at rest (each starts where the previous one ended, at a whole
+sample), dwells hold the position while the extruder moves, and events get the time of
+the gap they sit in. Sample k is at exactly k / rate seconds. Each subpath's time law is
+the cubic spline s(t) of its profile (timelaw.py), evaluated at the sample times and
+mapped through the path's geometry: positions lie exactly on the planned curve.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import numpy as np
+
+from . import timelaw
+from .geometry import evaluate
+from .kinematics import cable_lengths, tensions_npkg
+from .planner import Plan
+from .types import SampleBlock, Toolpaths
+
+
+@dataclass
+class Totals:
+    """Running figures the summary reports."""
+
+    samples: int = 0
+    peak_speed_mps: float = 0.0
+    peak_speed_at: tuple = ()
+    peak_tension_n: float = 0.0
+    peak_tension_at: tuple = ()
+    min_tension_n: float = np.inf
+    min_tension_at: tuple = ()
+    dwell_s: float = 0.0
+    events: int = 0
+
+
+@dataclass
+class _Columns:
+    k: list = field(default_factory=list)
+    pos: list = field(default_factory=list)
+    e: list = field(default_factory=list)
+    feat: list = field(default_factory=list)
+    line: list = field(default_factory=list)
+    speed: list = field(default_factory=list)
+    acc: list = field(default_factory=list)
+    n: int = 0
+
+    def add(self, k, pos, e, feat, line, speed, acc):
+        self.k.append(k)
+        self.pos.append(pos)
+        self.e.append(e)
+        self.feat.append(feat)
+        self.line.append(line)
+        self.speed.append(speed)
+        self.acc.append(acc)
+        self.n += len(k)
+
+
+def subpath_samples(plan: Plan, j: int, rate_hz: float):
+    """Local samples of subpath j at i / rate, i = 0 .. n-1 (its end is the next start).
+
+    Returns (n, pos (n, 3), speed (n,), acc (n, 3), e (n,), line (n,)).
+    """
+    s_prof, v_prof = plan.profile(j)
+    n = int(round(plan.duration_s[j] * rate_hz))
+    law = timelaw.time_law(s_prof, v_prof)
+    t = np.arange(n) / rate_hz
+    s, sd, sdd, _ = timelaw.sample(law, t)
+    pos, d1, d2 = evaluate(plan.geom, j, s, with_derivatives=True)
+    speed = np.linalg.norm(d1, axis=1) * np.abs(sd)
+    acc = d1 * sdd[:, None] + d2 * (sd * sd)[:, None]
+    a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
+    knots = plan.geom.s_m[a:b]
+    e = np.interp(s, knots, plan.sub.e_mm[a:b])
+    seg = np.clip(np.searchsorted(knots, s, side="right"), 1, b - a - 1)
+    line = plan.sub.line[a:b][seg]
+    return n, pos, speed, acc, e, line
+
+
+def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.ndarray,
+            mass_kg: float, gravity_mps2: float, *, block_size: int = 65536,
+            totals: Totals | None = None, motor=None, spool_radius_m=None) -> Iterator[SampleBlock]:
+    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``."""
+    totals = totals if totals is not None else Totals()
+    cols = _Columns()
+    k = 0
+    pending_events = []
+    pending_paths = []
+    dwell_ptr = 0
+    event_ptr = 0
+    dw, ev = tp.dwells, tp.events
+    last_path = -1
+    last = None  # (pos, e, line) of the last sample emitted
+
+    def flush(final=False):
+        nonlocal cols, pending_events, pending_paths
+        if cols.n == 0:
+            return None
+        kk = np.concatenate(cols.k)
+        pos = np.concatenate(cols.pos)
+        acc = np.concatenate(cols.acc)
+        speed = np.concatenate(cols.speed)
+        lengths = cable_lengths(pos, anchors_m)
+        tau = tensions_npkg(pos, acc, anchors_m, gravity_mps2) * mass_kg
+        _track(totals, kk, pos, speed, tau, rate_hz)
+        motor_counts = None
+        if motor is not None and spool_radius_m is not None:
+            turns = lengths / (2 * np.pi * spool_radius_m) * motor.gear_ratio
+            motor_counts = turns * motor.counts_per_rev + motor.zero_offset_counts
+        blk = SampleBlock(kk, kk / rate_hz, pos, lengths, np.concatenate(cols.e),
+                          np.concatenate(cols.feat).astype(np.int8), np.concatenate(cols.line),
+                          speed, tau, motor_counts, tuple(pending_events), tuple(pending_paths))
+        cols = _Columns()
+        pending_events = []
+        pending_paths = []
+        return blk
+
+    def gap(upto_path):
+        """Dwells and events that sit before path ``upto_path`` (all remaining if None)."""
+        nonlocal k, dwell_ptr, event_ptr, last
+        while True:
+            d_ok = dwell_ptr < len(dw.after_path) and (upto_path is None or dw.after_path[dwell_ptr] <= upto_path)
+            e_ok = event_ptr < len(ev.after_path) and (upto_path is None or ev.after_path[event_ptr] <= upto_path)
+            if not d_ok and not e_ok:
+                return
+            take_event = e_ok and (not d_ok or ev.line[event_ptr] <= dw.line[dwell_ptr])
+            if take_event:
+                pending_events.append((k / rate_hz, int(ev.line[event_ptr]), ev.text[event_ptr]))
+                totals.events += 1
+                event_ptr += 1
+                continue
+            n = int(np.ceil(dw.duration_s[dwell_ptr] * rate_hz - 1e-9))
+            if n > 0 and last is not None:
+                pos0, _, _ = last
+                frac = np.arange(n) / n
+                e = dw.e_start_mm[dwell_ptr] + frac * (dw.e_end_mm[dwell_ptr] - dw.e_start_mm[dwell_ptr])
+                cols.add(np.arange(k, k + n), np.repeat(pos0[None], n, 0), e,
+                         np.full(n, 2, np.int8), np.full(n, dw.line[dwell_ptr], np.int64),
+                         np.zeros(n), np.zeros((n, 3)))
+                last = (pos0, dw.e_end_mm[dwell_ptr], int(dw.line[dwell_ptr]))
+                totals.dwell_s += n / rate_hz
+                k += n
+            dwell_ptr += 1
+
+    for plan in plans:
+        sub = plan.sub
+        for j in range(sub.n):
+            p = int(sub.path_index[j])
+            if p != last_path:
+                gap(p)
+                a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
+                pending_paths.append((k / rate_hz, tp.points_m[a:b], int(tp.kind[p])))
+                last_path = p
+            n, pos, speed, acc, e, line = subpath_samples(plan, j, rate_hz)
+            cols.add(np.arange(k, k + n), pos, e, np.full(n, sub.kind[j], np.int8), line, speed, acc)
+            k += n
+            b = int(sub.offsets[j + 1]) - 1
+            last = (sub.points_m[b], sub.e_mm[b], int(sub.line[b]))
+            if cols.n >= block_size:
+                yield flush()
+    gap(None)
+    if last is not None:
+        pos0, e0, l0 = last
+        cols.add(np.array([k]), pos0[None].copy(), np.array([e0]), np.array([2], np.int8),
+                 np.array([l0]), np.zeros(1), np.zeros((1, 3)))
+        k += 1
+    blk = flush(final=True)
+    if blk is not None:
+        yield blk
+    totals.samples = k
+
+
+def _track(totals: Totals, kk, pos, speed, tau, rate_hz):
+    i = int(np.argmax(speed))
+    if speed[i] > totals.peak_speed_mps:
+        totals.peak_speed_mps = float(speed[i])
+        totals.peak_speed_at = (float(kk[i] / rate_hz), tuple(pos[i]))
+    i, c = np.unravel_index(int(np.argmax(tau)), tau.shape)
+    if tau[i, c] > totals.peak_tension_n:
+        totals.peak_tension_n = float(tau[i, c])
+        totals.peak_tension_at = (float(kk[i] / rate_hz), int(c) + 1, tuple(pos[i]))
+    i, c = np.unravel_index(int(np.argmin(tau)), tau.shape)
+    if tau[i, c] < totals.min_tension_n:
+        totals.min_tension_n = float(tau[i, c])
+        totals.min_tension_at = (float(kk[i] / rate_hz), int(c) + 1, tuple(pos[i]))

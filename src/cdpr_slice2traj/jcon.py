@@ -1,0 +1,203 @@
+"""JCON (paper 2.5): spread tangential jerk where it exceeds the limit.
+
+The profile is sampled at the planner's time step; where the third difference of s
+exceeds the jerk limit, a window of samples around it is replaced by the paper's cubic
+in time, v = A + B l + C l^2 + D l^3 (eq. 40), matching speed and tangential acceleration
+at both window ends. Unlike a time-domain splice, the window's duration T is the one that
+covers exactly the window's distance (T (v_a + v_b)/2 + T^2 (a_a - a_b)/12 = s_b - s_a), so
+the rest of the profile is untouched. The window grows, one sample a side at a time,
+until the cubic's end jerks are within the limit and of one sign (no inflection, as the
+paper requires); it is accepted only if it lies at or below the old speed everywhere,
+so JCON can only slow the trajectory down. Violations it cannot fix are counted and
+reported (the output check sees them too).
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .profile import interp_x
+from .profile import knot_times
+from .timelaw import eval_hermite
+
+
+@nb.njit(cache=True)
+def _cubic_window(sa, va, aa, sb, vb, ab):
+    """Duration and coefficients of the eq. 40 cubic covering sb - sa; T <= 0: none."""
+    dist = sb - sa
+    qa = (aa - ab) / 12.0
+    qb = 0.5 * (va + vb)
+    if abs(qa) < 1e-15:
+        T = dist / qb if qb > 0 else -1.0
+    else:
+        disc = qb * qb + 4.0 * qa * dist
+        if disc < 0.0:
+            return -1.0, 0.0, 0.0, 0.0, 0.0
+        r = np.sqrt(disc)
+        T1 = (-qb + r) / (2.0 * qa)
+        T2 = (-qb - r) / (2.0 * qa)
+        T = -1.0
+        for cand in (T1, T2):
+            if cand > 0.0 and (T < 0.0 or cand < T):
+                T = cand
+    if T <= 0.0:
+        return -1.0, 0.0, 0.0, 0.0, 0.0
+    A = va
+    B = aa * T
+    C = 3.0 * vb - ab * T - 3.0 * A - 2.0 * B
+    D = vb - A - B - C
+    return T, A, B, C, D
+
+
+@nb.njit(cache=True)
+def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check):
+    sa, sb = ss[ka], ss[kb]
+    T, A, B, C, D = _cubic_window(sa, vv[ka], acc[ka], sb, vv[kb], acc[kb])
+    if T <= 0.0:
+        return False, T, A, B, C, D
+    j0 = 2.0 * C / (T * T)
+    j1 = (2.0 * C + 6.0 * D) / (T * T)
+    if abs(j0) > jmax * (1 + 1e-6) or abs(j1) > jmax * (1 + 1e-6) or j0 * j1 < -1e-12 * jmax * jmax:
+        return False, T, A, B, C, D
+    lam = np.linspace(0.0, 1.0, n_check)
+    sc = sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4)
+    vc = A + B * lam + C * lam ** 2 + D * lam ** 3
+    if np.any(vc < -1e-12):
+        return False, T, A, B, C, D
+    xo = interp_x(s, v * v, np.minimum(np.maximum(sc, s[0]), s[-1]))
+    for q in range(n_check):
+        if vc[q] > np.sqrt(max(xo[q], 0.0)) * (1.0 + 1e-5) + 1e-6:
+            return False, T, A, B, C, D
+    return True, T, A, B, C, D
+
+
+@nb.njit(cache=True)
+def _sign(a, eps):
+    return 0 if abs(a) <= eps else (1 if a > 0 else -1)
+
+
+@nb.njit(cache=True)
+def _same_side(sgn0, a, eps):
+    sg = _sign(a, eps)
+    return sg == 0 or sgn0 == 0 or sg == sgn0
+
+
+@nb.njit(cache=True)
+def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps):
+    """Smallest acceptable window around sample k: (ka, kb, T, A, B, C, D) or ka < 0."""
+    ka = k - 1
+    kb = k + 1
+    # each side's sign is read a few samples outside the kink, so a window may
+    # straddle the sign change the kink itself makes (a peak or a valley)
+    sg_a = _sign(acc[max(k - 4, 0)], eps)
+    sg_b = _sign(acc[min(k + 4, K)], eps)
+    left_open = True
+    right_open = True
+    while kb - ka <= max_window:
+        ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24)
+        if ok:
+            return ka, kb, T, A, B, C, D
+        step = max(1, (kb - ka) // 8)
+        grow_left = left_open and (not right_open or k - ka <= kb - k)
+        if grow_left:
+            nk = max(ka - step, 0)
+            if k - nk >= 4 and not _same_side(sg_a, acc[nk], eps):
+                left_open = False
+            else:
+                left_open = nk > 0
+                ka = nk
+                continue
+        if right_open:
+            nk = min(kb + step, K)
+            if nk - k >= 4 and not _same_side(sg_b, acc[nk], eps):
+                right_open = False
+            else:
+                right_open = nk < K
+                kb = nk
+                continue
+        if not left_open and not right_open:
+            break
+    return -1, -1, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@nb.njit(cache=True)
+def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
+    unresolved = 0
+    eps = 1e-6
+    for _ in range(max_iter):
+        tk = knot_times(s, v)
+        total = tk[-1]
+        K = int(np.ceil(total / dt))
+        if K < 4:
+            return s, v, 0
+        tq = np.minimum(np.arange(K + 1) * dt, total)
+        ss, vv, acc, _ = eval_hermite(tk, s, v, tq)
+        # jerk as the output check sees it: third differences of the sampled path
+        jerk = np.zeros(K + 1)
+        for q in range(1, K - 1):
+            jerk[q] = (ss[q + 2] - 3.0 * ss[q + 1] + 3.0 * ss[q] - ss[q - 1]) / dt ** 3
+        limit = jmax * (1.0 + tol)
+        new_s = [s[0]]
+        new_v = [v[0]]
+        ptr = 1
+        taken_until = -1   # last sample index covered by an accepted window
+        fixed = 0
+        unresolved = 0
+        k = 1
+        while k < K - 1:
+            if abs(jerk[k]) <= limit or k <= taken_until:
+                k += 1
+                continue
+            ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps)
+            if ka < 0:
+                unresolved += 1
+                k += 1
+                continue
+            if ka <= taken_until:
+                # overlaps the previous window: leave it to the next pass
+                unresolved += 1
+                k = kb + 1
+                continue
+            sa, sb = ss[ka], ss[kb]
+            while ptr < len(s) and s[ptr] < sa:
+                new_s.append(s[ptr])
+                new_v.append(v[ptr])
+                ptr += 1
+            n_pts = max(8, int(np.ceil(T / dt)))
+            for q in range(n_pts + 1):
+                lam = q / n_pts
+                new_s.append(sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4))
+                new_v.append(max(A + B * lam + C * lam ** 2 + D * lam ** 3, 0.0))
+            while ptr < len(s) and s[ptr] <= sb:
+                ptr += 1
+            taken_until = kb
+            fixed += 1
+            k = kb + 1
+        if fixed == 0:
+            return s, v, unresolved
+        while ptr < len(s):
+            new_s.append(s[ptr])
+            new_v.append(v[ptr])
+            ptr += 1
+        s2 = np.array(new_s)
+        v2 = np.array(new_v)
+        keep = np.ones(len(s2), np.bool_)
+        last = s2[0]
+        for i in range(1, len(s2)):
+            if s2[i] <= last + 1e-7:
+                keep[i] = False
+            else:
+                last = s2[i]
+        s, v = s2[keep], v2[keep]
+        v[0] = 0.0
+        v[-1] = 0.0
+    return s, v, unresolved
+
+
+def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: float | None,
+         tol: float = 0.05, max_iter: int = 12, max_window: int = 4000):
+    """Jerk-spread profile (s, v) and the number of violations left unresolved."""
+    if tangential_jerk_mps3 is None:
+        return s_m, v_mps, 0
+    return _jcon(np.ascontiguousarray(s_m, float), np.ascontiguousarray(v_mps, float), float(dt_s),
+                 float(tangential_jerk_mps3), float(tol), int(max_iter), int(max_window))

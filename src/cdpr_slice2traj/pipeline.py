@@ -1,0 +1,220 @@
+"""The whole job, stage by stage, in one place.
+
+    input ──front end──▶ Toolpaths ──PATHSPLIT──▶ Subpaths ──MTTS (parallel chunks)──▶ Plans
+          ──assemble + time-law sampling at k / rate──▶ SampleBlocks ──write──▶ CSV | MCAP
+
+Everything here is a plain library call; the CLI is a thin layer over ``plan_job`` and
+``iter_samples``.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from . import __version__
+from .assemble import Totals, samples as _samples
+from .config import Config
+from .errors import InputError
+from .pathsplit import Subpaths, pathsplit
+from .planner import Plan, plan_subpaths
+from .types import FEATURE_NAMES, SampleBlock, Toolpaths
+
+
+@dataclass
+class Job:
+    """A planned job: what the writers and the summary need."""
+
+    name: str
+    cfg: Config
+    toolpaths: Toolpaths
+    subpaths: Subpaths
+    plans: list
+    rate_hz: float
+    input_sha256: str = ""
+    plan_time_s: float = 0.0
+    front_time_s: float = 0.0
+    totals: Totals = field(default_factory=Totals)
+    warnings: tuple = ()
+
+    @property
+    def duration_s(self) -> float:
+        moving = float(sum(p.duration_s.sum() for p in self.plans))
+        dw = self.toolpaths.dwells.duration_s
+        return moving + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz)
+
+    @property
+    def unresolved_jerk(self) -> int:
+        return int(sum(p.unresolved_jerk for p in self.plans))
+
+
+def read_path_csv(path: str | Path) -> np.ndarray:
+    """An xyz path file: header ``x,y,z``, one point per row in metres -> (N, 3)."""
+    name = str(path)
+    try:
+        with open(path, "r") as fh:
+            header = fh.readline()
+            cols = [c.strip().lower() for c in header.strip().split(",")]
+            if cols[:3] != ["x", "y", "z"]:
+                raise InputError(f"header must start with x,y,z, got {header.strip()!r}", file=name, line=1)
+            rows = []
+            for n, text in enumerate(fh, start=2):
+                if not text.strip() or text.lstrip().startswith("#"):
+                    continue
+                parts = text.strip().split(",")
+                try:
+                    vals = [float(v) for v in parts[:3]]
+                except ValueError:
+                    raise InputError("not a number", file=name, line=n, text=text) from None
+                if len(parts) < 3:
+                    raise InputError("needs 3 values x,y,z", file=name, line=n, text=text)
+                if not all(math.isfinite(v) for v in vals):
+                    raise InputError("NaN or infinite coordinate", file=name, line=n, text=text)
+                rows.append(vals)
+    except OSError as exc:
+        raise InputError(f"cannot read path file: {exc.strerror}", file=name) from None
+    pts = np.array(rows, float).reshape(-1, 3)
+    distinct = np.concatenate([[True], np.any(np.diff(pts, axis=0) != 0, axis=1)]) if len(pts) else np.zeros(0, bool)
+    if distinct.sum() < 2:
+        raise InputError("a path needs at least two distinct points", file=name)
+    return pts
+
+
+def toolpaths_from_points(points_m: np.ndarray) -> Toolpaths:
+    """One boundary path through the points (duplicates are dropped by PATHSPLIT)."""
+    tp = Toolpaths.single(points_m)
+    return tp
+
+
+def _plan_chunk(args):
+    sub, cfg, quantum, keep = args
+    return plan_subpaths(sub, cfg, keep_stages=keep, quantum_s=quantum)
+
+
+def _chunks(sub: Subpaths, target_points: int = 200_000):
+    """Ranges of subpaths with about ``target_points`` points each."""
+    ends = sub.offsets[1:]
+    j0 = 0
+    while j0 < sub.n:
+        limit = sub.offsets[j0] + target_points
+        j1 = max(j0 + 1, int(np.searchsorted(ends, limit, side="right")))
+        yield j0, min(j1, sub.n)
+        j0 = j1
+
+
+def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
+                   keep_stages: bool = False, name: str = "<path>") -> Job:
+    """PATHSPLIT and MTTS for every subpath of ``tp``; ``jobs`` worker processes."""
+    rate = float(rate_hz or cfg.output.rate_hz)
+    t0 = time.perf_counter()
+    sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
+    quantum = 1.0 / rate
+    if cfg.planner.time_step_s > quantum:
+        quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
+    work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub)]
+    if jobs > 1 and len(work) > 1:
+        import multiprocessing as mp
+        with mp.get_context("fork").Pool(min(jobs, len(work))) as pool:
+            plans = pool.map(_plan_chunk, work)
+    else:
+        plans = [_plan_chunk(w) for w in work]
+    job = Job(name, cfg, tp, sub, plans, rate, warnings=tuple(tp.warnings))
+    job.plan_time_s = time.perf_counter() - t0
+    return job
+
+
+def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
+    """Controller-rate samples of the whole job, streamed in blocks."""
+    cfg = job.cfg
+    yield from _samples(iter(job.plans), job.toolpaths, job.rate_hz, cfg.anchors(), cfg.robot.mass_kg,
+                        cfg.robot.gravity_mps2, block_size=block_size, totals=job.totals,
+                        motor=cfg.robot.motor, spool_radius_m=cfg.robot.spool_radius_m)
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def metadata(job: Job) -> dict[str, str]:
+    return {"tool": "cdpr-plan", "version": __version__, "input": job.name,
+            "input_sha256": job.input_sha256, "rate_hz": repr(job.rate_hz),
+            "units": "m, s, N; extruder mm", "frame": "robot frame, z down",
+            "config_yaml": job.cfg.source}
+
+
+def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
+    """Path length (m) over which each limit binds the final profile (within ``rel``)."""
+    g, bd = plan.geom, plan.bounds
+    out: dict[str, float] = {}
+    ds = np.diff(g.s_m, append=g.s_m[-1:])
+    for j in range(plan.sub.n):
+        a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
+        ps, pv = plan.profile(j)
+        s = g.s_m[a:b]
+        x = np.interp(s, ps, pv * pv)
+        xs = np.interp(np.minimum(s + 1e-4, ps[-1]), ps, pv * pv)
+        u = (xs - x) / (2e-4)
+        seg = ds[a:b].copy()
+        seg[-1] = 0.0
+        capped = x >= (1 - rel) * bd.xcap[a:b]
+        from .bounds import CAP_NAMES
+        for ci in np.unique(bd.cap_source[a:b][capped]):
+            m = capped & (bd.cap_source[a:b] == ci)
+            out[CAP_NAMES[ci]] = out.get(CAP_NAMES[ci], 0.0) + float(seg[m].sum())
+        lhs = bd.A[a:b] * u[:, None] + bd.B[a:b] * x[:, None]
+        c = bd.C[a:b]
+        near = lhs >= c - rel * np.abs(c) - 1e-9
+        for r, label in enumerate(bd.labels):
+            m = near[:, r] & np.isfinite(c[:, r])
+            if m.any():
+                key = label.rsplit(" ", 1)[0] if label.startswith("cable") else label
+                out[key] = out.get(key, 0.0) + float(seg[m].sum())
+        if np.isfinite(bd.R[a:b]).any():
+            q = bd.Q[a:b]
+            acc2 = q[:, 0] * u * u + q[:, 1] * u * x + q[:, 2] * x * x
+            m = acc2 >= (1 - 2 * rel) * bd.R[a:b]
+            if m.any():
+                out["acceleration"] = out.get("acceleration", 0.0) + float(seg[m].sum())
+    return out
+
+
+def summary(job: Job) -> dict:
+    """The figures the CLI prints and ``--report`` writes."""
+    sub = job.subpaths
+    lengths = sub.lengths_m()
+    by_feature = {FEATURE_NAMES[k]: float(lengths[sub.kind == k].sum()) for k in range(3)}
+    active: dict[str, float] = {}
+    for p in job.plans:
+        for k, v in active_limits(p).items():
+            active[k] = active.get(k, 0.0) + v
+    t = job.totals
+    return {
+        "input": job.name, "duration_s": job.duration_s, "path_length_m": float(lengths.sum()),
+        "path_length_by_feature_m": by_feature, "paths": int(job.toolpaths.n_paths),
+        "subpaths": int(sub.n), "dwell_s": t.dwell_s, "events": int(len(job.toolpaths.events.text)),
+        "samples": int(t.samples), "rate_hz": job.rate_hz,
+        "peak_speed_mps": t.peak_speed_mps, "peak_speed_at": t.peak_speed_at,
+        "peak_tension_n": t.peak_tension_n, "peak_tension_at": t.peak_tension_at,
+        "min_tension_n": (t.min_tension_n if math.isfinite(t.min_tension_n) else None),
+        "min_tension_at": t.min_tension_at,
+        "smoothing_deviation_mm": job.toolpaths.smoothing_deviation_m * 1000.0,
+        "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
+        "unresolved_jerk_windows": job.unresolved_jerk,
+        "warnings": len(job.warnings), "warning_lines": list(job.warnings[:20]),
+        "plan_time_s": job.plan_time_s, "front_end_time_s": job.front_time_s,
+        "version": __version__,
+    }
+
+
+def default_jobs() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))

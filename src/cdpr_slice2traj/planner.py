@@ -1,0 +1,181 @@
+"""MTTS on subpaths: the order of the planner's stages, in one place.
+
+``plan_subpaths`` runs VCON -> ACON -> AREST -> JCON on every subpath (each from rest to
+rest, independent of the others) and returns their final speed profiles, each stretched
+so that its duration is a whole number of planner time steps (the paper's "always
+rounded up": a stretched profile is slower everywhere, and a uniformly slower trajectory
+keeps every tension limit because the tension set is convex and contains rest).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import acon as _acon
+from . import arest as _arest
+from . import jcon as _jcon
+from . import vcon as _vcon
+from .bounds import Bounds, build_bounds
+from .config import Config
+from .errors import PlanningError, WorkspaceError
+from .geometry import Geometry, fit_geometry
+from .pathsplit import Subpaths
+from .profile import duration_s
+from .timelaw import time_law
+from .verify import excess
+
+STAGES = ("vcon", "acon", "arest", "jcon")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Planned subpaths. Profiles are ragged (s, v) polylines: rows prof_off[j]:prof_off[j+1].
+
+    duration_s (S,) per subpath (a whole number of steps); stages: per subpath a dict
+    stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: JCON windows left as is.
+    """
+
+    sub: Subpaths
+    geom: Geometry
+    bounds: Bounds
+    prof_s: np.ndarray
+    prof_v: np.ndarray
+    prof_off: np.ndarray
+    duration_s: np.ndarray
+    dt_s: float
+    stages: list = field(default_factory=list)
+    unresolved_jerk: int = 0
+    repaired: int = 0           # re-plans after the planner's own check found an excess
+
+    def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        a, b = self.prof_off[j], self.prof_off[j + 1]
+        return self.prof_s[a:b], self.prof_v[a:b]
+
+
+def _workspace_error(sub: Subpaths, bounds: Bounds, bad: np.ndarray, cfg: Config) -> WorkspaceError:
+    idx = np.flatnonzero(bad)
+    i = idx[0]
+    f = bounds.static_npkg[i]
+    lo, hi = cfg.tension_bounds_npkg()
+    margin = np.minimum(f - lo, hi - f)
+    k = int(np.argmin(margin))
+    side = "below the minimum" if f[k] - lo < hi - f[k] else "above the maximum"
+    p = sub.points_m[i]
+    lines = np.unique(sub.line[idx])
+    shown = ", ".join(str(x) for x in lines[:5]) + (" ..." if len(lines) > 5 else "")
+    return WorkspaceError(
+        f"{len(idx)} path point(s) outside the static workspace: at ({p[0]:.4f}, {p[1]:.4f}, "
+        f"{p[2]:.4f}) m cable {k + 1} needs {f[k] * cfg.robot.mass_kg:.3f} N ({f[k]:.3f} N/kg) "
+        f"at rest, {side} ({lo:g}..{hi:g} N/kg); lines {shown}",
+        line=int(sub.line[i]), where=f"point {int(i)}")
+
+
+def _lifted(x: np.ndarray, env: np.ndarray) -> np.ndarray:
+    """The sweeps' ceiling: the ACON bound with its resting end points replaced (AREST
+    takes the ends)."""
+    out = x.copy()
+    if len(x) >= 3:
+        out[0], out[-1] = x[1], x[-2]
+    else:
+        out[:] = env
+    return np.minimum(out, env)
+
+
+def _shape(bounds, s_all, a, b, ceiling, dt, jerk):
+    """AREST then JCON on one subpath under ``ceiling`` (x at its knots)."""
+    s = s_all[a:b]
+    e_s, e_v, tail = _arest.end_curve(bounds, s_all, a, b, s, np.sqrt(ceiling), dt, jerk)
+    ms, mv = _arest.forward_curve(bounds, s_all, a, b, e_s, e_v, dt, jerk, splice_from_s=tail)
+    js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
+    return ms, mv, js, jv, left
+
+
+def _violations(geom, a, b, s_prof, v_prof, dt, cfg, rel_tol):
+    """Path positions (m) where the subpath's time law exceeds speed, acceleration or tension."""
+    t, sk, vk = time_law(s_prof, v_prof)
+    lo, hi = cfg.tension_bounds_npkg()
+    lim = cfg.limits
+    ss, ex = excess(geom.points_m, geom.s_m, geom.d2, a, b, t, sk, vk, dt, cfg.anchors(),
+                    cfg.robot.gravity_mps2, lo, hi,
+                    np.inf if lim.accel_mps2 is None else lim.accel_mps2,
+                    np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol)
+    return ss[ex > 0]
+
+
+def _lower_near(s, env, bad_s, factor, current, reach_m=0.01):
+    """Envelope (x) capped at ``factor`` x the planned speed^2 within ``reach_m`` of bad spots."""
+    near = np.zeros(len(s), bool)
+    idx = np.unique(np.minimum(np.searchsorted(s, bad_s), len(s) - 1))
+    lo = np.searchsorted(s, s[idx] - reach_m)
+    hi = np.searchsorted(s, s[idx] + reach_m, side="right")
+    for l, h in zip(lo, hi):
+        near[l:h] = True
+    out = env.copy()
+    out[near] = np.minimum(out[near], factor * current[near])
+    return out
+
+
+def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
+                  quantum_s: float | None = None, repair_rounds: int = 6,
+                  check: float = 0.005) -> Plan:
+    """Plan every subpath of ``sub`` under the limits of ``cfg``.
+
+    Each duration is rounded up to a whole number of ``quantum_s`` (default: the planner
+    step; the pipeline passes the output period so every subpath starts on a sample).
+    """
+    if cfg.n_cables != 3:
+        raise PlanningError(f"the planner handles exactly 3 cables (a point-mass end-effector); "
+                            f"the config has {cfg.n_cables}")
+    dt = cfg.planner.time_step_s
+    jerk = cfg.limits.tangential_jerk_mps3
+    geom = fit_geometry(sub.points_m, sub.offsets)
+    bounds = build_bounds(geom, sub.speed_cap_mps, cfg)
+    x_env, bad = _vcon.vcon(bounds, sub.offsets)
+    if bad.any():
+        raise _workspace_error(sub, bounds, bad, cfg)
+    x_acon, _ = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, jerk)
+    # the sweeps' ceiling: the backward bound without the grid-level jerk ramp (the
+    # time-domain sweeps limit jerk themselves, at the planner step)
+    _, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
+    out_s, out_v, durations, stages = [], [], np.zeros(sub.n), []
+    unresolved = 0
+    repaired = 0
+    for j in range(sub.n):
+        a, b = int(sub.offsets[j]), int(sub.offsets[j + 1])
+        s = geom.s_m[a:b]
+        ceiling = _lifted(x_back[a:b], x_env[a:b])
+        env = x_env
+        for attempt in range(repair_rounds + 1):
+            ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk)
+            bad_s = _violations(geom, a, b, js, jv, dt, cfg, check)
+            if len(bad_s) == 0 or attempt == repair_rounds:
+                break
+            # lower the envelope there and redo the backward bound, which keeps the
+            # ceiling one that can always be braked from
+            if env is x_env:
+                env = x_env.copy()
+            cur = np.minimum(env[a:b], np.interp(s, js, jv * jv))
+            env[a:b] = _vcon._neighbour_min(_lower_near(s, env[a:b], bad_s, 0.9, cur),
+                                            np.array([0, b - a], np.int64))
+            ceiling = _lifted(_acon.backward_one(bounds, env, geom.s_m, a, b, None), env[a:b])
+            repaired += 1
+        unresolved += left
+        T = duration_s(js, jv)
+        if not math.isfinite(T) or T <= 0:
+            raise PlanningError(f"subpath {j} got no finite duration", line=int(sub.line[a]))
+        q = quantum_s or dt
+        steps = max(1, math.ceil(T / q - 1e-9))
+        scale = T / (steps * q)
+        out_s.append(js)
+        out_v.append(jv * scale)
+        durations[j] = steps * q
+        if keep_stages:
+            stages.append({"vcon": (s, np.sqrt(x_env[a:b])), "acon": (s, np.sqrt(x_acon[a:b])),
+                           "arest": (ms, mv), "jcon": (js, jv * scale)})
+    counts = np.array([len(x) for x in out_s], np.int64)
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return Plan(sub, geom, bounds, np.concatenate(out_s) if out_s else np.zeros(0),
+                np.concatenate(out_v) if out_v else np.zeros(0), off, durations, dt, stages, unresolved,
+                repaired)

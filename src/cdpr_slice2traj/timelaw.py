@@ -1,0 +1,102 @@
+"""The output time law s(t) of a profile, and its resampling in time.
+
+The law is the piecewise cubic Hermite spline through the profile's knots: values s_i at
+their exact times t_i, slopes the knot speeds v_i. On each piece the profile's
+acceleration is constant, and the Hermite cubic through those end values and slopes is
+then exactly the planned quadratic, so resampling at any rate (k / rate) reproduces the
+planned speed and acceleration with no overshoot. (An interpolating C2 spline through
+the same knots, ``clamped_spline`` below, rings by several percent in acceleration
+wherever the planned acceleration changes quickly, which is exactly where the limits
+bind; the tests compare the two.) The sweeps place knots one planner step apart, so a
+change of acceleration between knots is a jerk the sweeps bounded.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .profile import knot_times
+
+
+@nb.njit(cache=True)
+def clamped_spline(t, y, d0, dn):
+    """Second derivatives M (n,) of the C2 cubic spline through (t, y), end slopes d0, dn."""
+    n = len(t)
+    M = np.zeros(n)
+    if n < 2:
+        return M
+    diag = np.empty(n)
+    up = np.empty(n)
+    low = np.empty(n)
+    rhs = np.empty(n)
+    h0 = t[1] - t[0]
+    diag[0] = 2.0 * h0
+    up[0] = h0
+    low[0] = 0.0
+    rhs[0] = 6.0 * ((y[1] - y[0]) / h0 - d0)
+    for i in range(1, n - 1):
+        ha = t[i] - t[i - 1]
+        hb = t[i + 1] - t[i]
+        low[i] = ha
+        diag[i] = 2.0 * (ha + hb)
+        up[i] = hb
+        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / hb - (y[i] - y[i - 1]) / ha)
+    hl = t[n - 1] - t[n - 2]
+    low[n - 1] = hl
+    diag[n - 1] = 2.0 * hl
+    up[n - 1] = 0.0
+    rhs[n - 1] = 6.0 * (dn - (y[n - 1] - y[n - 2]) / hl)
+    for i in range(1, n):
+        w = low[i] / diag[i - 1]
+        diag[i] -= w * up[i - 1]
+        rhs[i] -= w * rhs[i - 1]
+    M[n - 1] = rhs[n - 1] / diag[n - 1]
+    for i in range(n - 2, -1, -1):
+        M[i] = (rhs[i] - up[i] * M[i + 1]) / diag[i]
+    return M
+
+
+@nb.njit(cache=True)
+def eval_hermite(t, y, dy, tq):
+    """s, s', s'' and the jerk of the piecewise cubic Hermite (t, y, dy) at sorted tq."""
+    q = len(tq)
+    s = np.empty(q)
+    v = np.empty(q)
+    a = np.empty(q)
+    j = np.empty(q)
+    k = 0
+    n = len(t)
+    for i in range(q):
+        x = tq[i]
+        while k < n - 2 and t[k + 1] <= x:
+            k += 1
+        h = t[k + 1] - t[k]
+        if h <= 0.0:
+            s[i] = y[k + 1]
+            v[i] = dy[k + 1]
+            a[i] = 0.0
+            j[i] = 0.0
+            continue
+        d = (y[k + 1] - y[k]) / h
+        c2 = (3.0 * d - 2.0 * dy[k] - dy[k + 1]) / h
+        c3 = (dy[k] + dy[k + 1] - 2.0 * d) / (h * h)
+        tau = min(max(x - t[k], 0.0), h)
+        s[i] = y[k] + tau * (dy[k] + tau * (c2 + tau * c3))
+        v[i] = dy[k] + tau * (2.0 * c2 + 3.0 * tau * c3)
+        a[i] = 2.0 * c2 + 6.0 * tau * c3
+        j[i] = 6.0 * c3
+    return s, v, a, j
+
+
+def time_law(s_m: np.ndarray, v_mps: np.ndarray):
+    """(t_knots (K,), s_knots (K,), v_knots (K,)) of the profile's output time law."""
+    s = np.ascontiguousarray(s_m, float)
+    v = np.ascontiguousarray(v_mps, float)
+    return knot_times(s, v), s, v
+
+
+def sample(law, t_query_s: np.ndarray):
+    """s, s', s'', s''' at the query times (clipped to the law's span)."""
+    t, s, v = law
+    tq = np.clip(np.ascontiguousarray(t_query_s, float), t[0], t[-1])
+    return eval_hermite(t, s, v, tq)

@@ -1,0 +1,62 @@
+"""VCON (paper 2.2): the maximum-speed envelope, every limit at zero tangential acceleration.
+
+With u = 0 each point's bounds reduce to caps on x = s'^2: the velocity-level caps
+(speed, feedrate, cable speed, geometric jerk) and, from the acceleration rows, the
+curvature-induced acceleration (tension, cable acceleration, total acceleration). A point
+whose static tension is outside the limits (a row with C < 0 at rest) cannot be followed
+at any speed: the caller reports it as a workspace error.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .bounds import Bounds
+
+
+@nb.njit(cache=True)
+def _envelope(B, C, Q, R, xcap):
+    n, m = B.shape
+    x = xcap.copy()
+    bad = np.zeros(n, np.bool_)
+    for i in range(n):
+        for j in range(m):
+            c = C[i, j]
+            if c <= 0.0:
+                bad[i] = True
+            b = B[i, j]
+            if b > 0.0:
+                v = c / b
+                if v < x[i]:
+                    x[i] = v
+        if R[i] < np.inf and Q[i, 2] > 0.0:
+            v = np.sqrt(R[i] / Q[i, 2])
+            if v < x[i]:
+                x[i] = v
+        if x[i] < 0.0:
+            x[i] = 0.0
+    return x, bad
+
+
+@nb.njit(cache=True)
+def _neighbour_min(x, offsets):
+    out = x.copy()
+    for p in range(len(offsets) - 1):
+        a, b = offsets[p], offsets[p + 1]
+        for i in range(a, b):
+            if i > a and x[i - 1] < out[i]:
+                out[i] = x[i - 1]
+            if i < b - 1 and x[i + 1] < out[i]:
+                out[i] = x[i + 1]
+    return out
+
+
+def vcon(bounds: Bounds, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Envelope x_env = s'^2 (M,) and a mask (M,) of statically infeasible points.
+
+    Each knot's value is also capped by its neighbours', so that a speed anywhere
+    between two knots (linear in x) is within both knots' envelopes: the sweeps evaluate
+    the bounds of both ends of the segment they are on.
+    """
+    x, bad = _envelope(bounds.B, bounds.C, bounds.Q, bounds.R, bounds.xcap)
+    return _neighbour_min(x, np.asarray(offsets, np.int64)), bad
