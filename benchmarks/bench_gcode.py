@@ -1,22 +1,38 @@
 """Throughput of the G-code parser on the real slicer samples in shared/gcode.
 
-    python benchmarks/bench_gcode.py               # every sample file, best of 7 warm runs
-    python benchmarks/bench_gcode.py --repeat 20 FILE ...
+    python benchmarks/bench_gcode.py                # every sample, best of 7 warm runs
+    python benchmarks/bench_gcode.py --repeat 20 --no-cold FILE ...
 
-For each file: lines, records, the first-run time (in a fresh process that includes
-loading the JIT cache, or compiling it if there is none) and the warm lines/s, which is
-the number of lines over the best of ``--repeat`` calls of ``parse_gcode`` on bytes
-already in memory (file reading is excluded). The target is >= 1,000,000 lines/s.
+First run: two fresh processes time ``import`` plus one ``parse_gcode_file`` of the
+largest file: one with an empty numba cache (NUMBA_CACHE_DIR set to a temporary
+directory, so everything is JIT-compiled, as on a clean checkout) and one with the normal
+cache (what every later run pays). The repository's own cache is not touched.
+
+Warm: for each file, lines, records, the time of the first call in this (already warmed
+up) process, and lines/s = lines / best of ``--repeat`` calls of ``parse_gcode`` on
+bytes already in memory (file reading excluded). Target: >= 1,000,000 lines/s.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 TARGET = 1_000_000
+
+_FIRST_RUN = """
+import sys, time
+t0 = time.perf_counter()
+from cdpr_slice2traj.gcode import parse_gcode_file
+t1 = time.perf_counter()
+m = parse_gcode_file(sys.argv[1])
+t2 = time.perf_counter()
+print(f"{t1 - t0:.3f} {t2 - t1:.3f} {m.n_lines}")
+"""
 
 
 def sample_dir() -> Path:
@@ -27,23 +43,34 @@ def sample_dir() -> Path:
     sys.exit("no shared/gcode directory beside the repository or at /work/shared/gcode")
 
 
+def first_run(path: Path, cache_dir: str | None) -> str:
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    out = subprocess.run([sys.executable, "-c", _FIRST_RUN, str(path)], env=env,
+                         capture_output=True, text=True, check=True).stdout.split()
+    t_imp, t_parse, n = float(out[0]), float(out[1]), int(out[2])
+    return (f"import {t_imp:.2f} s + first parse {t_parse:.2f} s = {t_imp + t_parse:.2f} s "
+            f"({n} lines)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", type=Path)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--no-cold", action="store_true", help="skip the fresh-process first runs")
     args = ap.parse_args(argv)
     files = args.files or sorted(p for p in sample_dir().iterdir()
                                  if p.suffix in (".gcode", ".g"))
+    print(f"cpus {os.cpu_count()}, python {sys.version.split()[0]}, repeat {args.repeat}")
+    if not args.no_cold:
+        big = max(files, key=lambda p: p.stat().st_size)
+        with tempfile.TemporaryDirectory(prefix="bench_gcode_numba_") as tmp:
+            print(f"first run, empty JIT cache (compiles): {first_run(big, tmp)}")
+        print(f"first run, JIT cache present:          {first_run(big, None)}")
 
-    t0 = time.perf_counter()
     from cdpr_slice2traj.gcode import parse_gcode
-    t_import = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    parse_gcode(b"G1 X1\n")
-    t_first = time.perf_counter() - t0
-    print(f"import {t_import:.2f} s (includes eager helper JIT/cache load), "
-          f"first call {t_first:.2f} s (main kernel JIT or cache load); "
-          f"cpus {os.cpu_count()}, repeat {args.repeat}")
+    parse_gcode(b"G28\nG1 X1\nG2 X2 I0.5\n")           # compile / load the kernels
     print(f"{'file':<32}{'bytes':>10}{'lines':>8}{'records':>9}{'first ms':>10}"
           f"{'best ms':>9}{'lines/s':>13}")
     worst = float("inf")

@@ -28,7 +28,7 @@ N_TRAIL = 2        # trailing comment on G0-G3; span = comment text, arg = hash
 W_UNKNOWN_G = 3    # unknown G code; span = the G word
 W_POSITION = 4     # axis position unknown at first motion, home assumed; arg = axis
 W_CHECKSUM = 5     # arg = computed * 1000 + given
-W_WORD = 6         # word ignored; span = word, arg = command code (G number, M: 1000+)
+W_WORD = 6         # word not used by the command, ignored; span = word, arg = G number
 W_FEED = 7         # F <= 0 ignored; span = word
 W_BAD_CHECKSUM = 8  # '*' not followed by a number; span = from '*'
 
@@ -57,7 +57,7 @@ for _c in b"GM":
     _SLOT[_c] = -2
     _SLOT[_c + 32] = -2
 
-_P10 = np.array([10.0 ** k for k in range(23)])
+_P10 = np.array([float(10 ** k) for k in range(23)])   # all exact doubles
 
 MAX_ARC_SEGMENTS = 10_000_000
 TWO_PI = 2.0 * math.pi
@@ -68,7 +68,6 @@ BUF = nt.Array(nt.uint8, 1, "C", readonly=True)
 I64, F64, BOOL = nt.int64, nt.float64, nt.boolean
 F1 = nt.Array(nt.float64, 1, "C")
 I1 = nt.Array(nt.int64, 1, "C")
-B1 = nt.Array(nt.boolean, 1, "C")
 F2 = nt.Array(nt.float64, 2, "C")
 I2 = nt.Array(nt.int64, 2, "C")
 U2 = nt.Array(nt.uint8, 2, "C")
@@ -530,8 +529,8 @@ _ABS, _ABSE, _STARTED, _KNOWN, _NREC, _NN = 0, 1, 2, 3, 6, 7
 RecT = nt.Tuple((F2, F2, I1, U2, I2))
 
 
-@njit(I2(I2, I1, F1, F2, I64, I64, I64, I64, I64), cache=True)
-def _first_motion(notes, sti, stf, P, named, line, ls, le, _unused):
+@njit(I2(I2, I1, F1, F2, I64, I64, I64, I64), cache=True)
+def _first_motion(notes, sti, stf, P, named, line, ls, le):
     """The first MOTION record is about to be written: axes never set and not ``named``
     (bit mask) are assumed at home (they already hold it) with a warning; the position
     so learned is the start, also of any E-only / dwell record before."""
@@ -550,9 +549,9 @@ def _first_motion(notes, sti, stf, P, named, line, ls, le, _unused):
     return notes
 
 
-@njit(RecT(I64, I64, I64, I64, I64, F1, I64, F1, I1, F1, F64, F64, F2, F2, I1, U2, I2,
+@njit(RecT(I64, I64, I64, I64, I64, F1, I64, F1, I1, F64, F64, F2, F2, I1, U2, I2,
            F1, F1, I1, F1), cache=True)
-def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, home, seg_mm, max_ang_rad,
+def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, seg_mm, max_ang_rad,
                P, S, L, K, notes, geo, tgt, err, errf):
     """G0 G1 G2 G3 (``wf`` = byte index of the F word)."""
     if have & (1 << SF):
@@ -599,7 +598,7 @@ def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, home, seg_mm, max_a
                 err[3] = ax
                 return P, S, L, K, notes
     if moved and not sti[_STARTED]:
-        notes = _first_motion(notes, sti, stf, P, have & 0b111, line, ls, le, 0)
+        notes = _first_motion(notes, sti, stf, P, have & 0b111, line, ls, le)
     for ax in range(3):
         if have & (1 << ax):
             sti[_KNOWN + ax] = 1
@@ -671,7 +670,7 @@ def _execute(letter, code, have, line, ls, le, vals, wstart, n_oth, oth_s, oth_e
     have &= allowed
 
     if code <= 3:
-        return _exec_move(code, have, line, ls, le, vals, wstart[SF], stf, sti, home, seg_mm,
+        return _exec_move(code, have, line, ls, le, vals, wstart[SF], stf, sti, seg_mm,
                           max_ang_rad, P, S, L, K, notes, geo, tgt, err, errf)
     units = stf[_UNITS]
     if code == 4:
@@ -715,7 +714,7 @@ def _execute(letter, code, have, line, ls, le, vals, wstart, n_oth, oth_s, oth_e
             stf[_OFF + ax] = 0.0
             moved = moved or tgt[ax] != stf[_POS + ax]
     if moved and not sti[_STARTED]:
-        notes = _first_motion(notes, sti, stf, P, axes, line, ls, le, 0)
+        notes = _first_motion(notes, sti, stf, P, axes, line, ls, le)
     for ax in range(3):
         if axes & (1 << ax):
             sti[_KNOWN + ax] = 1

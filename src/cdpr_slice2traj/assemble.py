@@ -17,7 +17,7 @@ from . import timelaw
 from .geometry import evaluate
 from .kinematics import cable_lengths, tensions_npkg
 from .planner import Plan
-from .types import SampleBlock, Toolpaths
+from .types import EventMarker, PathMarker, SampleBlock, Toolpaths
 
 
 @dataclass
@@ -126,7 +126,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                 return
             take_event = e_ok and (not d_ok or ev.line[event_ptr] <= dw.line[dwell_ptr])
             if take_event:
-                pending_events.append((k / rate_hz, int(ev.line[event_ptr]), ev.text[event_ptr]))
+                pending_events.append(EventMarker(k, int(ev.line[event_ptr]), ev.text[event_ptr]))
                 totals.events += 1
                 event_ptr += 1
                 continue
@@ -150,7 +150,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
             if p != last_path:
                 gap(p)
                 a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
-                pending_paths.append((k / rate_hz, tp.points_m[a:b], int(tp.kind[p])))
+                pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
                 last_path = p
             n, pos, speed, acc, e, line = subpath_samples(plan, j, rate_hz)
             cols.add(np.arange(k, k + n), pos, e, np.full(n, sub.kind[j], np.int8), line, speed, acc)

@@ -63,6 +63,7 @@ from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata
 from mcap.writer import MCAP0_MAGIC
 
 from . import __version__
+from .types import EventMarker, PathMarker  # re-exported for callers
 from .errors import OutputError
 from .types import FEATURE_NAMES, SampleBlock
 
@@ -81,34 +82,6 @@ LIBRARY = f"cdpr-plan/{__version__}"
 # RGBA per feature code (boundary, fill, travel), and of the cables.
 FEATURE_COLORS = ((0.90, 0.30, 0.20, 1.0), (0.20, 0.55, 0.95, 1.0), (0.60, 0.60, 0.60, 0.5))
 CABLE_COLOR = (1.0, 0.85, 0.20, 1.0)
-
-
-class PathMarker(NamedTuple):
-    """A planned path for ``/cdpr/path``, published at the log time of ``start_index``.
-
-    Put it in ``SampleBlock.paths`` of the block that holds sample ``start_index``.
-    path_id: unique per path (the entity id is ``path/<path_id>``). kind: feature code
-    (BOUNDARY, FILL, TRAVEL) that sets the colour. points_m: (M, 3) vertices, robot frame.
-    """
-
-    path_id: int
-    start_index: int
-    kind: int
-    points_m: np.ndarray
-
-
-class EventMarker(NamedTuple):
-    """A ``foxglove.Log`` message on ``/cdpr/events`` at the log time of sample ``index``.
-
-    Put it in ``SampleBlock.events`` of the block that holds sample ``index``. line: the
-    G-code line (0 = none); text: the command or message; level: ``foxglove.Log.Level``
-    (2 INFO, 3 WARNING, 4 ERROR).
-    """
-
-    index: int
-    line: int
-    text: str
-    level: int = 2
 
 
 # ------------------------------------------------------------------ the protobuf schema

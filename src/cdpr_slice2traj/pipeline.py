@@ -8,6 +8,7 @@ Everything here is a plain library call; the CLI is a thin layer over ``plan_job
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import os
@@ -42,6 +43,7 @@ class Job:
     front_time_s: float = 0.0
     totals: Totals = field(default_factory=Totals)
     warnings: tuple = ()
+    info: dict = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -218,3 +220,49 @@ def summary(job: Job) -> dict:
 
 def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths, dict]:
+    """The G-code front end: parse, segment into paths, smooth fill, check the workspace.
+
+    Returns the toolpaths (robot frame, SI) and a few figures for the summary.
+    """
+    from .gcode import parse_gcode
+    from .segment import segment
+    from .smooth import smooth_fill
+    from .workspace import check_toolpaths_workspace
+
+    moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
+                        arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
+    tp = segment(moves, cfg, name)
+    tp = smooth_fill(tp, cfg)
+    # every point the front end made is a kept vertex: G-code vertices, arc points and
+    # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
+    tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))
+    check_toolpaths_workspace(tp, cfg, name)
+    return tp, {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
+
+
+def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
+              keep_stages: bool = False, data: bytes | None = None) -> Job:
+    """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read)."""
+    t0 = time.perf_counter()
+    is_csv = str(path).lower().endswith(".csv")
+    info = {}
+    if is_csv:
+        tp = toolpaths_from_points(read_path_csv(path))
+        sha = file_sha256(path)
+    else:
+        if data is None:
+            try:
+                data = Path(path).read_bytes()
+            except OSError as exc:
+                raise InputError(f"cannot read G-code: {exc.strerror}", file=str(path)) from None
+        tp, info = toolpaths_from_gcode(data, cfg, str(path))
+        sha = hashlib.sha256(data).hexdigest()
+    front = time.perf_counter() - t0
+    job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path))
+    job.front_time_s = front
+    job.input_sha256 = sha
+    job.info = info
+    return job

@@ -112,13 +112,15 @@ def _lower_near(s, env, bad_s, factor, current, reach_m=0.01):
     hi = np.searchsorted(s, s[idx] + reach_m, side="right")
     for l, h in zip(lo, hi):
         near[l:h] = True
+    # near rest a lower envelope changes nothing (AREST shapes the ends): leave it
+    near &= current > 1e-4
     out = env.copy()
-    out[near] = np.minimum(out[near], factor * current[near])
+    out[near] = np.minimum(out[near], np.maximum(factor * current[near], 0.2 * env[near]))
     return out
 
 
 def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
-                  quantum_s: float | None = None, repair_rounds: int = 6,
+                  quantum_s: float | None = None, repair_rounds: int = 3,
                   check: float = 0.005) -> Plan:
     """Plan every subpath of ``sub`` under the limits of ``cfg``.
 

@@ -7,6 +7,7 @@ extruder position, which stays in the G-code's millimetres of filament (``e_mm``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -89,6 +90,26 @@ class Toolpaths:
         return Toolpaths(p, np.array([0, n], np.int64), np.array([kind], np.int8),
                          np.zeros(n), np.arange(1, n + 1, dtype=np.int64), cap,
                          np.zeros(n, bool))
+
+
+class PathMarker(NamedTuple):
+    """A G-code path to draw, starting at sample ``start_index``: path_id, kind (feature
+    code) and its vertices points_m (M, 3) in the robot frame."""
+
+    path_id: int
+    start_index: int
+    kind: int
+    points_m: np.ndarray
+
+
+class EventMarker(NamedTuple):
+    """A non-motion command at sample ``index``: G-code line, text and a foxglove.Log
+    level (2 info, 3 warning, 4 error)."""
+
+    index: int
+    line: int
+    text: str
+    level: int = 2
 
 
 @dataclass(frozen=True)

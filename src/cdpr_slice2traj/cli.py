@@ -1,0 +1,227 @@
+"""cdpr-plan: the command line, a thin layer over the library (pipeline.py).
+
+    cdpr-plan part.gcode -c robot.yaml -o print.csv        plan a print (or an xyz path .csv)
+    cdpr-plan check print.csv -c robot.yaml                verify a written trajectory
+    cdpr-plan check-config robot.yaml [part.gcode]         static workspace, does the part fit
+    cdpr-plan plot part.gcode -c robot.yaml -o figs/       figures (needs the plot extra)
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import traceback
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .config import load_config
+from .errors import CdprError, OutputError
+
+EXAMPLE = """\b
+Examples:
+  cdpr-plan samples/paper_path.csv -c configs/laval-3dof.yaml -o traj.csv
+  cdpr-plan part.gcode -c robot.yaml -o print.mcap --rate 500 --report run.json
+  cat part.gcode | cdpr-plan - -c robot.yaml > print.csv
+"""
+
+
+class _DefaultGroup(click.Group):
+    """``cdpr-plan FILE ...`` means ``cdpr-plan plan FILE ...``."""
+
+    def parse_args(self, ctx, args):
+        if args and args[0] not in self.commands and args[0] not in ("--help", "-h", "--version"):
+            args = ["plan"] + list(args)
+        return super().parse_args(ctx, args)
+
+
+def _fail(exc: BaseException, verbose: bool) -> None:
+    if verbose:
+        traceback.print_exc()
+    code = exc.exit_code if isinstance(exc, CdprError) else 1
+    click.echo(f"cdpr-plan: error: {exc}", err=True)
+    sys.exit(code)
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+@click.group(cls=_DefaultGroup, context_settings={"help_option_names": ["-h", "--help"]},
+             help="G-code to cable trajectories for cable-driven parallel robot printers.\n\n" + EXAMPLE)
+@click.version_option(__version__, prog_name="cdpr-plan")
+def main():
+    pass
+
+
+@main.command("plan", help="Plan a print (G-code) or an xyz path (.csv) and write the trajectory.\n\n" + EXAMPLE)
+@click.argument("input", metavar="INPUT")
+@click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False),
+              help="Robot config (YAML).")
+@click.option("-o", "--output", default="-", show_default=True,
+              help="Output file (.csv or .mcap); '-' writes CSV to stdout.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default=None,
+              help="Output format (default: from the output file's suffix).")
+@click.option("--rate", "rate_hz", type=float, default=None, help="Controller rate in Hz (default: config).")
+@click.option("--columns", default="", help="Extra CSV columns: speed,tension,feature,gcode_line,motor.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output file.")
+@click.option("--report", "report_path", default=None, help="Write the summary as JSON to this file.")
+@click.option("-j", "--jobs", type=int, default=None, help="Worker processes (default: all cores).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary or progress on stderr.")
+@click.option("-v", "--verbose", is_flag=True, help="Tracebacks on errors.")
+def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
+             quiet, verbose):
+    from . import pipeline
+    from .atomic import atomic_output
+    signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        cfg = load_config(config_path)
+        if rate_hz is not None and not rate_hz > 0:
+            raise click.BadParameter("--rate must be > 0")
+        fmt = fmt or ("mcap" if str(output).lower().endswith(".mcap") else "csv")
+        if fmt == "mcap" and output == "-":
+            raise OutputError("MCAP needs an output file (-o print.mcap)")
+        extra = tuple(c.strip() for c in columns.split(",") if c.strip()) or cfg.output.columns
+        if output != "-" and Path(output).exists() and not overwrite:
+            raise OutputError("exists; use --overwrite", file=str(output))
+        data = sys.stdin.buffer.read() if input == "-" else None
+        name = "<stdin>" if input == "-" else input
+        n_jobs = jobs or pipeline.default_jobs()
+        job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data)
+        blocks = _progress(pipeline.iter_samples(job), job, quiet)
+        with atomic_output(output, overwrite=overwrite, binary=True) as fh:
+            if fmt == "csv":
+                from .output_csv import write_csv
+                write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
+            else:
+                from .output_mcap import write_mcap
+                write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
+                           rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
+        summ = pipeline.summary(job)
+        if report_path:
+            with atomic_output(report_path, overwrite=True, binary=False) as rf:
+                json.dump(summ, rf, indent=2, default=_json_default)
+                rf.write("\n")
+        if not quiet:
+            click.echo(format_summary(summ), err=True)
+    except KeyboardInterrupt:
+        click.echo("cdpr-plan: interrupted; no output written", err=True)
+        sys.exit(130)
+    except (CdprError, click.BadParameter, OSError) as exc:
+        _fail(exc, verbose)
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+        if isinstance(o, np.generic):
+            return o.item()
+    except ImportError:  # pragma: no cover
+        pass
+    return str(o)
+
+
+def _progress(blocks, job, quiet):
+    """Pass blocks through, drawing a progress bar on a terminal."""
+    total = max(1, int(round(job.duration_s * job.rate_hz)) + 1)
+    if quiet or not sys.stderr.isatty():
+        yield from blocks
+        return
+    done = 0
+    for blk in blocks:
+        done += len(blk)
+        frac = min(done / total, 1.0)
+        bar = "#" * int(frac * 30)
+        sys.stderr.write(f"\rwriting [{bar:<30}] {100 * frac:5.1f}%")
+        sys.stderr.flush()
+        yield blk
+    sys.stderr.write("\r" + " " * 50 + "\r")
+
+
+def format_summary(s: dict) -> str:
+    by = ", ".join(f"{k} {v:.3f} m" for k, v in s["path_length_by_feature_m"].items() if v > 0)
+    act = ", ".join(f"{k} {v:.3f} m" for k, v in list(s["active_limits_m"].items())[:6]) or "none"
+    lines = [
+        f"cdpr-plan {s['version']}: {s['input']}",
+        f"  print time      {s['duration_s']:.3f} s ({s['samples']} samples at {s['rate_hz']:g} Hz,"
+        f" dwells {s['dwell_s']:.3f} s)",
+        f"  path length     {s['path_length_m']:.3f} m ({by})",
+        f"  paths           {s['paths']} in {s['subpaths']} subpaths; {s['events']} events",
+        f"  peak speed      {s['peak_speed_mps']:.4f} m/s at t = {_at(s['peak_speed_at'])}",
+        f"  tension         {_n(s['min_tension_n'])} .. {s['peak_tension_n']:.3f} N"
+        f" (max at t = {_at(s['peak_tension_at'])})",
+        f"  active limits   {act} (path length where each binds)",
+        f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
+        f"  planning        {s['front_end_time_s']:.2f} s front end, {s['plan_time_s']:.2f} s MTTS",
+    ]
+    if s.get("unresolved_jerk_windows"):
+        lines.append(f"  jerk            {s['unresolved_jerk_windows']} place(s) where JCON could not spread the jerk")
+    if s["warnings"]:
+        lines.append(f"  warnings        {s['warnings']} (first: {s['warning_lines'][0]})")
+    return "\n".join(lines)
+
+
+def _n(v):
+    return "n/a" if v is None else f"{v:.3f}"
+
+
+def _at(at) -> str:
+    return f"{at[0]:.3f} s" if at else "n/a"
+
+
+@main.command("check", help="Verify a written trajectory (CSV or MCAP) against the config's limits, "
+                            "independently of the planner. Exit status 1 if any limit is exceeded.")
+@click.argument("trajectory", type=click.Path(exists=True, dir_okay=False))
+@click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
+@click.option("--json", "json_out", default=None, help="Also write the report as JSON ('-' = stdout).")
+@click.option("-v", "--verbose", is_flag=True)
+def check_cmd(trajectory, config_path, json_out, verbose):
+    from .check import check_main
+    try:
+        cfg = load_config(config_path)
+        sys.exit(check_main(trajectory, cfg, json_out=json_out))
+    except CdprError as exc:
+        _fail(exc, verbose)
+
+
+@main.command("check-config", help="Pre-flight: the static workspace at the bed's height and, with a "
+                                   "G-code file, whether and by how much the part fits.")
+@click.argument("config_path", type=click.Path(exists=True, dir_okay=False))
+@click.argument("gcode", required=False, type=click.Path(exists=True, dir_okay=False))
+@click.option("-v", "--verbose", is_flag=True)
+def check_config_cmd(config_path, gcode, verbose):
+    try:
+        from .preflight import preflight_main
+        cfg = load_config(config_path)
+        sys.exit(preflight_main(cfg, gcode))
+    except CdprError as exc:
+        _fail(exc, verbose)
+
+
+@main.command("plot", help="Write PNG figures: MTTS stages per subpath, kinematics and tensions "
+                           "against time with limits, the path in 3D and plan view. Needs the "
+                           "'plot' extra (matplotlib).")
+@click.argument("input")
+@click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--outdir", default="plots", show_default=True)
+@click.option("--window", nargs=2, type=float, default=None, help="Time window START END (s).")
+@click.option("--subpaths", default="0", show_default=True, help="Subpaths for the stage figure, e.g. 0,1.")
+@click.option("-v", "--verbose", is_flag=True)
+def plot_cmd(input, config_path, outdir, window, subpaths, verbose):
+    try:
+        from .plots import plot_main
+        cfg = load_config(config_path)
+        idx = [int(x) for x in subpaths.split(",") if x.strip()]
+        for path in plot_main(input, cfg, outdir, window=window, subpaths=idx):
+            click.echo(path)
+    except ImportError as exc:
+        click.echo(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})", err=True)
+        sys.exit(1)
+    except CdprError as exc:
+        _fail(exc, verbose)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
