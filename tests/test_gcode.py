@@ -368,6 +368,7 @@ def test_g17_ok_g18_g19_rejected():
     ("G28\nG1 X0 Y0\nG2 X10 Y0 I5 R5\n", 3, "both a radius"),
     ("G28\nG1 X0 Y0\nG2 X10 Y0 I0 J0\n", 3, "radius is zero"),
     ("G28\nG4 P-5\n", 2, "negative dwell"),
+    ("G28\nG1 X1000000\nG2 I-1000000\n", 3, "arc would need 6283186 segments"),
     ("M104 S200\nG91\nG1 X10\n", 3, "move before any position is known"),
     ("G28 X Y\nG91\nG1 Z1\n", 3, "move before any position is known"),
     ("G92 X0\nG2 X10 I5\n", 2, "move before any position is known"),
@@ -519,6 +520,20 @@ def test_every_sample_parses(name):
     assert np.all(np.diff(m.event_before) >= 0) and np.all(np.diff(m.event_line) > 0)
     assert len(m.event_text) == len(m.event_line) == len(m.event_before)
     assert m.event_before.max(initial=0) <= len(m)
+
+
+def test_every_file_in_shared_gcode_parses():
+    files = sorted(p for p in shared_gcode().iterdir() if p.is_file() and p.suffix != ".md")
+    assert len(files) >= len(ALL_SAMPLES)
+    for f in files:
+        m = parse_gcode_file(f)
+        assert m.n_lines > 0 and all(w.startswith(f"{f}:") for w in m.warnings)
+
+
+def test_constants_match_the_kernel():
+    from cdpr_slice2traj import _gcode_kernels as k
+    assert (MOTION, E_ONLY, DWELL) == (k.MOTION, k.E_ONLY, k.DWELL) == (0, 1, 2)
+    assert (FLAG_VERTEX, FLAG_ARC, FLAG_G0) == (k.FLAG_VERTEX, k.FLAG_ARC, k.FLAG_G0) == (1, 2, 4)
 
 
 def test_screw_prusaslicer_arcs_relative_e():

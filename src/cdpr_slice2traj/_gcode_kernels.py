@@ -25,7 +25,7 @@ FLAG_VERTEX, FLAG_ARC, FLAG_G0 = 1, 2, 4
 N_EVENT = 0        # span = command text (no N word, checksum, comment)
 N_TAG = 1          # ;TYPE:... / ; feature ... line; span = tag text, arg = hash
 N_TRAIL = 2        # trailing comment on G0-G3; span = comment text, arg = hash
-W_UNKNOWN_G = 3    # unknown G code; span = the G word
+W_UNKNOWN_G = 3    # unknown G code; span = the G word, arg = code * 1e6 + subcode + 1
 W_POSITION = 4     # axis position unknown at first motion, home assumed; arg = axis
 W_CHECKSUM = 5     # arg = computed * 1000 + given
 W_WORD = 6         # word not used by the command, ignored; span = word, arg = G number
@@ -59,7 +59,7 @@ for _c in b"GM":
 
 _P10 = np.array([float(10 ** k) for k in range(23)])   # all exact doubles
 
-MAX_ARC_SEGMENTS = 10_000_000
+MAX_ARC_SEGMENTS = 1_000_000   # one arc longer than this many segments is an error
 TWO_PI = 2.0 * math.pi
 
 
@@ -728,7 +728,7 @@ def _execute(letter, code, have, line, ls, le, vals, wstart, n_oth, oth_s, oth_e
     return P, S, L, K, notes
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
     """Parse the whole buffer (read-only uint8), with room for ``cap`` records to start
     with. Returns (P, S, L, K, n records, notes, n notes, start position, n lines, err,
@@ -752,10 +752,11 @@ def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
     oth_s = np.zeros(32, np.int64)
     oth_e = np.zeros(32, np.int64)
     stf = np.zeros(13)
-    stf[0:3] = home
+    for ax in range(3):
+        stf[_POS + ax] = home[ax]
+        stf[_START + ax] = home[ax]
     stf[_UNITS] = 1.0
     stf[_FEED] = np.nan
-    stf[_START:_START + 3] = home
     sti = np.zeros(8, np.int64)
     sti[_ABS] = 1
     sti[_ABSE] = 1
@@ -845,7 +846,8 @@ def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
                 notes = _note(notes, sti[_NN], N_EVENT, line, sti[_NREC], cs, ce, 0)
                 sti[_NN] += 1
             if letter == 71:
-                notes = _note(notes, sti[_NN], W_UNKNOWN_G, line, sti[_NREC], cs, k, code)
+                notes = _note(notes, sti[_NN], W_UNKNOWN_G, line, sti[_NREC], cs, k,
+                              code * 1000000 + sub + 1)
                 sti[_NN] += 1
             continue
 
@@ -913,7 +915,9 @@ def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
         if err[0]:
             break
 
-    start = stf[_START:_START + 3].copy()
+    start = np.empty(3)
+    for ax in range(3):
+        start[ax] = stf[_START + ax]
     if not sti[_STARTED] and not err[0]:
         for ax in range(3):
             start[ax] = stf[_POS + ax]

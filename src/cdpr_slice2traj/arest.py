@@ -57,8 +57,12 @@ def _ceil(cs, cx, k, sq):
 
 
 @nb.njit(cache=True)
-def _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse):
-    """Would a step at a_new, then a ramp down at jmax to the ceiling's slope, cross it?"""
+def _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse, amin):
+    """Would a step at a_new, then a ramp down at jmax to the ceiling's slope, cross it?
+
+    The slope aimed at is never below ``amin``: a cliff in the ceiling cannot be met
+    tangentially, only touched.
+    """
     sgn = -1.0 if reverse else 1.0
     v1 = v + 0.5 * (acc + a_new) * dt
     r1 = r + v * dt + (2.0 * acc + a_new) * dt * dt / 6.0
@@ -68,7 +72,7 @@ def _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse):
         tr = max(a_new - a_c, 0.0) / jmax
         rl = r1 + v1 * tr + 0.5 * a_new * tr * tr - jmax * tr ** 3 / 6.0
         xc, slope, kc = _ceil(cs, cx, kc, (L - rl) if reverse else rl)
-        a_c = 0.5 * slope * sgn
+        a_c = max(0.5 * slope * sgn, amin)
     if tr <= 0.0:
         return False
     for q in range(1, 9):
@@ -142,7 +146,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 # at the end curve's pure stop: take it from here
                 first_touch = r if first_touch < 0.0 else first_touch
                 break
-        if jmax < INF and a_new > amin and _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse):
+        if jmax < INF and a_new > amin and _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax,
+                                                       L, reverse, amin):
             a_new = max(acc - jmax * dt, amin)
         v_new = v + 0.5 * (acc + a_new) * dt
         if v_new < 0.0:
@@ -163,6 +168,12 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                     v_new = np.sqrt(max(cx[q], 0.0))
                     dtq = 2.0 * (r_new - r) / (v + v_new) if v + v_new > 0 else dt
                     a_new = (v_new - v) / dtq if dtq > 0 else 0.0
+                    # a cliff in the ceiling (a slope no motion could have) carries no
+                    # acceleration forward: the ramp restarts from zero after it
+                    if a_new < amin:
+                        a_new = 0.0
+                    elif a_new > amax:
+                        a_new = amax
                 else:
                     r_new = L
                     v_new = 0.0

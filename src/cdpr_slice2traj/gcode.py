@@ -102,9 +102,10 @@ def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 
         raise ValueError(f"arc_max_angle_deg must be in (0, 180], got {arc_max_angle_deg!r}")
 
     buf = np.frombuffer(data, dtype=np.uint8)
+    nl = data.count(b"\n")
+    cap = nl + min(2 * nl, 1 << 22) + 1024   # room for arc points; untouched pages are free
     P, S, L, K, nrec, notes, nn, start, n_lines, err, errf = _k.parse_kernel(
-        buf, home, float(arc_segment_mm), math.radians(arc_max_angle_deg),
-        data.count(b"\n") + 1024)
+        buf, home, float(arc_segment_mm), math.radians(arc_max_angle_deg), cap)
     if err[0]:
         raise _error(data, name, err, errf)
     notes = notes[:nn]
@@ -255,55 +256,50 @@ def _error(data: bytes, name: str, err, errf) -> GcodeError:
 
 
 def _warnings(data: bytes, name: str, notes, home) -> tuple[str, ...]:
-    """Group warning notes by kind; one message each, naming the first line and count."""
-    groups: dict[tuple, list] = {}
-    for t, lineno, _rec, s, e, arg in notes.tolist():
-        if t == _k.W_UNKNOWN_G:
-            word = data[s:e].decode("utf-8", "replace").upper()
-            key = (t, word)
-            msg = f"unknown G-code {word} passed through as an event"
-        elif t == _k.W_POSITION:
-            key = (t, lineno)
-            msg = None          # built below from all axes of that line
-        elif t == _k.W_CHECKSUM:
-            key = (t,)
-            msg = f"checksum mismatch (computed {arg // 1000}, line says {arg % 1000})"
-        elif t == _k.W_BAD_CHECKSUM:
-            key = (t,)
-            msg = "'*' not followed by a checksum number"
-        elif t == _k.W_WORD:
-            word = _word_at(data, s)
-            cmd = f"G{arg}"
-            key = (t, arg, word[:1].upper())
-            msg = f"word '{word}' not used by {cmd}, ignored"
-        elif t == _k.W_FEED:
-            word = _word_at(data, s)
-            key = (t,)
-            msg = f"feedrate '{word}' is not positive, ignored"
-        else:  # pragma: no cover
-            key = (t,)
-            msg = f"warning {t}"
-        g = groups.get(key)
-        if g is None:
-            groups[key] = [lineno, msg, [lineno], [arg]]
-        else:
-            g[2].append(lineno)
-            g[3].append(arg)
+    """One message per kind of warning (vectorised: there may be one per line), naming
+    the first line, how often it happened and a few more lines."""
+    if len(notes) == 0:
+        return ()
+    t, lines, start, arg = notes[:, 0], notes[:, 1], notes[:, 3], notes[:, 5]
+    buf = np.frombuffer(data, np.uint8)
+    letter = np.where(t == _k.W_WORD, buf[np.minimum(start, len(buf) - 1)] & 0xDF, 0)
+    k1 = np.where((t == _k.W_UNKNOWN_G) | (t == _k.W_WORD), arg,
+                  np.where(t == _k.W_POSITION, lines, 0))
+    keys = np.stack([t, k1, letter.astype(np.int64)], axis=1)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
     out = []
-    for key, (lineno, msg, lines, args) in sorted(groups.items(), key=lambda kv: kv[1][0]):
-        if key[0] == _k.W_POSITION:
-            axes = sorted(set(args))
-            what = " and ".join(_AXES[a] for a in axes)
-            vals = ", ".join(f"{_AXES[a]}={home[a]:g}" for a in axes)
+    for g in np.argsort(lines[first], kind="stable"):
+        f = int(first[g])
+        kind, lineno, s, e, a = int(t[f]), int(lines[f]), int(start[f]), int(notes[f, 4]), \
+            int(arg[f])
+        rows = np.flatnonzero(inverse == g)
+        if kind == _k.W_POSITION:
+            axes = sorted(int(x) for x in arg[rows])
+            what = " and ".join(_AXES[x] for x in axes)
+            vals = ", ".join(f"{_AXES[x]}={home[x]:g}" for x in axes)
             out.append(f"{name}:{lineno}: position of {what} unknown before line {lineno}, "
                        f"assuming home ({vals})")
             continue
-        distinct = sorted(set(lines))
-        if len(lines) > 1:
-            more = distinct[1:1 + _MAX_LISTED_LINES]
+        if kind == _k.W_UNKNOWN_G:
+            word = data[s:e].decode("utf-8", "replace").upper()
+            msg = f"unknown G-code {word} passed through as an event"
+        elif kind == _k.W_CHECKSUM:
+            msg = f"checksum mismatch (computed {a // 1000}, line says {a % 1000})"
+        elif kind == _k.W_BAD_CHECKSUM:
+            msg = "'*' not followed by a checksum number"
+        elif kind == _k.W_WORD:
+            msg = f"word '{_word_at(data, s)}' not used by G{a}, ignored"
+        elif kind == _k.W_FEED:
+            msg = f"feedrate '{_word_at(data, s)}' is not positive, ignored"
+        else:  # pragma: no cover
+            msg = f"warning {kind}"
+        if len(rows) > 1:
+            distinct = np.unique(lines[rows])
+            more = [int(x) for x in distinct[1:1 + _MAX_LISTED_LINES]]
             tail = ", ..." if len(distinct) > 1 + _MAX_LISTED_LINES else ""
-            also = f"; also line{'s' if len(more) > 1 else ''} {', '.join(map(str, more))}{tail}" \
-                if more else ""
-            msg = f"{msg} ({len(lines)} times{also})"
+            also = (f"; also line{'s' if len(more) > 1 else ''} "
+                    f"{', '.join(map(str, more))}{tail}") if more else ""
+            msg = f"{msg} ({len(rows)} times{also})"
         out.append(f"{name}:{lineno}: {msg}")
     return tuple(out)

@@ -119,6 +119,30 @@ def _lower_near(s, env, bad_s, factor, current, reach_m=0.01):
     return out
 
 
+def _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum, repair_rounds, check):
+    """The same stages in one compiled loop over all subpaths (no per-subpath Python)."""
+    from ._plan_kernel import plan_all
+    lo, hi = cfg.tension_bounds_npkg()
+    lim = cfg.limits
+    jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
+    out_s, out_v, durations, unresolved, repaired = plan_all(
+        bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.d2,
+        np.asarray(sub.offsets, np.int64), x_env, x_back, cfg.planner.time_step_s, quantum, jerk,
+        cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+        np.inf if lim.accel_mps2 is None else lim.accel_mps2,
+        np.inf if lim.speed_mps is None else lim.speed_mps, check, repair_rounds, 0.05)
+    bad = np.flatnonzero(durations <= 0)
+    if len(bad):
+        j = int(bad[0])
+        raise PlanningError(f"subpath {j} got no finite duration",
+                            line=int(sub.line[sub.offsets[j]]))
+    counts = np.array([len(x) for x in out_s], np.int64)
+    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return Plan(sub, geom, bounds, np.concatenate(list(out_s)) if len(out_s) else np.zeros(0),
+                np.concatenate(list(out_v)) if len(out_v) else np.zeros(0), off, durations,
+                cfg.planner.time_step_s, [], int(unresolved), int(repaired))
+
+
 def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
                   quantum_s: float | None = None, repair_rounds: int = 3,
                   check: float = 0.005) -> Plan:
@@ -141,6 +165,9 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     # the sweeps' ceiling: the backward bound without the grid-level jerk ramp (the
     # time-domain sweeps limit jerk themselves, at the planner step)
     _, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
+    if not keep_stages:
+        return _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum_s or dt,
+                              repair_rounds, check)
     out_s, out_v, durations, stages = [], [], np.zeros(sub.n), []
     unresolved = 0
     repaired = 0
