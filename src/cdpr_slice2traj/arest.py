@@ -107,6 +107,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     the distance r at which the sweep first touched its ceiling (L if never).
     """
     first_touch = -1.0
+    following = False
     L = s_grid[b - 1] - s_grid[a]
     out_r = np.empty(max_steps + 2)
     out_v = np.empty(max_steps + 2)
@@ -133,6 +134,26 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         amax = -lo if reverse else hi
         amin = -hi if reverse else lo
         a_new = min(acc + jmax * dt, amax) if jmax < INF else amax
+        if following:
+            # having just followed the ceiling, never brake harder than it does: where it
+            # flattens, the jerk ramp alone would carry the braking on to a standstill
+            _, sl_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            a_ceil = 0.5 * sl_here * (-1.0 if reverse else 1.0)
+            if a_new < a_ceil:
+                a_new = min(a_ceil, amax)
+        # the bounds depend on the speed too (centripetal terms): hold the step's
+        # acceleration to what is allowed at its predicted end speed as well
+        v_end = max(v + 0.5 * (acc + a_new) * dt, 0.0)
+        lo2, hi2 = span_interval(A, B, C, Q, R, j0, j1, v_end * v_end)
+        amax2 = -lo2 if reverse else hi2
+        amin2 = -hi2 if reverse else lo2
+        if amin2 <= amax2:
+            amax = min(amax, amax2)
+            amin = max(amin, amin2)
+            if amin > amax:
+                amin = amax
+            if a_new > amax:
+                a_new = amax
         if a_new < amin:
             # acceleration and tension come before jerk: leave a braking the bounds
             # no longer allow faster than the jerk ramp would
@@ -155,7 +176,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         r_new = r + 0.5 * (v + v_new) * dt + (acc - a_new) * dt * dt / 12.0
         xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
         touched = False
+        following = False
         if v_new * v_new > xc:
+            following = True
             if first_touch < 0.0:
                 first_touch = r
             touched = True
@@ -223,24 +246,14 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             n += 1
             break
         if v_new <= 1e-9:
-            # the ceiling comes to rest ahead (the end curve's stop): take its samples
-            if reverse:
-                for q in range(len(cs) - 1, -1, -1):
-                    if L - cs[q] > r + 1e-12:
-                        out_r[n] = L - cs[q]
-                        out_v[n] = np.sqrt(max(cx[q], 0.0))
-                        n += 1
-                        if n >= len(out_r):
-                            break
-            else:
-                for q in range(len(cs)):
-                    if cs[q] > r + 1e-12:
-                        out_r[n] = cs[q]
-                        out_v[n] = np.sqrt(max(cx[q], 0.0))
-                        n += 1
-                        if n >= len(out_r):
-                            break
-            break
+            if not reverse and r >= splice_r:
+                first_touch = r if first_touch < 0.0 else first_touch
+                break   # at the end curve's stop: the splice below takes it from here
+            # stalled short of the end: come to rest here and start again from rest
+            v_new = 0.0
+            a_new = 0.0
+            if r_new <= r:
+                r_new = r + 1e-9
         out_r[n] = r_new
         out_v[n] = v_new
         n += 1

@@ -28,8 +28,8 @@ as seen from above, the way a slicer shows the G-code (with ``flip_z`` and no be
 the G-code's x and y point right and up on the page).
 
 Large prints are streamed: samples are never all held in memory. Time series are decimated
-to the minimum and maximum of each of at most ``TS_BUCKETS`` buckets per line (peaks and
-limit violations stay visible); path lines are thinned by a stride to at most
+to the minimum and maximum of each bucket of samples, ``TS_BUCKETS`` to 4 x ``TS_BUCKETS``
+points per line (peaks and limit violations stay visible); path lines are thinned by a stride to at most
 ``MAX_LINE_POINTS`` points each.
 """
 from __future__ import annotations
@@ -46,7 +46,7 @@ from .errors import InputError
 from .types import BOUNDARY, FEATURE_NAMES, FILL, TRAVEL, Toolpaths
 
 MAX_LINE_POINTS = 200_000     # points per drawn path line at most
-TS_BUCKETS = 20_000           # min/max buckets per time-series line (<= 2 points each)
+TS_BUCKETS = 20_000           # time-series lines keep 20k .. 80k points (min/max per bucket)
 _BLOCK = 1 << 18              # samples per block when arrays are fed in memory
 _ZOOM_FRACTION = 0.02         # plan view zooms on parts smaller than this share of the section
 _GRID_TOL = 0.01              # time stamps may be off the uniform grid by this many dt
@@ -117,7 +117,8 @@ def _reduce(idx: np.ndarray, val: np.ndarray, k: int):
 
 
 class _Decimator:
-    """Streamed min/max decimation of one signal to at most ~2 * ``buckets`` points.
+    """Streamed min/max decimation of one signal to between ``buckets`` and 4 * ``buckets``
+    points (when it is longer than that).
 
     The bucket size doubles whenever the kept points grow past 4 * ``buckets``; the kept
     points of a bucket always include its true minimum and maximum, so merging buckets

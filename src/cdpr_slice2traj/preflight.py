@@ -80,7 +80,7 @@ def _vertical_scan(cfg: Config) -> dict:
     an = cfg.anchors()
     span = float(np.ptp(an[:, :2], axis=0).max())
     z0 = float(an[:, 2].max())
-    zs = z0 + np.linspace(0.02, 2.0, 45) * span
+    zs = z0 + np.linspace(0.02, 2.0, 34) * span
     areas = np.array([workspace_extent(cfg, z, SCAN_RESOLUTION_M)["area_m2"] for z in zs])
     ok = areas > 0
     out = {"z_min_m": float("nan"), "z_max_m": float("nan"), "widest_z_m": float("nan"),
@@ -240,8 +240,11 @@ def format_report(rep: dict) -> str:
         lines.append("  the static workspace is EMPTY at every height scanned: the tension "
                      "limits cannot hold the end-effector anywhere")
     if not s0["feasible"]:
-        lines.append("  WARNING: no static workspace at the bed's height: nothing can be printed "
-                     "there; move gcode.bed.origin_m")
+        fix = (f"put the bed between z = {vz['z_min_m']:.2f} and {vz['z_max_m']:.2f} m "
+               f"(gcode.bed.origin_m)" if math.isfinite(vz["z_min_m"]) else
+               "widen the tension limits or move the anchors")
+        lines.append(f"  WARNING: no static workspace at the bed's height: nothing can be printed "
+                     f"there; {fix}")
 
     part = rep.get("part")
     if part is not None:
