@@ -13,8 +13,9 @@ copy's own ``G92 E0`` resets the extruder), and the last copy is cut at a layer 
 the slicer's ``;TIME_ELAPSED:`` comments (or line counts). Robot: configs/laval-3dof.yaml
 with the bed placed so that the part's centre is at robot x = y = 0, z = 5.0 m.
 
-Each case is ``cdpr-plan IN.gcode -c CFG.yaml -o /tmp/.../out.{csv,mcap} -j N --report R
--q`` run in a FRESH process (a small wrapper calls the CLI's ``main`` in-process, so it can
+After an unreported warm-up (the first layer alone, so numba's cache is filled), each case
+is ``cdpr-plan IN.gcode -c CFG.yaml -o /tmp/.../out.{csv,mcap} -j N --report R -q`` run in
+a FRESH process (a small wrapper calls the CLI's ``main`` in-process, so it can
 read its own ``resource.getrusage``). Reported: print duration and samples (from the
 report), wall time of the CLI call (planning + sampling + writing), samples/s, and peak
 RSS: ``ru_maxrss`` of the process (and of its worker processes, with -j > 1) and
@@ -217,7 +218,6 @@ def main(argv=None) -> int:
         hdr = (f"{'case':<22} {'fmt':<4} {'G-code lines':>12} {'print':>8} {'samples':>11} "
                f"{'wall s':>7} {'plan s':>7} {'samples/s':>10} {'MB out':>7} "
                f"{'maxrss':>7} {'VmHWM':>6} {'import':>6}")
-        print(hdr)
         rows = []
 
         def show(name, n_lines, fmt, r):
@@ -228,6 +228,16 @@ def main(argv=None) -> int:
                   f"{peak:>6.0f}M {r['hwm_mib']:>5.0f}M {r['base_rss_mib']:>5.0f}M", flush=True)
             rows.append((name, fmt, r))
 
+        # warm-up: fill the numba cache if the sources changed (not reported as a case)
+        g = work / "warmup.gcode"
+        g.write_text(synthetic(lines, (0, 1), starts, dz))
+        t0 = time.perf_counter()
+        for fmt in args.formats:
+            run_case(g, cfg, fmt, args.jobs, work)
+        g.unlink()
+        print(f"warm-up (first layer, each format, JIT compile or cache load): "
+              f"{time.perf_counter() - t0:.1f} s")
+        print(hdr)
         base = {}
         for fmt in args.formats:
             base[fmt] = run_case(src, cfg, fmt, args.jobs, work)

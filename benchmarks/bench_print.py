@@ -130,28 +130,30 @@ def main(argv=None) -> int:
     rows, results = [], {}
     for meth, c in cfgs.items():
         for jobs in (1, 2):
-            walls, fronts, plans, job = [], [], [], None
+            walls, cpus, fronts, plans, job = [], [], [], [], None
             for _ in range(args.repeat):
-                t0 = time.perf_counter()
+                c0, t0 = os.times(), time.perf_counter()
                 job = pipeline.plan_file(str(path), c, jobs=jobs, data=data)
                 walls.append(time.perf_counter() - t0)
+                c1 = os.times()
+                cpus.append(sum(c1[k] - c0[k] for k in range(4)))   # user, sys, children
                 fronts.append(job.front_time_s)
                 plans.append(job.plan_time_s)
             results[meth, jobs] = job
             rows.append((meth, jobs, job, statistics.median(walls), statistics.median(fronts),
-                         statistics.median(plans)))
+                         statistics.median(plans), statistics.median(cpus)))
 
     print(f"\n{'smoothing':<9} {'-j':>2} {'paths':>6} {'subpaths':>8} {'points':>8} {'length m':>9} "
           f"{'dev mm':>7} {'duration s':>11} {'front s':>8} {'MTTS s':>7} {'total s':>8} "
-          f"{'s/Mline':>8} {'chunks':>6}")
-    for meth, jobs, job, wall, front, plan in rows:
+          f"{'cpu s':>6} {'s/Mline':>8} {'chunks':>6}")
+    for meth, jobs, job, wall, front, plan, cpu in rows:
         sub = job.subpaths
         print(f"{meth:<9} {jobs:>2} {job.toolpaths.n_paths:>6} {sub.n:>8} {len(sub.points_m):>8} "
               f"{sub.lengths_m().sum():>9.2f} {job.toolpaths.smoothing_deviation_m * 1e3:>7.3f} "
-              f"{job.duration_s:>11.3f} {front:>8.2f} {plan:>7.2f} {wall:>8.2f} "
+              f"{job.duration_s:>11.3f} {front:>8.2f} {plan:>7.2f} {wall:>8.2f} {cpu:>6.2f} "
               f"{wall / n_lines * 1e6:>8.1f} {_n_chunks(job) or '?':>6}")
-    print(f"(median of {args.repeat}; total = plan_file wall; s/Mline = total per million "
-          f"G-code lines)")
+    print(f"(median of {args.repeat}; total = plan_file wall; cpu = CPU time of this process "
+          f"and its workers; s/Mline = total per million G-code lines)")
 
     for meth in cfgs:
         j1, j2 = results[meth, 1], results[meth, 2]

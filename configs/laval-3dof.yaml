@@ -21,5 +21,8 @@ gcode:
     origin_m: [-0.1, -0.1, 5.0]   # bed origin so a 200 mm part sits around x = y = 0
     rotation_deg: 0.0
     flip_z: true
+  smoothing:
+    method: blend             # fill corners blended; boundaries are never smoothed
+    tolerance_mm: 0.2
 output:
   rate_hz: 1000.0

@@ -267,8 +267,8 @@ def test_streaming_blocks_give_the_same_answer(tmp_path, smooth):
     for r in (check_trajectory(path, CFG, chunk_bytes=997), check_trajectory(path, CFG, chunk_bytes=80),
               check_trajectory(mpath, CFG, mcap_batch=5), check_arrays(t, L, CFG, block=7)):
         for a, b in zip(whole.quantities, r.quantities):
-            assert (a.worst, a.sample, a.n_over, a.cable) == \
-                pytest.approx((b.worst, b.sample, b.n_over, b.cable), rel=1e-12), a.key
+            assert a.worst == pytest.approx(b.worst, rel=1e-12), a.key
+            assert (a.sample, a.n_over, a.cable) == (b.sample, b.n_over, b.cable), a.key
 
 
 def test_rate_taken_from_the_file(tmp_path):

@@ -395,8 +395,13 @@ def test_sigint_after_a_second_leaves_nothing(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_while_writing_leaves_nothing(tmp_path, sig):
-    """Wait until the temporary output file exists (planning done, writing), then signal."""
-    big = _big_input()
+    """Wait until the temporary output file exists (planning done, writing), then signal.
+
+    The first 12000 lines of the big file plan in about 2 s and take about as long to write
+    (1.2 million samples), so the signal lands while the CSV is being written."""
+    big = tmp_path / "in" / "prefix.gcode"
+    big.parent.mkdir()
+    big.write_bytes(b"\n".join(_big_input().read_bytes().split(b"\n")[:12000]))
     out = tmp_path / "big.csv"
     proc = _start(big, out)
     deadline = time.monotonic() + 90
@@ -423,10 +428,10 @@ def _config_variant(tmp_path, old, new):
 
 
 BAD_PATHS = {
-    "nan": (["x,y,z", "0,0,4.5", "nan,0,4.6", "0.1,0,4.6"], 3, ["line 3", "NaN"]),
+    "nan": (["x,y,z", "0,0,4.5", "nan,0,4.6", "0.1,0,4.6"], 3, ["path.csv:3:", "NaN"]),
     "one_point": (["x,y,z", "0,0,4.5", "0,0,4.5"], 3, ["at least two distinct points"]),
     "outside_workspace": (["x,y,z", "0,0,4.5", "0,0,0.5"], 4, ["outside the static workspace"]),
-    "not_a_number": (["x,y,z", "0,0,4.5", "0,zero,4.6"], 3, ["line 3", "not a number"]),
+    "not_a_number": (["x,y,z", "0,0,4.5", "0,zero,4.6"], 3, ["path.csv:3:", "not a number"]),
     "bad_header": (["a,b,c", "0,0,4.5", "0,0.1,4.6"], 3, ["x,y,z"]),
 }
 

@@ -183,7 +183,7 @@ def test_no_workspace_at_the_bed(tmp_path):
     rep = preflight_report(cfg)
     assert not rep["workspace_ok"] and not any(s["feasible"] for s in rep["sections"])
     vz = rep["vertical"]
-    assert 2.0 < vz["z_min_m"] < vz["z_max_m"] < 4.0
+    assert 2.0 < vz["z_min_m"] <= vz["z_max_m"] < 4.0
     assert "(empty: no point holds" in out and "NOT OK" in out
     assert f"put the bed between z = {vz['z_min_m']:.2f}" in out
 

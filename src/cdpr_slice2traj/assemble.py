@@ -91,7 +91,11 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
     event_ptr = 0
     dw, ev = tp.dwells, tp.events
     last_path = -1
-    last = None  # (pos, e, line) of the last sample emitted
+    # (pos, e, line) of the last sample emitted; dwells before the first move hold the
+    # print's first point, so the sample count always matches the planned duration
+    last = None
+    if len(tp.points_m):
+        last = (tp.points_m[0], float(tp.e_mm[0]) if len(tp.e_mm) else 0.0, int(tp.line[0]))
 
     def flush(final=False):
         nonlocal cols, pending_events, pending_paths
