@@ -20,7 +20,8 @@ from cdpr_slice2traj.check import (CheckReport, check_arrays, check_main, check_
 from cdpr_slice2traj.config import Limits, load_config
 from cdpr_slice2traj.errors import InputError
 
-CFG = load_config(Path(__file__).resolve().parents[1] / "configs" / "laval-3dof.yaml")
+CFG_PATH = Path(__file__).resolve().parents[1] / "configs" / "laval-3dof.yaml"
+CFG = load_config(CFG_PATH)
 A = CFG.anchors()
 G = 9.81
 RATE = 1000.0
@@ -573,3 +574,66 @@ def test_reads_what_the_project_writers_write(tmp_path, smooth):
         for a, b in zip(want.quantities, r.quantities):
             assert b.worst == pytest.approx(a.worst, rel=rel, abs=1e-8), (name, a.key)
             assert b.gcode_line == a.gcode_line or a.key in ("tangential_jerk", "jerk")
+
+
+# ---------------------------------------------------------------------------- MCAP time base
+
+def _write_mcap_times(path, t_field, log_ns, L, cls=None):
+    """An MCAP of cdpr.TrajectorySample with the given t fields and log times (ns)."""
+    from mcap.writer import CompressionType
+    from mcap_protobuf.writer import Writer
+
+    cls = cls or sample_class()
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=1 << 14, compression=CompressionType.ZSTD)
+        for k in range(len(L)):
+            m = cls(cable_length=[float(x) for x in L[k]], cable_tension=[5.0] * L.shape[1])
+            if t_field is not None:
+                m.t = float(t_field[k])
+            w.write_message("/cdpr/trajectory", m, log_time=int(log_ns[k]),
+                            publish_time=int(log_ns[k]))
+        w.finish()
+    return Path(path)
+
+
+MCAP_STARTS = {
+    # name: (offset of the t field in s, offset of log_time in ns, t fields written)
+    "log_time_at_the_epoch": (0.0, 1_700_000_000_000_000_000, True),
+    "t_starts_at_12.5_s": (12.5, 12_500_000_000, True),
+    "t_and_log_time_at_the_epoch": (1.7e9, 1_700_000_000_000_000_000, True),
+    "t_offset_log_time_zero": (3.0, 0, True),
+    "no_t_fields": (0.0, 5_000_000_000, False),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MCAP_STARTS))
+def test_mcap_time_base_is_the_first_message(tmp_path, smooth, case):
+    """A file that does not start at time 0 (log_time or t, or both) checks exactly like one
+    that does: the time base is the first message."""
+    t, p, L = smooth
+    dt_s, dt_ns, with_t = MCAP_STARTS[case]
+    ns = np.round(t * 1e9).astype(np.int64)
+    ref = check_trajectory(_write_mcap_times(tmp_path / "ref.mcap", t, ns, L), CFG)
+    path = _write_mcap_times(tmp_path / "x.mcap", t + dt_s if with_t else None, ns + dt_ns, L)
+    r = check_trajectory(path, CFG)
+    assert r.n_samples == len(t) and r.dt_s == pytest.approx(1 / RATE, rel=1e-12)
+    assert r.duration_s == pytest.approx(ref.duration_s, abs=1e-12)
+    for a, b in zip(ref.quantities, r.quantities):
+        assert (b.key, b.worst, b.sample, b.n_over) == (a.key, a.worst, a.sample, a.n_over)
+    if dt_s or not with_t:
+        assert any("first message" in n or "no t field" in n for n in r.notes), r.notes
+    # and through the command line
+    from click.testing import CliRunner
+    from cdpr_slice2traj.cli import main
+    res = CliRunner().invoke(main, ["check", str(path), "-c", str(CFG_PATH)])
+    assert res.exit_code == (0 if ref.ok else 1), res.output
+    assert "Traceback" not in res.output and "samples at 1000 Hz" in res.output
+
+
+def test_mcap_t_and_log_time_that_disagree_are_refused(tmp_path, smooth):
+    t, p, L = smooth
+    ns = np.round(t * 1e9).astype(np.int64) + 7_000_000_000
+    tf = t + 2.0
+    tf[300:] += 0.004                       # t jumps 4 ms, log_time does not
+    err = _raises(_write_mcap_times(tmp_path / "d.mcap", tf, ns, L), "disagrees with")
+    assert "message 300" in str(err)

@@ -336,11 +336,9 @@ def test_report_json(planned):
     assert res.stdout == "" and "print time" in res.stderr and f"{report['samples']} samples" in res.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (assemble.samples): a dwell or E-only move before the first motion (here the "
-    "excerpt's line 20 'G1 F2400 E-0.5') is dropped from the samples but still counted in "
-    "Job.duration_s / the report's duration_s"))
 def test_report_duration_matches_the_samples_for_gcode(tmp_path):
+    """A dwell or E-only move before the first motion (here the excerpt's line 20
+    'G1 F2400 E-0.5') is sampled at the first point, so it counts in both."""
     rep = tmp_path / "run.json"
     res = cli(EXCERPT, "-c", GOLDEN_CONFIG, "--rate", "100", "-o", tmp_path / "o.csv", "--report", rep)
     assert res.exit_code == 0, res.stderr

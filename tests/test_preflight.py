@@ -217,3 +217,41 @@ def test_cli_check_config_bad_gcode(tmp_path):
     res = CliRunner().invoke(main, ["check-config", str(CFG_PATH), str(g)])
     assert res.exit_code not in (0, 1), res.output          # a G-code error, not a verdict
     assert "error" in res.output
+
+
+# ---------------------------------------------------------------------------- by how much
+
+def test_a_part_that_fits_says_how_much_room_it_has(cfg, fit_report):
+    """The room along each G-code axis is how far the whole part can move and still fit:
+    a little less still fits, a little more does not."""
+    from cdpr_slice2traj.segment import bed_matrix
+
+    room = fit_report["part"]["room_mm"]
+    assert list(room) == ["+x", "-x", "+y", "-y", "+z"]
+    assert all(50.0 < v < 10_000.0 for v in room.values()), room
+    text = format_report(fit_report)
+    assert "room to move the part" in text and f"+x {room['+x']:.1f} mm" in text
+    tp = pipeline.toolpaths_from_gcode(PART.encode(), cfg, "part.gcode")[0]
+    an = cfg.anchors()
+    lo, hi = cfg.tension_bounds_npkg()
+    a = bed_matrix(cfg.gcode.bed) / 1000.0
+    for key, e in (("+x", (1, 0, 0)), ("-x", (-1, 0, 0)), ("+y", (0, 1, 0)), ("-y", (0, -1, 0)),
+                   ("+z", (0, 0, 1))):
+        u = a @ np.asarray(e, float)
+        for d_mm, fits in ((room[key] - 1.0, True), (room[key] + 1.0, False)):
+            bad, _, _ = static_workspace_violations(tp.points_m + d_mm * u, an, lo, hi, 9.81)
+            assert (not bad.any()) == fits, (key, d_mm)
+
+
+def test_a_part_that_does_not_fit_has_no_room(far_report):
+    assert "room_mm" not in far_report["part"]
+    assert "room to move" not in format_report(far_report)
+
+
+def test_gcode_without_motion_is_a_clear_verdict(cfg, tmp_path):
+    g = tmp_path / "macro.gcode"
+    g.write_text("M104 S200\nG4 S2\nG95 A1 B1\nM117 hello\n")
+    rep = preflight_report(cfg, str(g))
+    assert rep["ok"] and rep["part"]["empty"]
+    text = format_report(rep)
+    assert "no motion" in text and text.rstrip().endswith("(no motion in the G-code: nothing to fit)")

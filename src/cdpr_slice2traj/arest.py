@@ -20,9 +20,13 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._bounds_kernels import span_interval
+from ._bounds_kernels import span_interval, u_interval
 
 INF = np.inf
+# the sweeps ramp at this fraction of the jerk limit: the room left lets JCON absorb the
+# small kinks where a sweep meets its ceiling with short windows (with ramps at the full
+# limit on both sides of a kink, only a long and slow window could)
+SWEEP_JERK_MARGIN = 0.95
 
 
 @nb.njit(cache=True, inline="always")
@@ -57,34 +61,72 @@ def _ceil(cs, cx, k, sq):
 
 
 @nb.njit(cache=True)
-def _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax, L, reverse, amin):
-    """Would a step at a_new, then a ramp down at jmax to the ceiling's slope, cross it?
+def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
+                reverse):
+    """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
 
-    The slope aimed at is never below ``amin``: a cliff in the ceiling cannot be met
-    tangentially, only touched.
+    The braking ramps the acceleration down at jmax until it reaches the hardest braking
+    the bounds allow where it is (which can lie well below today's: the ceiling may be a
+    jerk-limited stop falling at the jerk limit itself). No continuation of the motion
+    stays lower, so if this one crosses the ceiling every one does.
     """
-    sgn = -1.0 if reverse else 1.0
     v1 = v + 0.5 * (acc + a_new) * dt
     r1 = r + v * dt + (2.0 * acc + a_new) * dt * dt / 6.0
-    a_c = 0.0
-    tr = 0.0
-    for _it in range(3):
-        tr = max(a_new - a_c, 0.0) / jmax
-        rl = r1 + v1 * tr + 0.5 * a_new * tr * tr - jmax * tr ** 3 / 6.0
-        xc, slope, kc = _ceil(cs, cx, kc, (L - rl) if reverse else rl)
-        a_c = max(0.5 * slope * sgn, amin)
-    if tr <= 0.0:
-        return False
-    for q in range(1, 9):
-        tau = tr * q / 8.0
-        vq = v1 + a_new * tau - 0.5 * jmax * tau * tau
-        rq = r1 + v1 * tau + 0.5 * a_new * tau * tau - jmax * tau ** 3 / 6.0
+    h = 4.0 * dt
+    held = 0
+    aq = a_new
+    vq = v1
+    rq = r1
+    for _q in range(400):
+        sg = s_grid[a] + (L - rq if reverse else rq)
+        i = _grid_index(s_grid, a, b, i, min(max(sg, s_grid[a]), s_grid[b - 1]))
+        lo, hi = u_interval(A, B, C, Q, R, i, vq * vq)
+        floor = -hi if reverse else lo
+        if not (floor <= 20.0 and floor >= -20.0):
+            floor = -20.0 if floor < -20.0 else 0.0
+        if aq <= floor and held * h > 0.02:
+            # braking as hard as allowed for a while and still under: safe
+            return False
+        if aq <= floor:
+            held += 1
+        a2 = max(aq - jmax * h, floor)
+        v2 = vq + 0.5 * (aq + a2) * h
+        if v2 <= 0.0:
+            return False
+        rq = rq + vq * h + (2.0 * aq + a2) * h * h / 6.0
+        vq = v2
+        aq = a2
         if rq >= L:
-            return True
-        xc, slope, kc = _ceil(cs, cx, kc, (L - rq) if reverse else rq)
+            # past the far end: the forward sweep must be at rest there; the reverse
+            # sweep only runs out of path (the start need not be reached at rest)
+            return not reverse
+        xc, _, kc = _ceil(cs, cx, kc, (L - rq) if reverse else rq)
         if vq * vq > xc:
             return True
     return False
+
+
+# relative error allowed in a knot interval's time (see _sub_steps)
+TIME_LAW_TOL = 2e-5
+
+
+@nb.njit(cache=True, inline="always")
+def _sub_steps(a0, a1, v0, v1, dt):
+    """Knot intervals a step of linear acceleration a0 -> a1 needs so that the time law's
+    constant-acceleration reading of each is off by at most TIME_LAW_TOL (relative):
+    the error of one interval is |a1 - a0| dt / (6 (v0 + v1)), and a jump in it shows as
+    a jerk spike (v dt_error / dt^2) in the sampled output."""
+    da = abs(a1 - a0)
+    vs = v0 + v1
+    if da == 0.0:
+        return 1
+    if vs <= 0.0:
+        return 8
+    m2 = da * dt / (6.0 * vs * TIME_LAW_TOL)
+    if m2 <= 1.0:
+        return 1
+    m = int(np.sqrt(m2)) + 1
+    return 8 if m > 8 else m
 
 
 @nb.njit(cache=True)
@@ -106,11 +148,12 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     beyond ``splice_r`` on, the ceiling's own knots are taken to the end. Also returns
     the distance r at which the sweep first touched its ceiling (L if never).
     """
+    jmax = jmax * SWEEP_JERK_MARGIN
     first_touch = -1.0
     following = False
     L = s_grid[b - 1] - s_grid[a]
-    out_r = np.empty(max_steps + 2)
-    out_v = np.empty(max_steps + 2)
+    out_r = np.empty(max_steps * 2 + 200)
+    out_v = np.empty(max_steps * 2 + 200)
     out_r[0] = 0.0
     out_v[0] = 0.0
     r = 0.0
@@ -158,17 +201,17 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             # acceleration and tension come before jerk: leave a braking the bounds
             # no longer allow faster than the jerk ramp would
             a_new = amin
-        if r >= splice_r:
+        if r >= splice_r and v > 0.0:
             x_here, slope_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
             a_here = 0.5 * slope_here * (-1.0 if reverse else 1.0)
-            close = v * v >= (1.0 - 4e-3) * x_here
-            matched = jmax == INF or abs(acc - a_here) <= 2.0 * jmax * dt
+            close = v * v >= (1.0 - 1e-3) * x_here
+            matched = jmax == INF or abs(acc - a_here) <= 0.25 * jmax * dt
             if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
                 # at the end curve's pure stop: take it from here
                 first_touch = r if first_touch < 0.0 else first_touch
                 break
-        if jmax < INF and a_new > amin and _overshoots(cs, cx, kc, v, acc, a_new, r, dt, jmax,
-                                                       L, reverse, amin):
+        if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
+                                                       v, acc, a_new, r, dt, jmax, L, reverse):
             a_new = max(acc - jmax * dt, amin)
         v_new = v + 0.5 * (acc + a_new) * dt
         if v_new < 0.0:
@@ -254,6 +297,22 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             a_new = 0.0
             if r_new <= r:
                 r_new = r + 1e-9
+        m = _sub_steps(acc, a_new, v, v_new, dt) if not touched and v_new > 1e-9 else 1
+        jr = (a_new - acc) / dt
+        if m > 1 and jr != 0.0:
+            # no sub-knot where the step's motion would turn back (a stalling step)
+            tau_ext = -acc / jr
+            if 0.0 < tau_ext < dt and v + acc * tau_ext + 0.5 * jr * tau_ext * tau_ext <= 0.0:
+                m = 1
+        if m > 1 and n + m < len(out_r) - 8:
+            # the time law takes constant acceleration between knots; on a jerk step at
+            # low speed that misplaces its time by |da| dt / (12 v), so the step gets
+            # sub-knots (see _sub_steps)
+            for q in range(1, m):
+                tau = dt * q / m
+                out_r[n] = r + v * tau + 0.5 * acc * tau * tau + jr * tau ** 3 / 6.0
+                out_v[n] = v + acc * tau + 0.5 * jr * tau * tau
+                n += 1
         out_r[n] = r_new
         out_v[n] = v_new
         n += 1
@@ -284,7 +343,25 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         else:
             rs[q] = out_r[q]
             rv[q] = out_v[q]
+    rs, rv = _drop_rest_runs(rs, rv)
     return rs, rv, first_touch
+
+
+@nb.njit(cache=True)
+def _drop_rest_runs(s, v):
+    """Knots at rest next to each other span distance in no time: keep one of each run
+    (the ends stay: the first and last knot are always kept)."""
+    n = len(s)
+    keep = np.ones(n, np.bool_)
+    for q in range(1, n - 1):
+        if v[q] <= 0.0 and v[q - 1] <= 0.0:
+            keep[q] = False
+    last = n - 2
+    while last > 0 and not keep[last]:
+        last -= 1
+    if last > 0 and v[last] <= 0.0 and v[n - 1] <= 0.0:
+        keep[last] = False
+    return s[keep], v[keep]
 
 
 def _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, reverse, splice_r, max_steps):

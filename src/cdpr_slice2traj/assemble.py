@@ -22,7 +22,10 @@ from .types import EventMarker, PathMarker, SampleBlock, Toolpaths
 
 @dataclass
 class Totals:
-    """Running figures the summary reports."""
+    """Running figures the summary reports.
+
+    ``peak_speed_at`` = (t, position, gcode_line); ``peak_tension_at`` / ``min_tension_at`` =
+    (t, cable (1-based), position, gcode_line); positions in the robot frame (m)."""
 
     samples: int = 0
     peak_speed_mps: float = 0.0
@@ -107,13 +110,14 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
         speed = np.concatenate(cols.speed)
         lengths = cable_lengths(pos, anchors_m)
         tau = tensions_npkg(pos, acc, anchors_m, gravity_mps2) * mass_kg
-        _track(totals, kk, pos, speed, tau, rate_hz)
+        gline = np.concatenate(cols.line)
+        _track(totals, kk, pos, speed, tau, rate_hz, gline)
         motor_counts = None
         if motor is not None and spool_radius_m is not None:
             turns = lengths / (2 * np.pi * spool_radius_m) * motor.gear_ratio
             motor_counts = turns * motor.counts_per_rev + motor.zero_offset_counts
         blk = SampleBlock(kk, kk / rate_hz, pos, lengths, np.concatenate(cols.e),
-                          np.concatenate(cols.feat).astype(np.int8), np.concatenate(cols.line),
+                          np.concatenate(cols.feat).astype(np.int8), gline,
                           speed, tau, motor_counts, tuple(pending_events), tuple(pending_paths))
         cols = _Columns()
         pending_events = []
@@ -175,16 +179,19 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
     totals.samples = k
 
 
-def _track(totals: Totals, kk, pos, speed, tau, rate_hz):
+def _track(totals: Totals, kk, pos, speed, tau, rate_hz, gline):
+    def where(i):
+        return tuple(float(v) for v in pos[i]), int(gline[i])
+
     i = int(np.argmax(speed))
     if speed[i] > totals.peak_speed_mps:
         totals.peak_speed_mps = float(speed[i])
-        totals.peak_speed_at = (float(kk[i] / rate_hz), tuple(pos[i]))
+        totals.peak_speed_at = (float(kk[i] / rate_hz), *where(i))
     i, c = np.unravel_index(int(np.argmax(tau)), tau.shape)
     if tau[i, c] > totals.peak_tension_n:
         totals.peak_tension_n = float(tau[i, c])
-        totals.peak_tension_at = (float(kk[i] / rate_hz), int(c) + 1, tuple(pos[i]))
+        totals.peak_tension_at = (float(kk[i] / rate_hz), int(c) + 1, *where(i))
     i, c = np.unravel_index(int(np.argmin(tau)), tau.shape)
     if tau[i, c] < totals.min_tension_n:
         totals.min_tension_n = float(tau[i, c])
-        totals.min_tension_at = (float(kk[i] / rate_hz), int(c) + 1, tuple(pos[i]))
+        totals.min_tension_at = (float(kk[i] / rate_hz), int(c) + 1, *where(i))

@@ -37,7 +37,12 @@ checked (the value is still reported). The minimum tension is always checked aga
 Time grid: sample k must be at ``t_k = k dt`` (within 2 ns: the CSV has 9 decimals), from
 t = 0. dt is 1 / rate with the rate from the MCAP metadata record ``cdpr`` (``rate_hz``) when
 the file has one, else ``cfg.output.rate_hz``, else inferred from the t column (a note in the
-report says so). A gap, a repeated or a jittered time stamp is an :class:`InputError` naming
+report says so). In an MCAP file the time base is the first message: sample k is at its
+log_time minus the first message's (exact integer nanoseconds, so a file may start at any
+log time, the epoch included), and the messages' ``t`` field must agree with that once the
+first message's ``t`` is subtracted (a file whose ``t`` does not start at 0, a piece cut out
+of a longer recording, checks the same; a file without ``t`` fields is timed by log_time).
+A gap, a repeated or a jittered time stamp is an :class:`InputError` naming
 the file and the line (CSV) or message (MCAP), as are missing columns and non-numbers.
 
 Noise floor: lengths rounded to 9 decimals (1 nm) at 1 kHz make the differences noisy by
@@ -612,6 +617,7 @@ def _mcap_blocks(path: str, n_cables: int, batch: int, info: dict | None = None)
     info = {} if info is None else info
     info.setdefault("metadata", {})
     lt0 = []                          # log time of the first sample
+    t0 = []                           # its t field; whether the file has no t fields
 
     try:
         fh = open(path, "rb")
@@ -665,12 +671,28 @@ def _mcap_blocks(path: str, n_cables: int, batch: int, info: dict | None = None)
         parts.clear()
         if not lt0:
             lt0.append(int(lt[0]))
-        # log_time = start + t (ns); t itself is checked against the time grid later
-        off = np.flatnonzero(np.abs((lt - lt0[0]) - np.round(t * 1e9)) > 1000)
-        if len(off):
-            k = int(off[0])
-            raise InputError(f"message {first + k}: log_time {lt[k]} ns disagrees with "
-                             f"t = {t[k]:.9f} s (first log_time {lt0[0]} ns)", file=path)
+            t0.append(float(t[0]))
+            # a writer that leaves t out (proto3 default 0): log_time is the only clock
+            t0.append(len(t) > 1 and not np.any(t) and bool(np.any(lt != lt[0])))
+            if t0[1]:
+                info.setdefault("notes", []).append(
+                    "the messages carry no t field: sample times are their log_time")
+            elif t0[0] != 0.0:
+                info.setdefault("notes", []).append(
+                    f"times are relative to the first message (its log_time {lt0[0]} ns, "
+                    f"t = {t0[0]:.9f} s)")
+        # The time base is the first message: sample k is at (log_time_k - log_time_0) ns,
+        # exact integers whatever the start time (a recording may start at the epoch). The
+        # t field must tell the same time, counted from the first message's t.
+        rel = lt - lt0[0]
+        if not t0[1]:
+            off = np.flatnonzero(np.abs(rel - np.round((t - t0[0]) * 1e9)) > 1000)
+            if len(off):
+                k = int(off[0])
+                raise InputError(f"message {first + k}: log_time {lt[k]} ns disagrees with "
+                                 f"t = {t[k]:.9f} s (first message: log_time {lt0[0]} ns, "
+                                 f"t = {t0[0]:.9f} s)", file=path)
+        t = rel * 1e-9 if (t0[1] or t0[0] != 0.0) else t
         blk = _Block(t, L, g, first)
         first += len(t)
         have = 0
@@ -1121,6 +1143,7 @@ class _Checker:
         R = np.concatenate([R, [0.0, 0.0]])
         self._window(P, L, G, I, R)
         tol = self.cfg.check
+        self.notes.extend(self.info.get("notes", ()))
         planned = self._file_meta().get("config_yaml")
         if planned and self.cfg.source and planned.strip() != self.cfg.source.strip():
             self.notes.append("the file was planned with another robot config than the one it "

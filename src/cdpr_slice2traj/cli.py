@@ -1,6 +1,7 @@
 """cdpr-plan: the command line, a thin layer over the library (pipeline.py).
 
     cdpr-plan part.gcode -c robot.yaml -o print.csv        plan a print (or an xyz path .csv)
+    cat part.gcode | cdpr-plan - -c robot.yaml > print.csv the same, standard input to output
     cdpr-plan check print.csv -c robot.yaml                verify a written trajectory
     cdpr-plan check-config robot.yaml [part.gcode]         static workspace, does the part fit
     cdpr-plan plot part.gcode -c robot.yaml -o figs/       figures (needs the plot extra)
@@ -21,10 +22,25 @@ from .config import load_config
 from .errors import CdprError, OutputError
 
 EXAMPLE = """\b
-Examples:
+Examples (from the repository root: the bundled samples and the paper's robot):
+  cdpr-plan samples/cura_part.gcode -c configs/laval-3dof.yaml -o part.csv
   cdpr-plan samples/paper_path.csv -c configs/laval-3dof.yaml -o traj.csv
-  cdpr-plan part.gcode -c robot.yaml -o print.mcap --rate 500 --report run.json
-  cat part.gcode | cdpr-plan - -c robot.yaml > print.csv
+  cdpr-plan samples/cura_part.gcode -c configs/laval-3dof.yaml -o part.mcap --rate 500 --report run.json
+  cat samples/cura_part.gcode | cdpr-plan - -c configs/laval-3dof.yaml -q > part.csv
+  cdpr-plan check part.csv -c configs/laval-3dof.yaml
+  cdpr-plan check-config configs/laval-3dof.yaml samples/cura_part.gcode
+"""
+EXAMPLE_CHECK = """\b
+Example:
+  cdpr-plan check part.csv -c configs/laval-3dof.yaml --json report.json
+"""
+EXAMPLE_PREFLIGHT = """\b
+Example:
+  cdpr-plan check-config configs/laval-3dof.yaml samples/cura_part.gcode
+"""
+EXAMPLE_PLOT = """\b
+Example:
+  cdpr-plan plot samples/cura_part.gcode -c configs/laval-3dof.yaml -o figs/ --window 0 5
 """
 
 
@@ -43,6 +59,22 @@ def _fail(exc: BaseException, verbose: bool) -> None:
     code = exc.exit_code if isinstance(exc, CdprError) else 1
     click.echo(f"cdpr-plan: error: {exc}", err=True)
     sys.exit(code)
+
+
+def _crash(exc: BaseException, verbose: bool) -> None:
+    """An exception nobody raised on purpose: one line (exit 1), the traceback with -v."""
+    if verbose:
+        traceback.print_exc()
+    hint = "" if verbose else " (run with -v for the traceback)"
+    click.echo(f"cdpr-plan: error: internal error: {type(exc).__name__}: {exc}{hint}", err=True)
+    sys.exit(1)
+
+
+def _stderr_is_tty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def _sigterm(signum, frame):
@@ -89,8 +121,11 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
         data = sys.stdin.buffer.read() if input == "-" else None
         name = "<stdin>" if input == "-" else input
         n_jobs = jobs or pipeline.default_jobs()
-        job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data)
-        blocks = _progress(pipeline.iter_samples(job), job, quiet)
+        bar = _Progress(enabled=not quiet and _stderr_is_tty())
+        bar.status(f"reading {name} ...")
+        job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
+                                 progress=bar.planning)
+        blocks = bar.writing(pipeline.iter_samples(job), job)
         with atomic_output(output, overwrite=overwrite, binary=True) as fh:
             if fmt == "csv":
                 from .output_csv import write_csv
@@ -107,10 +142,15 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
         if not quiet:
             click.echo(format_summary(summ), err=True)
     except KeyboardInterrupt:
+        _clear_line()
         click.echo("cdpr-plan: interrupted; no output written", err=True)
         sys.exit(130)
     except (CdprError, click.BadParameter, OSError) as exc:
+        _clear_line()
         _fail(exc, verbose)
+    except Exception as exc:  # noqa: BLE001 - never a bare traceback
+        _clear_line()
+        _crash(exc, verbose)
 
 
 def _json_default(o):
@@ -123,21 +163,55 @@ def _json_default(o):
     return str(o)
 
 
-def _progress(blocks, job, quiet):
-    """Pass blocks through, drawing a progress bar on a terminal."""
-    total = max(1, int(round(job.duration_s * job.rate_hz)) + 1)
-    if quiet or not sys.stderr.isatty():
-        yield from blocks
-        return
-    done = 0
-    for blk in blocks:
-        done += len(blk)
-        frac = min(done / total, 1.0)
-        bar = "#" * int(frac * 30)
-        sys.stderr.write(f"\rwriting [{bar:<30}] {100 * frac:5.1f}%")
+_BAR = 30
+_LINE = 79
+_shown = [False]          # a progress line is on the terminal (cleared before any message)
+
+
+def _clear_line():
+    if _shown[0]:
+        sys.stderr.write("\r" + " " * _LINE + "\r")
         sys.stderr.flush()
-        yield blk
-    sys.stderr.write("\r" + " " * 50 + "\r")
+        _shown[0] = False
+
+
+class _Progress:
+    """Progress on stderr, only when it is a terminal (and not with -q): a status line
+    while reading and planning, then a bar while the samples are made and written
+    (the sampling is lazy, so the bar follows both). Nothing at all otherwise."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def _draw(self, text: str):
+        if self.enabled:
+            sys.stderr.write("\r" + text[:_LINE].ljust(_LINE))
+            sys.stderr.flush()
+            _shown[0] = True
+
+    def status(self, text: str):
+        self._draw(text)
+
+    def planning(self, done: int, total: int, n_subpaths: int):
+        frac = done / total if total else 1.0
+        self._draw(f"planning [{'#' * int(frac * _BAR):<{_BAR}}] {done}/{total} chunks, "
+                   f"{n_subpaths} subpaths")
+
+    def writing(self, blocks, job):
+        """Pass the blocks through, drawing the bar."""
+        if not self.enabled:
+            yield from blocks
+            return
+        total = max(1, int(round(job.duration_s * job.rate_hz)) + 1)
+        done = 0
+        self._draw(f"writing  [{'':<{_BAR}}]   0.0%")
+        for blk in blocks:
+            done += len(blk)
+            frac = min(done / total, 1.0)
+            self._draw(f"writing  [{'#' * int(frac * _BAR):<{_BAR}}] {100 * frac:5.1f}%  "
+                       f"{done / job.rate_hz:.1f} of {job.duration_s:.1f} s")
+            yield blk
+        _clear_line()
 
 
 def format_summary(s: dict) -> str:
@@ -145,13 +219,15 @@ def format_summary(s: dict) -> str:
     act = ", ".join(f"{k} {v:.3f} m" for k, v in list(s["active_limits_m"].items())[:6]) or "none"
     lines = [
         f"cdpr-plan {s['version']}: {s['input']}",
-        f"  print time      {s['duration_s']:.3f} s ({s['samples']} samples at {s['rate_hz']:g} Hz,"
+        f"  print time      {_hms(s['duration_s'])} ({s['samples']} samples at {s['rate_hz']:g} Hz,"
         f" dwells {s['dwell_s']:.3f} s)",
-        f"  path length     {s['path_length_m']:.3f} m ({by})",
+        f"  path length     {s['path_length_m']:.3f} m ({by or 'none'})",
         f"  paths           {s['paths']} in {s['subpaths']} subpaths; {s['events']} events",
-        f"  peak speed      {s['peak_speed_mps']:.4f} m/s at t = {_at(s['peak_speed_at'])}",
-        f"  tension         {_n(s['min_tension_n'])} .. {s['peak_tension_n']:.3f} N"
-        f" (max at t = {_at(s['peak_tension_at'])})",
+        f"  peak speed      {s['peak_speed_mps']:.4f} m/s{_where(s['peak_speed_at'], 1)}",
+        f"  peak tension    {s['peak_tension_n']:.3f} N{_cable(s['peak_tension_at'])}"
+        f"{_where(s['peak_tension_at'], 2)}",
+        f"  least tension   {_n(s['min_tension_n'])} N{_cable(s['min_tension_at'])}"
+        f"{_where(s['min_tension_at'], 2)}",
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
         f"  planning        {s['front_end_time_s']:.2f} s front end, {s['plan_time_s']:.2f} s MTTS",
@@ -160,6 +236,8 @@ def format_summary(s: dict) -> str:
         lines.append(f"  jerk            {s['unresolved_jerk_windows']} place(s) where JCON could not spread the jerk")
     if s["warnings"]:
         lines.append(f"  warnings        {s['warnings']} (first: {s['warning_lines'][0]})")
+    else:
+        lines.append("  warnings        0")
     return "\n".join(lines)
 
 
@@ -167,12 +245,36 @@ def _n(v):
     return "n/a" if v is None else f"{v:.3f}"
 
 
-def _at(at) -> str:
-    return f"{at[0]:.3f} s" if at else "n/a"
+def _hms(sec: float) -> str:
+    """``3349.625 s (55 min 49.6 s)``: seconds, and minutes / hours when long."""
+    if sec < 60:
+        return f"{sec:.3f} s"
+    h, rest = divmod(sec, 3600)
+    m, r = divmod(rest, 60)
+    long = f"{int(h)} h {int(m)} min {r:.0f} s" if h else f"{int(m)} min {r:.1f} s"
+    return f"{sec:.3f} s ({long})"
+
+
+def _cable(at) -> str:
+    return f" in cable {at[1]}" if at and len(at) > 2 else ""
+
+
+def _where(at, pos_index: int) -> str:
+    """`` at t = 1.234 s, (x, y, z) m, G-code line 56`` from a summary ``*_at`` tuple
+    (t, [cable,] position, gcode_line)."""
+    if not at:
+        return ""
+    out = f" at t = {at[0]:.3f} s"
+    if len(at) > pos_index:
+        out += ", (" + ", ".join(f"{c:.4f}" for c in at[pos_index]) + ") m"
+    if len(at) > pos_index + 1 and at[pos_index + 1]:
+        out += f", G-code line {at[pos_index + 1]}"
+    return out
 
 
 @main.command("check", help="Verify a written trajectory (CSV or MCAP) against the config's limits, "
-                            "independently of the planner. Exit status 1 if any limit is exceeded.")
+                            "independently of the planner. Exit status 1 if any limit is exceeded, "
+                            "3 if the file is malformed.\n\n" + EXAMPLE_CHECK)
 @click.argument("trajectory", type=click.Path(exists=True, dir_okay=False))
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
 @click.option("--json", "json_out", default=None, help="Also write the report as JSON ('-' = stdout).")
@@ -182,27 +284,33 @@ def check_cmd(trajectory, config_path, json_out, verbose):
     try:
         cfg = load_config(config_path)
         sys.exit(check_main(trajectory, cfg, json_out=json_out))
-    except CdprError as exc:
+    except (CdprError, OSError) as exc:
         _fail(exc, verbose)
+    except Exception as exc:  # noqa: BLE001
+        _crash(exc, verbose)
 
 
 @main.command("check-config", help="Pre-flight: the static workspace at the bed's height and, with a "
-                                   "G-code file, whether and by how much the part fits.")
+                                   "G-code file ('-' = standard input), whether the part fits, with "
+                                   "how much room or how far off. Exit status 0 if it fits, 1 if "
+                                   "not.\n\n" + EXAMPLE_PREFLIGHT)
 @click.argument("config_path", type=click.Path(exists=True, dir_okay=False))
-@click.argument("gcode", required=False, type=click.Path(exists=True, dir_okay=False))
+@click.argument("gcode", required=False, type=click.Path(exists=True, dir_okay=False, allow_dash=True))
 @click.option("-v", "--verbose", is_flag=True)
 def check_config_cmd(config_path, gcode, verbose):
     try:
         from .preflight import preflight_main
         cfg = load_config(config_path)
         sys.exit(preflight_main(cfg, gcode))
-    except CdprError as exc:
+    except (CdprError, OSError) as exc:
         _fail(exc, verbose)
+    except Exception as exc:  # noqa: BLE001
+        _crash(exc, verbose)
 
 
 @main.command("plot", help="Write PNG figures: MTTS stages per subpath, kinematics and tensions "
                            "against time with limits, the path in 3D and plan view. Needs the "
-                           "'plot' extra (matplotlib).")
+                           "'plot' extra (matplotlib).\n\n" + EXAMPLE_PLOT)
 @click.argument("input")
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--outdir", default="plots", show_default=True)
@@ -219,8 +327,10 @@ def plot_cmd(input, config_path, outdir, window, subpaths, verbose):
     except ImportError as exc:
         click.echo(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})", err=True)
         sys.exit(1)
-    except CdprError as exc:
+    except (CdprError, OSError) as exc:
         _fail(exc, verbose)
+    except Exception as exc:  # noqa: BLE001
+        _crash(exc, verbose)
 
 
 if __name__ == "__main__":  # pragma: no cover

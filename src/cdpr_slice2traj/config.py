@@ -86,22 +86,27 @@ class Smoothing:
 
 
 DEFAULT_FEATURES: dict[str, str] = {
-    # PrusaSlicer / Slic3r / SuperSlicer / Orca
+    # PrusaSlicer / Slic3r / SuperSlicer ;TYPE: (and Slic3r 1.3 trailing "; perimeter" ...)
     "external perimeter": "boundary", "perimeter": "boundary", "overhang perimeter": "boundary",
-    "outer wall": "boundary", "inner wall": "boundary", "overhang wall": "boundary",
+    "thin wall": "boundary",
     "internal infill": "fill", "solid infill": "fill", "top solid infill": "fill",
     "bridge infill": "fill", "internal bridge infill": "fill", "gap fill": "fill",
     "skirt": "fill", "skirt/brim": "fill", "brim": "fill", "support material": "fill",
-    "support material interface": "fill", "sparse infill": "fill", "top surface": "fill",
-    "bottom surface": "fill", "ironing": "fill", "wipe tower": "fill", "infill": "fill",
-    "support": "fill", "support interface": "fill", "custom": "boundary",
-    # Cura
+    "support material interface": "fill", "ironing": "fill", "wipe tower": "fill",
+    "infill": "fill", "custom": "boundary",
+    # OrcaSlicer / Bambu Studio ;TYPE:
+    "outer wall": "boundary", "inner wall": "boundary", "overhang wall": "boundary",
+    "sparse infill": "fill", "internal solid infill": "fill", "top surface": "fill",
+    "bottom surface": "fill", "bridge": "fill", "internal bridge": "fill", "gap infill": "fill",
+    "support": "fill", "support interface": "fill", "support transition": "fill",
+    "prime tower": "fill", "floating vertical shell": "fill",
+    # Cura ;TYPE:
     "wall-outer": "boundary", "wall-inner": "boundary", "skin": "fill", "fill": "fill",
-    "skirt": "fill", "prime-tower": "fill", "support-interface": "fill",
-    "support-infill": "fill",
-    # Simplify3D
+    "prime-tower": "fill", "support-interface": "fill", "support-infill": "fill",
+    # Simplify3D "; feature ..."
     "outer perimeter": "boundary", "inner perimeter": "boundary", "solid layer": "fill",
-    "dense support": "fill",
+    "dense support": "fill", "prime pillar": "fill", "ooze shield": "fill", "raft": "fill",
+    "external single extrusion": "boundary", "internal single extrusion": "fill",
 }
 
 

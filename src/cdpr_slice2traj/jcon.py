@@ -16,6 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .arest import TIME_LAW_TOL
 from .profile import interp_x
 from .profile import knot_times
 from .timelaw import eval_hermite
@@ -50,14 +51,20 @@ def _cubic_window(sa, va, aa, sb, vb, ab):
 
 
 @nb.njit(cache=True)
-def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check):
+def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign):
     sa, sb = ss[ka], ss[kb]
     T, A, B, C, D = _cubic_window(sa, vv[ka], acc[ka], sb, vv[kb], acc[kb])
     if T <= 0.0:
         return False, T, A, B, C, D
     j0 = 2.0 * C / (T * T)
     j1 = (2.0 * C + 6.0 * D) / (T * T)
-    if abs(j0) > jmax * (1 + 1e-6) or abs(j1) > jmax * (1 + 1e-6) or j0 * j1 < -1e-12 * jmax * jmax:
+    # the jerk is linear in time on the window, so end values within the limit bound
+    # it everywhere; a sign change (a valley in the acceleration) is the fallback when
+    # no window of one sign exists (the window staying under the old speed keeps the
+    # paper's "no unwanted speed variation")
+    if abs(j0) > jmax * (1 + 1e-6) or abs(j1) > jmax * (1 + 1e-6):
+        return False, T, A, B, C, D
+    if not allow_sign and j0 * j1 < -1e-12 * jmax * jmax:
         return False, T, A, B, C, D
     lam = np.linspace(0.0, 1.0, n_check)
     sc = sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4)
@@ -69,6 +76,28 @@ def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check):
         if vc[q] > np.sqrt(max(xo[q], 0.0)) * (1.0 + 1e-5) + 1e-6:
             return False, T, A, B, C, D
     return True, T, A, B, C, D
+
+
+# samples at each end JCON leaves alone: the sweeps start and stop there at the jerk
+# limit from rest, and a window reaching a resting end cannot be sampled faithfully
+END_GUARD = 8
+
+
+@nb.njit(cache=True)
+def _window_knots(T, A, B, C, D, dt, jmax):
+    """Knots for a window: one per planner step, more where it is slow, so that the
+    time law's constant-acceleration reading of each interval (off by about
+    jerk h^2 / (12 v) of its time h) stays within arest.TIME_LAW_TOL."""
+    vmin = np.inf
+    for q in range(9):
+        lam = q / 8.0
+        vq = A + B * lam + C * lam ** 2 + D * lam ** 3
+        vmin = min(vmin, max(vq, 1e-6))
+    n = max(8, int(np.ceil(T / dt)))
+    need = T * np.sqrt(jmax / (12.0 * vmin * TIME_LAW_TOL))
+    if need > n:
+        n = min(int(need) + 1, 8 * n)
+    return n
 
 
 @nb.njit(cache=True)
@@ -83,7 +112,7 @@ def _same_side(sgn0, a, eps):
 
 
 @nb.njit(cache=True)
-def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps):
+def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign):
     """Smallest acceptable window around sample k: (ka, kb, T, A, B, C, D) or ka < 0."""
     ka = k - 1
     kb = k + 1
@@ -94,25 +123,25 @@ def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps):
     left_open = True
     right_open = True
     while kb - ka <= max_window:
-        ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24)
+        ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24, allow_sign)
         if ok:
             return ka, kb, T, A, B, C, D
         step = max(1, (kb - ka) // 8)
         grow_left = left_open and (not right_open or k - ka <= kb - k)
         if grow_left:
-            nk = max(ka - step, 0)
+            nk = max(ka - step, END_GUARD)
             if k - nk >= 4 and not _same_side(sg_a, acc[nk], eps):
                 left_open = False
             else:
-                left_open = nk > 0
+                left_open = nk > END_GUARD
                 ka = nk
                 continue
         if right_open:
-            nk = min(kb + step, K)
+            nk = min(kb + step, K - END_GUARD)
             if nk - k >= 4 and not _same_side(sg_b, acc[nk], eps):
                 right_open = False
             else:
-                right_open = nk < K
+                right_open = nk < K - END_GUARD
                 kb = nk
                 continue
         if not left_open and not right_open:
@@ -127,6 +156,8 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
     for _ in range(max_iter):
         tk = knot_times(s, v)
         total = tk[-1]
+        if not np.isfinite(total):
+            return s, v, 0      # the planner reports a subpath without a finite duration
         K = int(np.ceil(total / dt))
         if K < 4:
             return s, v, 0
@@ -143,12 +174,16 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
         taken_until = -1   # last sample index covered by an accepted window
         fixed = 0
         unresolved = 0
-        k = 1
-        while k < K - 1:
+        k = END_GUARD + 1
+        while k < K - 1 - END_GUARD:
             if abs(jerk[k]) <= limit or k <= taken_until:
                 k += 1
                 continue
-            ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps)
+            ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps,
+                                                 False)
+            if ka < 0:
+                ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window,
+                                                     eps, True)
             if ka < 0:
                 unresolved += 1
                 k += 1
@@ -163,7 +198,7 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
                 new_s.append(s[ptr])
                 new_v.append(v[ptr])
                 ptr += 1
-            n_pts = max(8, int(np.ceil(T / dt)))
+            n_pts = _window_knots(T, A, B, C, D, dt, jmax)
             for q in range(n_pts + 1):
                 lam = q / n_pts
                 new_s.append(sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4))
@@ -184,7 +219,7 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
         keep = np.ones(len(s2), np.bool_)
         last = s2[0]
         for i in range(1, len(s2)):
-            if s2[i] <= last + 1e-7:
+            if s2[i] <= last + 1e-13:
                 keep[i] = False
             else:
                 last = s2[i]

@@ -111,8 +111,11 @@ def _chunks(sub: Subpaths, target_points: int = 200_000):
 
 
 def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
-                   keep_stages: bool = False, name: str = "<path>") -> Job:
-    """PATHSPLIT and MTTS for every subpath of ``tp``; ``jobs`` worker processes."""
+                   keep_stages: bool = False, name: str = "<path>", progress=None) -> Job:
+    """PATHSPLIT and MTTS for every subpath of ``tp``; ``jobs`` worker processes.
+
+    ``progress(done, total, n_subpaths)``, if given, is called before planning and after
+    each planned chunk (``done`` of ``total`` chunks, in order)."""
     rate = float(rate_hz or cfg.output.rate_hz)
     t0 = time.perf_counter()
     sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
@@ -120,12 +123,19 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     if cfg.planner.time_step_s > quantum:
         quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
     work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub)]
+    report = progress or (lambda done, total, n: None)
+    report(0, len(work), int(sub.n))
+    plans = []
     if jobs > 1 and len(work) > 1:
         import multiprocessing as mp
         with mp.get_context("fork").Pool(min(jobs, len(work))) as pool:
-            plans = pool.map(_plan_chunk, work)
+            for plan in pool.imap(_plan_chunk, work):       # in order, as map
+                plans.append(plan)
+                report(len(plans), len(work), int(sub.n))
     else:
-        plans = [_plan_chunk(w) for w in work]
+        for w in work:
+            plans.append(_plan_chunk(w))
+            report(len(plans), len(work), int(sub.n))
     job = Job(name, cfg, tp, sub, plans, rate, warnings=tuple(tp.warnings))
     job.plan_time_s = time.perf_counter() - t0
     return job
@@ -239,13 +249,33 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
     # every point the front end made is a kept vertex: G-code vertices, arc points and
     # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
     tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))
+    if tp.n_paths == 0:
+        raise InputError(_no_motion_text(moves), file=name)
     check_toolpaths_workspace(tp, cfg, name)
     return tp, {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
 
 
+def _no_motion_text(moves) -> str:
+    """Why a G-code file gives nothing to plan (a firmware macro, a config file ...)."""
+    from .gcode import DWELL, E_ONLY
+
+    kinds = np.asarray(moves.kind)
+    what = [f"{moves.n_lines} lines", f"{len(moves.event_text)} commands kept as events"]
+    if moves.event_text:
+        what[-1] += f" (first: {moves.event_text[0].strip()[:40]!r} at line {int(moves.event_line[0])})"
+    n_dw, n_e = int(np.count_nonzero(kinds == DWELL)), int(np.count_nonzero(kinds == E_ONLY))
+    if n_dw or n_e:
+        what.append(f"{n_dw} dwells and {n_e} extruder-only moves")
+    return ("no motion to plan: no G0/G1/G2/G3/G28 in the file moves the end-effector ("
+            + ", ".join(what) + ")")
+
+
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
-              keep_stages: bool = False, data: bytes | None = None) -> Job:
-    """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read)."""
+              keep_stages: bool = False, data: bytes | None = None, progress=None) -> Job:
+    """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read).
+
+    A G-code file in which nothing moves (a firmware macro, a config file) is an
+    :class:`InputError` saying so. ``progress``: see :func:`plan_toolpaths`."""
     t0 = time.perf_counter()
     is_csv = str(path).lower().endswith(".csv")
     info = {}
@@ -261,7 +291,8 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
         tp, info = toolpaths_from_gcode(data, cfg, str(path))
         sha = hashlib.sha256(data).hexdigest()
     front = time.perf_counter() - t0
-    job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path))
+    job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),
+                         progress=progress)
     job.front_time_s = front
     job.input_sha256 = sha
     job.info = info

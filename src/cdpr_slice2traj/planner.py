@@ -161,10 +161,10 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     x_env, bad = _vcon.vcon(bounds, sub.offsets)
     if bad.any():
         raise _workspace_error(sub, bounds, bad, cfg)
-    x_acon, _ = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, jerk)
-    # the sweeps' ceiling: the backward bound without the grid-level jerk ramp (the
-    # time-domain sweeps limit jerk themselves, at the planner step)
-    _, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
+    # acceleration-level ACON; the jerk is limited at time resolution by the AREST
+    # sweeps and JCON (the grid-level jerk ramp of acon() is too coarse near rest),
+    # so the sweeps' ceiling is ACON's backward bound
+    x_acon, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
     if not keep_stages:
         return _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum_s or dt,
                               repair_rounds, check)

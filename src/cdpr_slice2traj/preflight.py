@@ -8,9 +8,10 @@ its best point, and the heights at which the workspace exists at all.
 With a G-code file: the file is parsed and cut into paths exactly as ``cdpr-plan`` does
 (parse, segment, fill smoothing), but the workspace is checked here instead of raising:
 the part's extent in the G-code and robot frames, whether every path point (travel
-included) is inside the static workspace, the worst tension margin, and when it does not
-fit, the smallest translation of the whole part that makes it fit (in the G-code frame, in
-mm, and as the new ``gcode.bed.origin_m``), also with the height kept.
+included) is inside the static workspace, the worst tension margin; when it fits, how far
+(mm) the whole part could be moved along each G-code axis and still fit (``room_mm``), and
+when it does not fit, the smallest translation of the whole part that makes it fit (in the
+G-code frame, in mm, and as the new ``gcode.bed.origin_m``), also with the height kept.
 
 Exit status: 0 if the part fits (or, without G-code, the workspace at the bed's height is
 not empty), 1 if it does not.
@@ -137,6 +138,8 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
                worst_cable=int(cab[w]) + 1, worst_line=int(tp.line[w]),
                worst_gcode_mm=robot_to_bed(pts[w][None], bed)[0].tolist(),
                worst_robot_m=pts[w].tolist())
+    if not bad.any():
+        out["room_mm"] = _room(pts, m, cfg)
     if bad.any():
         from .workspace import _line_runs
 
@@ -162,6 +165,68 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     return out
 
 
+ROOM_DIRECTIONS = (("+x", (1, 0, 0)), ("-x", (-1, 0, 0)), ("+y", (0, 1, 0)), ("-y", (0, -1, 0)),
+                   ("+z", (0, 0, 1)))            # G-code frame; +z = up, away from the bed
+ROOM_MAX_MM = 10_000.0                          # room is not searched beyond 10 m
+ROOM_RESOLUTION_MM = 0.1
+
+
+def _room(pts: np.ndarray, margin_npkg: np.ndarray, cfg: Config) -> dict:
+    """How far (mm) the whole part can be moved along each G-code axis and stay inside the
+    static workspace (every path point, travel included): the room it fits with.
+
+    A geometric scan (1 mm .. 10 m, 48 steps) finds the first distance that fails, then
+    bisection to 0.1 mm; a workspace hole thinner than a scan step could be missed. The
+    search runs on the part's extreme points (many directions) and the points of least
+    margin; the distance found is then checked on every point (and searched again on all
+    of them if that fails). ``inf`` = more than 10 m."""
+    from .segment import bed_matrix
+    from .workspace import _fibonacci_dirs, _min_margin
+
+    an = cfg.anchors()
+    lo, hi = cfg.tension_bounds_npkg()
+    g = cfg.robot.gravity_mps2
+    p = np.ascontiguousarray(pts, float)
+    m = margin_npkg
+    rep_idx = np.unique(np.concatenate([np.argmax(_fibonacci_dirs(96) @ p.T, axis=1),
+                                        np.argsort(m)[:64]]))
+    rep = np.ascontiguousarray(p[rep_idx])
+    a = bed_matrix(cfg.gcode.bed) / 1000.0            # G-code mm -> robot m
+    steps = np.concatenate([[0.0], np.geomspace(1.0, ROOM_MAX_MM, 48)])
+
+    def ok(q, d_mm, u):
+        cand = np.ascontiguousarray(np.outer(np.atleast_1d(d_mm), a @ u), float)
+        return _min_margin(q, an, cand, lo, hi, g) > 0
+
+    def search(q, u, top):
+        s = steps[steps <= top]
+        good = ok(q, s, u)
+        if good.all():
+            return float(s[-1])
+        j = int(np.argmin(good))               # first failing step (step 0 = the part fits)
+        a_mm, b_mm = float(s[j - 1]), float(s[j])
+        while b_mm - a_mm > ROOM_RESOLUTION_MM:
+            mid = 0.5 * (a_mm + b_mm)
+            if ok(q, mid, u)[0]:
+                a_mm = mid
+            else:
+                b_mm = mid
+        return a_mm
+
+    out = {}
+    for key, e in ROOM_DIRECTIONS:
+        u = np.asarray(e, float)
+        d = search(rep, u, ROOM_MAX_MM)
+        if d > 0 and not ok(p, d, u)[0]:
+            d = search(p, u, d)
+        out[key] = math.inf if d >= ROOM_MAX_MM else d
+    return out
+
+
+def _room_text(room: dict) -> str:
+    return ", ".join(f"{k} {'> 10 m' if math.isinf(v) else f'{v:.1f} mm'}" for k, v in room.items())
+
+
 def preflight_report(cfg: Config, gcode_path=None) -> dict:
     """The pre-flight figures as a dict (see the module docstring).
 
@@ -169,8 +234,9 @@ def preflight_report(cfg: Config, gcode_path=None) -> dict:
     ``sections`` (one :func:`workspace.workspace_extent` dict per print height, plus
     ``height_above_bed_m``, ``width_x_m``, ``width_y_m``), ``vertical`` (z range where the
     workspace exists and its widest section), ``workspace_ok`` (the section at the bed is
-    not empty), and with G-code ``part`` (extents, ``fits``, worst margin, ``move`` and
-    ``move_horizontal`` translations when it does not fit), and ``ok`` (the exit verdict).
+    not empty), and with G-code ``part`` (extents, ``fits``, worst margin, ``room_mm`` when
+    it fits, ``move`` and ``move_horizontal`` translations when it does not fit), and ``ok``
+    (the exit verdict).
     """
     lo, hi = cfg.tension_bounds_npkg()
     bed = cfg.gcode.bed
@@ -267,6 +333,10 @@ def format_report(rep: dict) -> str:
                          f"{part['worst_line']}, G-code {_v(part['worst_gcode_mm'], '{:.1f}')} mm")
             if part["fits"]:
                 lines.append("  FITS: every path point (travel included) is inside the static workspace")
+                room = part.get("room_mm")
+                if room:
+                    lines.append(f"  room to move the part  {_room_text(room)} (G-code frame, +z up; "
+                                 f"how far it can go and still fit)")
             else:
                 rr = part["outside_line_ranges"]
                 more = part["outside_line_range_count"] - len(rr)
@@ -293,7 +363,8 @@ def format_report(rep: dict) -> str:
             for w in part["warnings"][:5]:
                 lines.append(f"  note: {w}")
     lines += ["", "verdict: " + ("OK" if rep["ok"] else "NOT OK")
-              + (" (the part fits)" if part is not None and rep["ok"] else
+              + (" (no motion in the G-code: nothing to fit)" if part is not None and part.get("empty") else
+                 " (the part fits)" if part is not None and rep["ok"] else
                  " (the part does not fit)" if part is not None else
                  " (the workspace at the bed is not empty)" if rep["ok"] else
                  " (no workspace at the bed)")]
