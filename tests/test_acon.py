@@ -110,11 +110,15 @@ def test_circle_near_the_edge_keeps_every_limit_at_the_knots(helpers):
     assert np.all(x <= x_env * (1 + 1e-12))
 
 
-def test_jerk_limit_only_lowers_the_curve(helpers):
+def test_jerk_limited_acon_stays_under_the_envelope(helpers):
+    """The grid-level jerk ramp (an ACON option the planner leaves to the time-domain
+    sweeps) stays under the envelope and rests at both ends. It need not lie under the
+    jerk-free ACON: where the bounds narrow with speed, the greedy largest-u forward pass
+    is not the pointwise highest feasible curve, and a gentler ramp can arrive higher."""
     c, r = np.array([0.0, -0.9, 5.0]), 0.2
     pts = helpers.circle_arc(c, r, 300.0)
     _, _, x_env, x, _, _ = run_acon(helpers, pts, LAVAL)
     _, _, _, xj, _, _ = run_acon(helpers, pts, LAVAL, jerk=50.0)
-    assert np.all(xj <= x * (1 + 1e-12))
+    assert np.all(xj <= x_env * (1 + 1e-12))
     assert xj[0] == 0.0 and xj[-1] == 0.0
     assert xj.max() > 0.5 * x.max()

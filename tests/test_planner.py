@@ -244,7 +244,11 @@ def staged(helpers):
             for name, (pts, exact) in stage_paths(helpers).items()}
 
 
-PAIRS = [(a, b) for i, a in enumerate(STAGES) for b in STAGES[i + 1:]]
+# ACON's forward pass takes the largest u at each knot; where the bounds narrow with speed
+# that greedy curve is not the highest feasible one, and AREST's gentler time-domain ramp
+# can pass up to ~1 % above it (both within the bounds; AREST's ceiling is ACON's
+# backward bound, and VCON bounds every stage). So ACON is not compared with later stages.
+PAIRS = [(a, b) for i, a in enumerate(STAGES) for b in STAGES[i + 1:] if a != "acon"]
 
 
 @pytest.mark.parametrize("upper, lower", PAIRS, ids=[f"{a}>={b}" for a, b in PAIRS])

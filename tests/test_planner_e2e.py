@@ -141,9 +141,6 @@ def test_acceleration_within_limit(paper, cfg):
     assert acc.max() <= lim, worst(acc, lim, out["t_s"][1:-1])
 
 
-@pytest.mark.xfail(strict=True, reason="one sample at 57.5 m/s^3 (> 50 + 10 %) where the "
-                   "tension floor forces the braking to end faster than the jerk ramp; the "
-                   "planner has no fallback for it yet (JCON secondary technique)")
 def test_tangential_jerk_within_limit_arc_length(paper, cfg):
     _, _, out = paper
     _, _, _, jerk_s, _ = finite_differences(out["position_m"])

@@ -95,7 +95,14 @@ def test_envelope_is_the_lowest_of_the_limits(helpers):
 
 
 def test_circle_near_the_edge_tension_envelope(helpers):
-    """A circle near the workspace edge (cable 3 at 2.3..2.9 N/kg at rest), tensions only."""
+    """A circle near the workspace edge (cable 3 at 2.3..2.9 N/kg at rest), tensions only.
+
+    The envelope is the largest x = s'^2 at which SOME tangential acceleration u keeps
+    every tension in [2, 8] (tau = f - W (t u + n x), n = (c - p) / r^2): a linear
+    program in (u, x) per point, solved here with scipy's linprog. It is at least the
+    u = 0 value (the paper's VCON), which is checked too."""
+    from scipy.optimize import linprog
+
     c, r = np.array([0.0, -0.9, 5.0]), 0.2
     p, v, bad, cfg = envelope(helpers, helpers.circle_arc(c, r, 300.0),
                               {"tension_min_npkg": 2.0, "tension_max_npkg": 8.0})
@@ -103,14 +110,25 @@ def test_circle_near_the_edge_tension_envelope(helpers):
     W = np.linalg.inv(helpers.unit_vectors(p, cfg.anchors()))
     f = W[:, :, 2] * helpers.G
     wc = np.einsum("kij,kj->ki", W, (c - p) / r ** 2)
+    t = np.gradient(p, axis=0)
+    t /= np.linalg.norm(t, axis=1)[:, None]
+    wt = np.einsum("kij,kj->ki", W, t)
+    x = np.empty(len(p))
+    for k in range(len(p)):
+        # tau = f - wt u - wc x in [2, 8]  <=>  wt u + wc x <= f - 2,  -wt u - wc x <= 8 - f
+        A = np.vstack([np.c_[wt[k], wc[k]], -np.c_[wt[k], wc[k]]])
+        b = np.r_[f[k] - 2.0, 8.0 - f[k]]
+        res = linprog([0.0, -1.0], A_ub=A, b_ub=b, bounds=[(None, None), (0.0, None)])
+        x[k] = res.x[1]
+    x = np.minimum(x, np.minimum(np.r_[x[1:], np.inf], np.r_[np.inf, x[:-1]]))
+    want = np.sqrt(x)[END:-END]
+    assert v[END:-END] == pytest.approx(want, rel=2e-3)
     with np.errstate(divide="ignore"):
         lo = np.where(wc > 0, (f - 2.0) / wc, np.inf)
         hi = np.where(wc < 0, (8.0 - f) / -wc, np.inf)
-    x = np.minimum(lo, hi).min(axis=1)
-    x = np.minimum(x, np.minimum(np.r_[x[1:], np.inf], np.r_[np.inf, x[:-1]]))
-    want = np.sqrt(x)[END:-END]
-    assert v[END:-END] == pytest.approx(want, rel=1e-3)
-    assert 0.4 < want.min() < want.max() < 1.1           # the tension limit does vary here
+    x0 = np.minimum(lo, hi).min(axis=1)
+    assert np.all(v[END:-END] >= np.sqrt(x0)[END:-END] * (1 - 1e-3))   # never below u = 0
+    assert 0.4 < want.min() < want.max() < 1.5           # the tension limit does vary here
 
 
 def test_statically_infeasible_points_are_flagged(helpers):

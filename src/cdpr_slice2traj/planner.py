@@ -162,8 +162,9 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     if bad.any():
         raise _workspace_error(sub, bounds, bad, cfg)
     # acceleration-level ACON; the jerk is limited at time resolution by the AREST
-    # sweeps and JCON (the grid-level jerk ramp of acon() is too coarse near rest),
-    # so the sweeps' ceiling is ACON's backward bound
+    # sweeps and JCON (the grid-level jerk ramp of acon() is too coarse near rest).
+    # The sweeps' ceiling is ACON's backward bound: the largest speed from which the rest
+    # of the subpath can still be followed
     x_acon, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
     if not keep_stages:
         return _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum_s or dt,

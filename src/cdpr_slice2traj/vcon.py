@@ -11,6 +11,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._bounds_kernels import u_interval
 from .bounds import Bounds
 
 
@@ -39,6 +40,43 @@ def _envelope(B, C, Q, R, xcap):
 
 
 @nb.njit(cache=True)
+def _with_acceleration(A, B, C, Q, R, xcap, x0):
+    """The envelope where some tangential acceleration is allowed, not only u = 0.
+
+    Where the rows couple u and x (tension, cable acceleration), the largest x at which
+    an interval of u remains can lie above the u = 0 value (the paper's VCON), and the
+    time-optimal curve passes there with u != 0. The feasible x at a point form an
+    interval [0, x*] (the rows are linear in (u, x), the norm bound convex), so x* is
+    found by bisection between the u = 0 value and the velocity-level cap.
+    """
+    n = len(x0)
+    x = x0.copy()
+    for i in range(n):
+        lo_x = x0[i]
+        hi_x = xcap[i]
+        if not (hi_x > lo_x * (1.0 + 1e-9)):
+            continue
+        if not np.isfinite(hi_x):
+            hi_x = 4.0 * lo_x + 1.0
+        l, h = u_interval(A, B, C, Q, R, i, lo_x)
+        if l > h:
+            continue
+        l, h = u_interval(A, B, C, Q, R, i, hi_x)
+        if l <= h:
+            x[i] = hi_x if np.isfinite(xcap[i]) else lo_x
+            continue
+        for _ in range(48):
+            mid = 0.5 * (lo_x + hi_x)
+            l, h = u_interval(A, B, C, Q, R, i, mid)
+            if l <= h:
+                lo_x = mid
+            else:
+                hi_x = mid
+        x[i] = lo_x
+    return x
+
+
+@nb.njit(cache=True)
 def _neighbour_min(x, offsets):
     out = x.copy()
     for p in range(len(offsets) - 1):
@@ -59,4 +97,5 @@ def vcon(bounds: Bounds, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     the bounds of both ends of the segment they are on.
     """
     x, bad = _envelope(bounds.B, bounds.C, bounds.Q, bounds.R, bounds.xcap)
+    x = _with_acceleration(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, bounds.xcap, x)
     return _neighbour_min(x, np.asarray(offsets, np.int64)), bad
