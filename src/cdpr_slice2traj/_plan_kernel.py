@@ -10,7 +10,7 @@ from numba.typed import List
 
 from .acon import _backward
 from .arest import _sweep
-from .jcon import _jcon
+from .jcon import SECONDARY_MAX_SLOWDOWN, _jcon, secondary
 from .profile import knot_times
 from .vcon import _neighbour_min
 from .verify import excess
@@ -33,7 +33,7 @@ def _lifted(xb, env):
 
 
 @nb.njit(cache=True)
-def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol):
+def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env):
     s = s_all[a:b]
     cv = np.sqrt(np.maximum(ceiling, 0.0))
     es, ev, touch = _sweep(A, B, C, Q, R, s_all, a, b, s, cv * cv, dt, jmax, True, True, np.inf,
@@ -44,8 +44,21 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol):
                        20_000_000)
     if jmax < np.inf:
         js, jv, left = _jcon(fs, fv, dt, jmax, jcon_tol, 12, 4000)
+        if left > 0:
+            js, jv, left = _use_secondary(A, B, C, Q, R, a, b, L, ceiling_env, jmax, dt,
+                                          js, jv, left)
     else:
         js, jv, left = fs, fv, 0
+    return js, jv, left
+
+
+@nb.njit(cache=True)
+def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
+    """JCON's secondary technique for a subpath it left with jerk excess, taken when it
+    costs at most SECONDARY_MAX_SLOWDOWN of the subpath's time."""
+    ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax, dt)
+    if len(ss) >= 2 and knot_times(ss, sv)[-1] <= SECONDARY_MAX_SLOWDOWN * knot_times(js, jv)[-1]:
+        return ss, sv, 0
     return js, jv, left
 
 
@@ -80,7 +93,7 @@ def plan_all(A, B, C, Q, R, points, s_all, d2, offsets, x_env, x_back, dt, quant
         s = s_all[a:b]
         env = x_env.copy() if repair_rounds > 0 else x_env
         ceiling = _lifted(x_back[a:b], x_env[a:b])
-        js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol)
+        js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
         for attempt in range(repair_rounds):
             t = knot_times(js, jv)
             ss, ex = excess(points, s_all, d2, a, b, t, js, jv, dt, anchors, gravity,
@@ -105,7 +118,7 @@ def plan_all(A, B, C, Q, R, points, s_all, d2, offsets, x_env, x_back, dt, quant
             env[a:b] = _neighbour_min(lowered, np.array([0, b - a], np.int64))
             xb = _backward(A, B, C, Q, R, env, s_all, a, b, np.inf)
             ceiling = _lifted(xb, env[a:b])
-            js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol)
+            js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
             repaired += 1
         unresolved += left
         T = knot_times(js, jv)[-1]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._bounds_kernels import u_interval
 from .arest import TIME_LAW_TOL
 from .profile import interp_x
 from .profile import knot_times
@@ -163,10 +164,16 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
             return s, v, 0
         tq = np.minimum(np.arange(K + 1) * dt, total)
         ss, vv, acc, _ = eval_hermite(tk, s, v, tq)
-        # jerk as the output check sees it: third differences of the sampled path
+        # jerk as the output check sees it: third differences of the sampled path, on
+        # two grids half a step apart (the output's sample phase is not the planner's:
+        # a kink between two samples reads up to twice as large on one grid as the other)
+        tq2 = np.minimum(np.arange(K + 1) * dt + 0.5 * dt, total)
+        ss2, _, _, _ = eval_hermite(tk, s, v, tq2)
         jerk = np.zeros(K + 1)
         for q in range(1, K - 1):
-            jerk[q] = (ss[q + 2] - 3.0 * ss[q + 1] + 3.0 * ss[q] - ss[q - 1]) / dt ** 3
+            j1 = (ss[q + 2] - 3.0 * ss[q + 1] + 3.0 * ss[q] - ss[q - 1]) / dt ** 3
+            j2 = (ss2[q + 1] - 3.0 * ss2[q] + 3.0 * ss2[q - 1] - ss2[q - 2]) / dt ** 3 if q >= 2 else 0.0
+            jerk[q] = j1 if abs(j1) >= abs(j2) else j2
         limit = jmax * (1.0 + tol)
         new_s = [s[0]]
         new_v = [v[0]]
@@ -236,3 +243,120 @@ def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: 
         return s_m, v_mps, 0
     return _jcon(np.ascontiguousarray(s_m, float), np.ascontiguousarray(v_mps, float), float(dt_s),
                  float(tangential_jerk_mps3), float(tol), int(max_iter), int(max_window))
+
+
+# --- the secondary technique -----------------------------------------------------------
+# taken when it costs at most this factor of the subpath's time: beyond, the excess is
+# reported (a long subpath slowed to its slowest point would cost more than it fixes)
+SECONDARY_MAX_SLOWDOWN = 3.0
+
+# Where cubic windows cannot remove a jerk excess (the acceleration already ramps at the
+# limit on both sides, typical of very short moves), the subpath is given a symmetric
+# jerk-limited rest-to-rest profile under limits that hold everywhere on it: it is slower
+# than the primary result but meets the jerk limit exactly (constant-jerk pieces).
+
+@nb.njit(cache=True)
+def _scurve_distance(vp, amax, jmax):
+    """Distance and time of a jerk-limited ramp from rest to speed vp (and, mirrored, back)."""
+    if vp * jmax >= amax * amax:
+        tj = amax / jmax
+        ta = vp / amax - tj
+        t = 2.0 * tj + ta
+    else:
+        tj = np.sqrt(vp / jmax)
+        ta = 0.0
+        t = 2.0 * tj
+    return 0.5 * vp * t, tj, ta
+
+
+@nb.njit(cache=True)
+def scurve(L, vmax, amax, jmax, dt):
+    """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
+    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 8."""
+    lo = 0.0
+    hi = vmax
+    d, tj, ta = _scurve_distance(vmax, amax, jmax)
+    vp = vmax
+    if 2.0 * d > L:
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            dm, _, _ = _scurve_distance(mid, amax, jmax)
+            if 2.0 * dm > L:
+                hi = mid
+            else:
+                lo = mid
+        vp = lo
+        d, tj, ta = _scurve_distance(vp, amax, jmax)
+    tc = (L - 2.0 * d) / vp if vp > 0.0 else 0.0
+    tc = max(tc, 0.0)
+    # phases: (duration, jerk)
+    dur = np.array([tj, ta, tj, tc, tj, ta, tj])
+    jk = np.array([jmax, 0.0, -jmax, 0.0, -jmax, 0.0, jmax])
+    h = dt / 8.0
+    n_max = int(np.sum(dur) / h) + 16
+    out_s = np.empty(n_max + 8)
+    out_v = np.empty(n_max + 8)
+    out_s[0] = 0.0
+    out_v[0] = 0.0
+    s = 0.0
+    v = 0.0
+    a = 0.0
+    n = 1
+    for ph in range(7):
+        left = dur[ph]
+        j = jk[ph]
+        while left > 1e-15 and n < n_max:
+            st = min(h, left)
+            s += v * st + 0.5 * a * st * st + j * st ** 3 / 6.0
+            v += a * st + 0.5 * j * st * st
+            a += j * st
+            left -= st
+            out_s[n] = s
+            out_v[n] = max(v, 0.0)
+            n += 1
+    rs = out_s[:n].copy()
+    rv = out_v[:n].copy()
+    if rs[n - 1] > 0.0:
+        rs *= L / rs[n - 1]
+    rv[n - 1] = 0.0
+    keep = np.ones(n, np.bool_)
+    for q in range(1, n):
+        if rs[q] <= rs[q - 1]:
+            keep[q] = False
+    return rs[keep], rv[keep]
+
+
+@nb.njit(cache=True)
+def safe_limits(A, B, C, Q, R, a, b, x_lim):
+    """The largest |u| allowed at every point a..b-1 for every x in [0, x_lim] (the
+    feasible set is convex in (u, x), so the corners of the rectangle decide)."""
+    amax = np.inf
+    for i in range(a, b):
+        for x in (0.0, x_lim):
+            lo, hi = u_interval(A, B, C, Q, R, i, x)
+            amax = min(amax, hi, -lo)
+    return amax
+
+
+@nb.njit(cache=True)
+def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
+    """The secondary technique's profile for rows a:b, or an empty one if none fits."""
+    x_top = np.inf
+    for i in range(a, b):
+        x_top = min(x_top, x_env[i])
+    best_s = np.zeros(0)
+    best_v = np.zeros(0)
+    best_t = np.inf
+    if not (x_top > 0.0) or not np.isfinite(x_top):
+        return best_s, best_v
+    # at the envelope itself only one u may be left: trade speed for acceleration room
+    for f in (0.98, 0.9, 0.7, 0.5, 0.3, 0.15):
+        x_lim = f * x_top
+        amax = safe_limits(A, B, C, Q, R, a, b, x_lim)
+        if not (amax > 1e-3) or not np.isfinite(amax):
+            continue
+        s, v = scurve(L, np.sqrt(x_lim), 0.999 * amax, jmax * 0.999, dt)
+        t = knot_times(s, v)[-1]
+        if t < best_t:
+            best_s, best_v, best_t = s, v, t
+    return best_s, best_v

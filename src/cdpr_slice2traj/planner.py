@@ -25,6 +25,7 @@ from .pathsplit import Subpaths
 from .profile import duration_s
 from .timelaw import time_law
 from .verify import excess
+from ._plan_kernel import _use_secondary
 
 STAGES = ("vcon", "acon", "arest", "jcon")
 
@@ -83,12 +84,16 @@ def _lifted(x: np.ndarray, env: np.ndarray) -> np.ndarray:
     return np.minimum(out, env)
 
 
-def _shape(bounds, s_all, a, b, ceiling, dt, jerk):
-    """AREST then JCON on one subpath under ``ceiling`` (x at its knots)."""
+def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
+    """AREST then JCON (both techniques) on one subpath under ``ceiling`` (x at its knots);
+    ``env`` is the envelope (M,) the secondary technique keeps under."""
     s = s_all[a:b]
     e_s, e_v, tail = _arest.end_curve(bounds, s_all, a, b, s, np.sqrt(ceiling), dt, jerk)
     ms, mv = _arest.forward_curve(bounds, s_all, a, b, e_s, e_v, dt, jerk, splice_from_s=tail)
     js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
+    if left > 0:
+        js, jv, left = _use_secondary(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, a, b,
+                                      s_all[b - 1] - s_all[a], env, float(jerk), dt, js, jv, left)
     return ms, mv, js, jv, left
 
 
@@ -178,7 +183,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         ceiling = _lifted(x_back[a:b], x_env[a:b])
         env = x_env
         for attempt in range(repair_rounds + 1):
-            ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk)
+            ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk, env)
             bad_s = _violations(geom, a, b, js, jv, dt, cfg, check)
             if len(bad_s) == 0 or attempt == repair_rounds:
                 break
