@@ -105,7 +105,9 @@ def test_arest_stage_starts_and_ends_at_rest(helpers, case):
     pts, exact = stage_cases(helpers)[case]
     cfg = helpers.make_config(LAVAL)
     plan = helpers.plan_points(pts, cfg, exact=exact)
-    lengths = plan.sub.lengths_m()
+    # the planner follows the spline through the points: its arc length, not the polyline's
+    off = plan.geom.offsets
+    lengths = plan.geom.s_m[off[1:] - 1]
     for j in range(plan.sub.n):
         s, v = plan.stages[j]["arest"]
         assert_rest_to_rest(s, v, lengths[j])

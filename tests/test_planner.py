@@ -279,7 +279,10 @@ def test_stages_only_slow_down(staged, path, upper, lower):
 @pytest.mark.parametrize("path", ["paper_path", "circle_near_edge", "vertical", "line", "L_corner"])
 def test_stage_curves_cover_the_subpath_and_the_last_is_the_plan(staged, path):
     plan = staged[path]
-    lengths = plan.sub.lengths_m()
+    # the planner follows the spline through the points: its arc length, a little above
+    # the polyline's where the path curves
+    lengths = plan.geom.s_m[plan.geom.offsets[1:] - 1]
+    assert np.all(lengths >= plan.sub.lengths_m() - 1e-12)
     for j, st in enumerate(plan.stages):
         assert set(st) == set(STAGES)
         for name in STAGES:

@@ -78,7 +78,7 @@ def _lower_near(s, env, bad_s, factor, current, reach):
 
 
 @nb.njit(cache=True)
-def plan_all(A, B, C, Q, R, points, s_all, d2, offsets, x_env, x_back, dt, quantum, jmax,
+def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_back, dt, quantum, jmax,
              anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, repair_rounds, jcon_tol):
     """Final profiles of every subpath: (list of s, list of v, durations, unresolved, repaired)."""
     n_sub = len(offsets) - 1
@@ -96,7 +96,7 @@ def plan_all(A, B, C, Q, R, points, s_all, d2, offsets, x_env, x_back, dt, quant
         js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
         for attempt in range(repair_rounds):
             t = knot_times(js, jv)
-            ss, ex = excess(points, s_all, d2, a, b, t, js, jv, dt, anchors, gravity,
+            ss, ex = excess(points, u_all, s_all, d2u, a, b, t, js, jv, dt, anchors, gravity,
                             tau_min, tau_max, amax, vmax, check_tol)
             n_bad = 0
             for q in range(len(ex)):

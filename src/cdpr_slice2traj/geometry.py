@@ -1,9 +1,13 @@
-"""The geometric curve of each subpath: a C2 cubic spline through its points.
+"""The geometric curve of each subpath: a C2 cubic spline through its points, in arc length.
 
-The knots are the resampled points at their chord-length parameter ``s``, so the curve
+The spline is fitted with the points at their chord-length parameter ``u``, so the curve
 passes through every point (every kept G-code vertex) exactly and is straight wherever
-the points are collinear. ``s`` is close to arc length; all planning uses the general
-forms ``v = |p'| s'``, ``a = p' s'' + p'' s'^2``, so it need not be exact.
+the points are collinear. Planning uses the curve's true arc length ``s`` instead: near a
+small-angle corner |dp/du| varies by about 1 % within a 1 mm segment, and in ``u`` that
+variation would add a geometric term |dp/du|'' s'^3 to the tangential jerk that the
+planner does not see (twice the limit at 7 cm/s). So ``s_m``, ``d1``, ``d2`` are arc
+length and dp/ds, d2p/ds2 at the knots, and evaluation maps s to u (Gauss-Legendre arc
+length per segment, Newton's method within it).
 """
 from __future__ import annotations
 
@@ -17,8 +21,9 @@ import numpy as np
 class Geometry:
     """Spline data at the knots, ragged like the subpaths.
 
-    s_m (M,) knot parameter from 0 at each subpath start; d1 (M, 3) dp/ds;
-    d2 (M, 3) d2p/ds2 (the spline's knot second derivatives); points_m (M, 3).
+    s_m (M,) arc length from 0 at each subpath start; d1 (M, 3) dp/ds; d2 (M, 3) d2p/ds2;
+    points_m (M, 3); u_m (M,) the spline's chord-length knots; d2u (M, 3) its knot second
+    derivatives d2p/du2.
     """
 
     points_m: np.ndarray
@@ -26,10 +31,13 @@ class Geometry:
     s_m: np.ndarray
     d1: np.ndarray
     d2: np.ndarray
+    u_m: np.ndarray
+    d2u: np.ndarray
 
     def d3(self) -> np.ndarray:
-        """(M, 3) third derivative on the interval starting at each knot (0 at ends)."""
-        return _third(self.s_m, self.d2, self.offsets)
+        """(M, 3) third derivative on the interval starting at each knot (0 at ends;
+        d3p/du3, within about 1 % of d3p/ds3)."""
+        return _third(self.u_m, self.d2u, self.offsets)
 
 
 @nb.njit(cache=True)
@@ -100,36 +108,139 @@ def _third(s, d2, offsets):
     return d3
 
 
-def fit_geometry(points_m: np.ndarray, offsets: np.ndarray) -> Geometry:
-    """Natural cubic spline through each subpath's points; (M, 3) -> Geometry."""
-    p = np.ascontiguousarray(points_m, dtype=float)
-    off = np.ascontiguousarray(offsets, dtype=np.int64)
-    s, d1, d2 = _natural_spline(p, off)
-    return Geometry(p, off, s, d1, d2)
+# 8-point Gauss-Legendre nodes and weights on [0, 1]
+_GL_X = np.array([0.019855071751231856, 0.10166676129318664, 0.2372337950418355,
+                  0.4082826787521751, 0.5917173212478249, 0.7627662049581645,
+                  0.8983332387068134, 0.9801449282487681])
+_GL_W = np.array([0.05061426814518813, 0.11119051722668724, 0.15685332293894363,
+                  0.18134189168918100, 0.18134189168918100, 0.15685332293894363,
+                  0.11119051722668724, 0.05061426814518813])
+
+
+@nb.njit(cache=True, inline="always")
+def _du(points, u, d2u, j, t, out):
+    """dp/du on segment j at offset t (0..h) into ``out`` (3,); returns |dp/du|."""
+    h = u[j + 1] - u[j]
+    n2 = 0.0
+    for k in range(3):
+        slope = (points[j + 1, k] - points[j, k]) / h
+        c1 = slope - h * (2.0 * d2u[j, k] + d2u[j + 1, k]) / 6.0
+        c3 = (d2u[j + 1, k] - d2u[j, k]) / (6.0 * h)
+        out[k] = c1 + t * (d2u[j, k] + 3.0 * t * c3)
+        n2 += out[k] * out[k]
+    return np.sqrt(n2)
 
 
 @nb.njit(cache=True)
-def _eval(points, s, d2, a, b, sq, out_p, out_d1, out_d2):
-    j = a
-    for q in range(len(sq)):
-        x = sq[q]
-        while j < b - 2 and s[j + 1] < x:
-            j += 1
-        while j > a and s[j] > x:
-            j -= 1
-        h = s[j + 1] - s[j]
-        t = x - s[j]
+def _partial_length(points, u, d2u, j, t, tmp):
+    """Arc length of segment j from its start to offset t."""
+    acc = 0.0
+    for q in range(8):
+        acc += _GL_W[q] * _du(points, u, d2u, j, t * _GL_X[q], tmp)
+    return acc * t
+
+
+@nb.njit(cache=True)
+def _arc_lengths(points, u, d2u, offsets):
+    """Arc length s (M,) at the knots, from 0 at each subpath start."""
+    s = np.zeros(len(u))
+    tmp = np.empty(3)
+    for p in range(len(offsets) - 1):
+        a, b = offsets[p], offsets[p + 1]
+        for j in range(a, b - 1):
+            s[j + 1] = s[j] + _partial_length(points, u, d2u, j, u[j + 1] - u[j], tmp)
+    return s
+
+
+@nb.njit(cache=True)
+def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
+    """Point, dp/ds and d2p/ds2 (each (3,), into the out arrays) at arc length sq on rows
+    a:b; j is a segment hint, the segment used is returned."""
+    while j < b - 2 and s[j + 1] < sq:
+        j += 1
+    while j > a and s[j] > sq:
+        j -= 1
+    h = u[j + 1] - u[j]
+    ds = s[j + 1] - s[j]
+    target = min(max(sq - s[j], 0.0), ds)
+    t = target * h / ds if ds > 0.0 else 0.0
+    for _ in range(3):
+        f = _partial_length(points, u, d2u, j, t, out_p) - target
+        sp = _du(points, u, d2u, j, t, out_p)
+        if sp <= 0.0:
+            break
+        t = min(max(t - f / sp, 0.0), h)
+    sp = 0.0
+    pp = 0.0
+    d1u = out_d1
+    for k in range(3):
+        slope = (points[j + 1, k] - points[j, k]) / h
+        c1 = slope - h * (2.0 * d2u[j, k] + d2u[j + 1, k]) / 6.0
+        c3 = (d2u[j + 1, k] - d2u[j, k]) / (6.0 * h)
+        out_p[k] = points[j, k] + t * (c1 + t * (0.5 * d2u[j, k] + t * c3))
+        d1u[k] = c1 + t * (d2u[j, k] + 3.0 * t * c3)
+        out_d2[k] = d2u[j, k] + 6.0 * t * c3
+        sp += d1u[k] * d1u[k]
+        pp += d1u[k] * out_d2[k]
+    sp = np.sqrt(sp)
+    # d/ds = (1/|p_u|) d/du:  p_s = p_u/|p_u|,  p_ss = (p_uu - (p_u.p_uu/|p_u|^2) p_u)/|p_u|^2
+    if sp > 0.0:
         for k in range(3):
-            slope = (points[j + 1, k] - points[j, k]) / h
-            c1 = slope - h * (2.0 * d2[j, k] + d2[j + 1, k]) / 6.0
-            c3 = (d2[j + 1, k] - d2[j, k]) / (6.0 * h)
-            out_p[q, k] = points[j, k] + t * (c1 + t * (0.5 * d2[j, k] + t * c3))
-            out_d1[q, k] = c1 + t * (d2[j, k] + 3.0 * t * c3)
-            out_d2[q, k] = d2[j, k] + 6.0 * t * c3
+            out_d2[k] = (out_d2[k] - pp / (sp * sp) * d1u[k]) / (sp * sp)
+            out_d1[k] = d1u[k] / sp
+    return j
+
+
+@nb.njit(cache=True)
+def _knot_derivatives(points, u, d2u, offsets):
+    """dp/ds and d2p/ds2 at the knots."""
+    n = len(u)
+    d1 = np.zeros((n, 3))
+    d2 = np.zeros((n, 3))
+    tmp = np.empty(3)
+    for p in range(len(offsets) - 1):
+        a, b = offsets[p], offsets[p + 1]
+        for i in range(a, b):
+            if b - a < 2:
+                continue
+            j = i if i < b - 1 else i - 1
+            t = 0.0 if i < b - 1 else u[b - 1] - u[b - 2]
+            sp = _du(points, u, d2u, j, t, tmp)
+            pp = 0.0
+            for k in range(3):
+                pp += tmp[k] * d2u[i, k]
+            for k in range(3):
+                d1[i, k] = tmp[k] / sp
+                d2[i, k] = (d2u[i, k] - pp / (sp * sp) * tmp[k]) / (sp * sp)
+    return d1, d2
+
+
+def fit_geometry(points_m: np.ndarray, offsets: np.ndarray) -> Geometry:
+    """Natural cubic spline through each subpath's points, in arc length; (M, 3) -> Geometry."""
+    p = np.ascontiguousarray(points_m, dtype=float)
+    off = np.ascontiguousarray(offsets, dtype=np.int64)
+    u, _, d2u = _natural_spline(p, off)
+    s = _arc_lengths(p, u, d2u, off)
+    d1, d2 = _knot_derivatives(p, u, d2u, off)
+    return Geometry(p, off, s, d1, d2, u, d2u)
+
+
+@nb.njit(cache=True)
+def _eval(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
+    j = a
+    p = np.empty(3)
+    d1 = np.empty(3)
+    d2 = np.empty(3)
+    for q in range(len(sq)):
+        j = eval_arc(points, u, s, d2u, a, b, j, sq[q], p, d1, d2)
+        for k in range(3):
+            out_p[q, k] = p[k]
+            out_d1[q, k] = d1[k]
+            out_d2[q, k] = d2[k]
 
 
 def evaluate(geom: Geometry, j: int, s_query_m: np.ndarray, with_derivatives: bool = False):
-    """Points of subpath ``j`` at sorted parameters ``s_query_m`` (K,) -> (K, 3).
+    """Points of subpath ``j`` at sorted arc lengths ``s_query_m`` (K,) -> (K, 3).
 
     With ``with_derivatives``, also dp/ds and d2p/ds2, each (K, 3).
     """
@@ -138,5 +249,10 @@ def evaluate(geom: Geometry, j: int, s_query_m: np.ndarray, with_derivatives: bo
     out = np.empty((len(sq), 3))
     d1 = np.empty((len(sq), 3))
     d2 = np.empty((len(sq), 3))
-    _eval(geom.points_m, geom.s_m, geom.d2, a, b, sq, out, d1, d2)
+    if b - a < 2:
+        out[:] = geom.points_m[a]
+        d1[:] = 0.0
+        d2[:] = 0.0
+    else:
+        _eval(geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, sq, out, d1, d2)
     return (out, d1, d2) if with_derivatives else out

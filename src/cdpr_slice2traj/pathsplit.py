@@ -73,18 +73,33 @@ def _dedup(points, offsets, tol):
 
 
 @nb.njit(cache=True)
-def _split_marks(points, offsets, cos_beta):
-    """Per point: True where a path must split (interior vertex turning more than beta)."""
+def _split_marks(points, offsets, cos_beta, window_m):
+    """Per point: True where a path must split: an interior vertex turning more than beta,
+    or a vertex that starts a turn by more than beta within ``window_m`` made of smaller
+    steps (a G-code arc of tiny radius, a run of short segments folding back): such a
+    turn is as abrupt as a corner at the planner's resolution."""
     split = np.zeros(len(points), np.bool_)
     for p in range(len(offsets) - 1):
         a, b = offsets[p], offsets[p + 1]
-        for i in range(a + 1, b - 1):
+        i = a + 1
+        while i < b - 1:
             d0 = points[i] - points[i - 1]
-            d1 = points[i + 1] - points[i]
             n0 = np.sqrt(np.sum(d0 * d0))
+            d1 = points[i + 1] - points[i]
             n1 = np.sqrt(np.sum(d1 * d1))
             if np.sum(d0 * d1) < cos_beta * n0 * n1:
                 split[i] = True
+                i += 1
+                continue
+            # the chord to the first vertex at least window_m ahead
+            j = i + 1
+            while j < b - 1 and np.sqrt(np.sum((points[j] - points[i]) ** 2)) < window_m:
+                j += 1
+            d2 = points[j] - points[i]
+            n2 = np.sqrt(np.sum(d2 * d2))
+            if j > i + 1 and np.sum(d0 * d2) < cos_beta * n0 * n2:
+                split[i] = True     # every vertex of such a turn: it is passed at rest
+            i += 1
     return split
 
 
@@ -168,7 +183,8 @@ def pathsplit(tp: Toolpaths, beta_max_rad: float, segment_length_m: float,
     cap, exact = tp.speed_cap_mps[keep], tp.exact[keep]
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     good = counts >= 2
-    split = _split_marks(pts, offsets, np.cos(beta_max_rad))
+    # a turn by more than beta within a quarter segment is a corner at this resolution
+    split = _split_marks(pts, offsets, np.cos(beta_max_rad), 0.25 * float(segment_length_m))
     # subpath boundaries: path starts, and split vertices (shared by both sides)
     path_of_point = np.repeat(np.arange(len(counts)), counts)
     in_good = good[path_of_point]

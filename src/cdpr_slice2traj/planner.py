@@ -102,7 +102,7 @@ def _violations(geom, a, b, s_prof, v_prof, dt, cfg, rel_tol):
     t, sk, vk = time_law(s_prof, v_prof)
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
-    ss, ex = excess(geom.points_m, geom.s_m, geom.d2, a, b, t, sk, vk, dt, cfg.anchors(),
+    ss, ex = excess(geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, t, sk, vk, dt, cfg.anchors(),
                     cfg.robot.gravity_mps2, lo, hi,
                     np.inf if lim.accel_mps2 is None else lim.accel_mps2,
                     np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol)
@@ -131,7 +131,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum, repair_rounds
     lim = cfg.limits
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
     out_s, out_v, durations, unresolved, repaired = plan_all(
-        bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.d2,
+        bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
         np.asarray(sub.offsets, np.int64), x_env, x_back, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,

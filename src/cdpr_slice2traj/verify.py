@@ -10,11 +10,12 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .geometry import eval_arc
 from .timelaw import eval_hermite
 
 
 @nb.njit(cache=True)
-def excess(points, s_knots, d2, a, b, t_law, s_law, v_law, dt, anchors, gravity,
+def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
            tau_min, tau_max, amax, vmax, rel_tol):
     """Per sample: the largest relative excess over a limit (<= 0: all within).
 
@@ -34,17 +35,8 @@ def excess(points, s_knots, d2, a, b, t_law, s_law, v_law, dt, anchors, gravity,
     m = np.empty((3, 3))
     for q in range(K):
         x = min(max(ss[q], 0.0), s_knots[b - 1])
-        while j < b - 2 and s_knots[j + 1] < x:
-            j += 1
-        h = s_knots[j + 1] - s_knots[j]
-        t = x - s_knots[j]
+        j = eval_arc(points, u_knots, s_knots, d2u, a, b, j, x, p, p1, p2)
         for k in range(3):
-            slope = (points[j + 1, k] - points[j, k]) / h
-            c1 = slope - h * (2.0 * d2[j, k] + d2[j + 1, k]) / 6.0
-            c3 = (d2[j + 1, k] - d2[j, k]) / (6.0 * h)
-            p[k] = points[j, k] + t * (c1 + t * (0.5 * d2[j, k] + t * c3))
-            p1[k] = c1 + t * (d2[j, k] + 3.0 * t * c3)
-            p2[k] = d2[j, k] + 6.0 * t * c3
             acc[k] = p1[k] * sdd[q] + p2[k] * sd[q] * sd[q]
         worst = -1.0
         if vmax < np.inf:
