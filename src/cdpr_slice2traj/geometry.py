@@ -164,12 +164,23 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
     ds = s[j + 1] - s[j]
     target = min(max(sq - s[j], 0.0), ds)
     t = target * h / ds if ds > 0.0 else 0.0
-    for _ in range(3):
-        f = _partial_length(points, u, d2u, j, t, out_p) - target
-        sp = _du(points, u, d2u, j, t, out_p)
-        if sp <= 0.0:
-            break
-        t = min(max(t - f / sp, 0.0), h)
+    if ds > 0.0 and 0.0 < target < ds:
+        # first guess: the cubic Hermite u(s) with the end slopes du/ds = 1/|p_u|, then
+        # one step of Newton's method (|p_u| varies by about 1 % within a segment, so the
+        # guess is already close and the step squares its error)
+        g0 = 1.0 / max(_du(points, u, d2u, j, 0.0, out_p), 1e-300)
+        g1 = 1.0 / max(_du(points, u, d2u, j, h, out_p), 1e-300)
+        x = target / ds
+        h10 = x ** 3 - 2 * x ** 2 + x
+        h01 = -2 * x ** 3 + 3 * x ** 2
+        h11 = x ** 3 - x ** 2
+        t = min(max(h10 * ds * g0 + h01 * h + h11 * ds * g1, 0.0), h)
+        for _ in range(1):
+            f = _partial_length(points, u, d2u, j, t, out_p) - target
+            sp = _du(points, u, d2u, j, t, out_p)
+            if sp <= 0.0:
+                break
+            t = min(max(t - f / sp, 0.0), h)
     sp = 0.0
     pp = 0.0
     d1u = out_d1
