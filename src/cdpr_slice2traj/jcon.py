@@ -248,7 +248,7 @@ def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: 
 # --- the secondary technique -----------------------------------------------------------
 # taken when it costs at most this factor of the subpath's time: beyond, the excess is
 # reported (a long subpath slowed to its slowest point would cost more than it fixes)
-SECONDARY_MAX_SLOWDOWN = 3.0
+SECONDARY_MAX_SLOWDOWN = 1.25
 
 # Where cubic windows cannot remove a jerk excess (the acceleration already ramps at the
 # limit on both sides, typical of very short moves), the subpath is given a symmetric
@@ -272,7 +272,8 @@ def _scurve_distance(vp, amax, jmax):
 @nb.njit(cache=True)
 def scurve(L, vmax, amax, jmax, dt):
     """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
-    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 8."""
+    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 32 on the jerk
+    phases (denser from and to rest), every dt on the others."""
     lo = 0.0
     hi = vmax
     d, tj, ta = _scurve_distance(vmax, amax, jmax)
@@ -293,7 +294,7 @@ def scurve(L, vmax, amax, jmax, dt):
     dur = np.array([tj, ta, tj, tc, tj, ta, tj])
     jk = np.array([jmax, 0.0, -jmax, 0.0, -jmax, 0.0, jmax])
     h = dt / 8.0
-    n_max = int(np.sum(dur) / h) + 16
+    n_max = int(4.0 * np.sum(dur) / h) + 4000
     out_s = np.empty(n_max + 8)
     out_v = np.empty(n_max + 8)
     out_s[0] = 0.0
@@ -302,11 +303,23 @@ def scurve(L, vmax, amax, jmax, dt):
     v = 0.0
     a = 0.0
     n = 1
+    # from and to rest the knots are spaced geometrically (h ~ 1 % of the time from rest):
+    # the time law reads each interval as constant acceleration, which on a jerk piece
+    # misreads its time by about h^2 / (6 t^2) there
+    c = 0.01
     for ph in range(7):
         left = dur[ph]
         j = jk[ph]
+        elapsed = 0.0
+        # constant-acceleration phases are read exactly at any knot spacing
+        hp = h / 4.0 if j != 0.0 else 8.0 * h
         while left > 1e-15 and n < n_max:
-            st = min(h, left)
+            st = min(hp, left)
+            if ph == 0:
+                st = min(st, max(c * elapsed, 1e-7))
+            elif ph == 6:
+                st = min(st, max(c * left / (1.0 + c), 1e-7))
+            elapsed += st
             s += v * st + 0.5 * a * st * st + j * st ** 3 / 6.0
             v += a * st + 0.5 * j * st * st
             a += j * st
@@ -318,11 +331,16 @@ def scurve(L, vmax, amax, jmax, dt):
     rv = out_v[:n].copy()
     if rs[n - 1] > 0.0:
         rs *= L / rs[n - 1]
+    rs[n - 1] = L
     rv[n - 1] = 0.0
+    # strictly increasing s with both ends kept (steps near rest fall below an ulp of L)
     keep = np.ones(n, np.bool_)
-    for q in range(1, n):
-        if rs[q] <= rs[q - 1]:
+    nxt = rs[n - 1]
+    for q in range(n - 2, 0, -1):
+        if rs[q] >= nxt or rs[q] <= 0.0:
             keep[q] = False
+        else:
+            nxt = rs[q]
     return rs[keep], rv[keep]
 
 

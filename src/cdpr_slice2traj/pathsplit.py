@@ -91,11 +91,11 @@ def _split_marks(points, offsets, cos_beta, window_m):
                 split[i] = True
                 i += 1
                 continue
-            # the chord to the first vertex at least window_m ahead
+            # the direction leaving the run of vertices within window_m ahead
             j = i + 1
             while j < b - 1 and np.sqrt(np.sum((points[j] - points[i]) ** 2)) < window_m:
                 j += 1
-            d2 = points[j] - points[i]
+            d2 = points[j] - points[j - 1]
             n2 = np.sqrt(np.sum(d2 * d2))
             if j > i + 1 and np.sum(d0 * d2) < cos_beta * n0 * n2:
                 split[i] = True     # every vertex of such a turn: it is passed at rest
@@ -183,8 +183,9 @@ def pathsplit(tp: Toolpaths, beta_max_rad: float, segment_length_m: float,
     cap, exact = tp.speed_cap_mps[keep], tp.exact[keep]
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     good = counts >= 2
-    # a turn by more than beta within a quarter segment is a corner at this resolution
-    split = _split_marks(pts, offsets, np.cos(beta_max_rad), 0.25 * float(segment_length_m))
+    # a turn by more than beta within a tenth of a segment (a radius under about 0.2 mm
+    # at 1 mm segments; fill blends are larger) is a corner at this resolution
+    split = _split_marks(pts, offsets, np.cos(beta_max_rad), 0.1 * float(segment_length_m))
     # subpath boundaries: path starts, and split vertices (shared by both sides)
     path_of_point = np.repeat(np.arange(len(counts)), counts)
     in_good = good[path_of_point]

@@ -47,7 +47,8 @@ class Job:
 
     @property
     def duration_s(self) -> float:
-        moving = float(sum(p.duration_s.sum() for p in self.plans))
+        # fsum: the same total whatever the chunking (-j N)
+        moving = math.fsum(float(d) for p in self.plans for d in p.duration_s)
         dw = self.toolpaths.dwells.duration_s
         return moving + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz)
 
@@ -122,7 +123,10 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     quantum = 1.0 / rate
     if cfg.planner.time_step_s > quantum:
         quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
-    work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub)]
+    # chunks of at most 200,000 points, and at least 4 per worker so that the pool stays
+    # busy (the output does not depend on the chunking: subpaths are independent)
+    target = 200_000 if jobs <= 1 else min(200_000, max(5_000, len(sub.points_m) // (4 * jobs) + 1))
+    work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
     report = progress or (lambda done, total, n: None)
     report(0, len(work), int(sub.n))
     plans = []

@@ -1,0 +1,44 @@
+"""Planning in worker processes (-j N) gives the same trajectory as planning in one.
+
+The subpaths are independent once split; the pipeline cuts them into chunks of about
+200,000 points and plans the chunks in a process pool. Here the chunks are made small so
+that the real G-code excerpt spans several, and every output sample is compared exactly.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cdpr_slice2traj import pipeline
+from cdpr_slice2traj.config import load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+GCODE = ROOT / "tests" / "data" / "cura_excerpt.gcode"
+CONFIG = ROOT / "tests" / "data" / "golden-robot.yaml"
+
+
+def _samples(job):
+    blocks = list(pipeline.iter_samples(job))
+    return (np.concatenate([b.t_s for b in blocks]), np.concatenate([b.length_m for b in blocks]),
+            np.concatenate([b.e_mm for b in blocks]))
+
+
+@pytest.fixture()
+def small_chunks(monkeypatch):
+    real = pipeline._chunks
+    monkeypatch.setattr(pipeline, "_chunks", lambda sub, target_points=0: real(sub, 300))
+
+
+def test_output_is_identical_for_every_job_count(small_chunks):
+    cfg = load_config(CONFIG)
+    jobs = [pipeline.plan_file(str(GCODE), cfg, jobs=n) for n in (1, 2, 3)]
+    assert len(jobs[0].plans) >= 4, "the excerpt must span several chunks for this test"
+    ref = _samples(jobs[0])
+    for job in jobs[1:]:
+        assert len(job.plans) == len(jobs[0].plans)
+        got = _samples(job)
+        for a, b in zip(ref, got):
+            assert np.array_equal(a, b)
+        assert job.duration_s == jobs[0].duration_s
