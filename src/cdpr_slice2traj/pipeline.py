@@ -95,6 +95,15 @@ def toolpaths_from_points(points_m: np.ndarray) -> Toolpaths:
     return tp
 
 
+def _worker_init():
+    # Ctrl-C is the parent's to handle (it stops the pool and removes its output); a
+    # worker that took it too would print its own traceback, and the pool ends its
+    # workers with SIGTERM, which must end them quietly (not the CLI's handler)
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _plan_chunk(args):
     sub, cfg, quantum, keep = args
     return plan_subpaths(sub, cfg, keep_stages=keep, quantum_s=quantum)
@@ -132,7 +141,7 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     plans = []
     if jobs > 1 and len(work) > 1:
         import multiprocessing as mp
-        with mp.get_context("fork").Pool(min(jobs, len(work))) as pool:
+        with mp.get_context("fork").Pool(min(jobs, len(work)), initializer=_worker_init) as pool:
             for plan in pool.imap(_plan_chunk, work):       # in order, as map
                 plans.append(plan)
                 report(len(plans), len(work), int(sub.n))
