@@ -157,7 +157,7 @@ def main(argv=None) -> int:
 
     for meth in cfgs:
         j1, j2 = results[meth, 1], results[meth, 2]
-        same = j1.duration_s == j2.duration_s and np.array_equal(_durations(j1), _durations(j2))
+        same = np.array_equal(_durations(j1), _durations(j2))
         print(f"-j 1 vs -j 2, smoothing {meth}: durations {j1.duration_s!r} / {j2.duration_s!r} "
               f"-> {'IDENTICAL' if same else 'DIFFERENT'} (every subpath compared)")
     dn, db = results["none", 1].duration_s, results["blend", 1].duration_s

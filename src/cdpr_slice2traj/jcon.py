@@ -270,31 +270,46 @@ def _scurve_distance(vp, amax, jmax):
 
 
 @nb.njit(cache=True)
-def scurve(L, vmax, amax, jmax, dt):
-    """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
-    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 32 on the jerk
-    phases (denser from and to rest), every dt on the others."""
+def _peak_speed(L, vmax, amax, jmax):
+    d, _, _ = _scurve_distance(vmax, amax, jmax)
+    if 2.0 * d <= L:
+        return vmax
     lo = 0.0
     hi = vmax
-    d, tj, ta = _scurve_distance(vmax, amax, jmax)
-    vp = vmax
-    if 2.0 * d > L:
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            dm, _, _ = _scurve_distance(mid, amax, jmax)
-            if 2.0 * dm > L:
-                hi = mid
-            else:
-                lo = mid
-        vp = lo
-        d, tj, ta = _scurve_distance(vp, amax, jmax)
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        dm, _, _ = _scurve_distance(mid, amax, jmax)
+        if 2.0 * dm > L:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+@nb.njit(cache=True)
+def scurve_time(L, vmax, amax, jmax):
+    """Duration of ``scurve`` (closed form)."""
+    vp = _peak_speed(L, vmax, amax, jmax)
+    if vp <= 0.0:
+        return np.inf
+    d, tj, ta = _scurve_distance(vp, amax, jmax)
+    return 2.0 * (2.0 * tj + ta) + max(L - 2.0 * d, 0.0) / vp
+
+
+@nb.njit(cache=True)
+def scurve(L, vmax, amax, jmax, dt):
+    """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
+    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 8 on the jerk
+    phases (denser from and to rest), every dt on the others."""
+    vp = _peak_speed(L, vmax, amax, jmax)
+    d, tj, ta = _scurve_distance(vp, amax, jmax)
     tc = (L - 2.0 * d) / vp if vp > 0.0 else 0.0
     tc = max(tc, 0.0)
     # phases: (duration, jerk)
     dur = np.array([tj, ta, tj, tc, tj, ta, tj])
     jk = np.array([jmax, 0.0, -jmax, 0.0, -jmax, 0.0, jmax])
     h = dt / 8.0
-    n_max = int(4.0 * np.sum(dur) / h) + 4000
+    n_max = int(np.sum(dur) / h) + 2000
     out_s = np.empty(n_max + 8)
     out_v = np.empty(n_max + 8)
     out_s[0] = 0.0
@@ -306,19 +321,19 @@ def scurve(L, vmax, amax, jmax, dt):
     # from and to rest the knots are spaced geometrically (h ~ 1 % of the time from rest):
     # the time law reads each interval as constant acceleration, which on a jerk piece
     # misreads its time by about h^2 / (6 t^2) there
-    c = 0.01
+    c = 0.02
     for ph in range(7):
         left = dur[ph]
         j = jk[ph]
         elapsed = 0.0
         # constant-acceleration phases are read exactly at any knot spacing
-        hp = h / 4.0 if j != 0.0 else 8.0 * h
+        hp = h if j != 0.0 else 8.0 * h
         while left > 1e-15 and n < n_max:
             st = min(hp, left)
             if ph == 0:
-                st = min(st, max(c * elapsed, 1e-7))
+                st = min(st, max(c * elapsed, 1e-5))
             elif ph == 6:
-                st = min(st, max(c * left / (1.0 + c), 1e-7))
+                st = min(st, max(c * left / (1.0 + c), 1e-5))
             elapsed += st
             s += v * st + 0.5 * a * st * st + j * st ** 3 / 6.0
             v += a * st + 0.5 * j * st * st
@@ -365,6 +380,8 @@ def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
     best_s = np.zeros(0)
     best_v = np.zeros(0)
     best_t = np.inf
+    best_x = 0.0
+    best_a = 0.0
     if not (x_top > 0.0) or not np.isfinite(x_top):
         return best_s, best_v
     # at the envelope itself only one u may be left: trade speed for acceleration room
@@ -373,8 +390,9 @@ def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
         amax = safe_limits(A, B, C, Q, R, a, b, x_lim)
         if not (amax > 1e-3) or not np.isfinite(amax):
             continue
-        s, v = scurve(L, np.sqrt(x_lim), 0.999 * amax, jmax * 0.999, dt)
-        t = knot_times(s, v)[-1]
+        t = scurve_time(L, np.sqrt(x_lim), 0.999 * amax, jmax * 0.999)
         if t < best_t:
-            best_s, best_v, best_t = s, v, t
+            best_t, best_x, best_a = t, x_lim, amax
+    if np.isfinite(best_t):
+        best_s, best_v = scurve(L, np.sqrt(best_x), 0.999 * best_a, jmax * 0.999, dt)
     return best_s, best_v
