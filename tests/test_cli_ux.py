@@ -73,8 +73,9 @@ def test_progress_bar_on_a_terminal_and_silent_with_q(tmp_path):
     out = tmp_path / "o.csv"
     code, tty = _run_on_a_terminal([EXCERPT, "-c", GOLDEN_CONFIG, "-o", out])
     assert code == 0, tty
-    assert "\rreading " in tty and "\rplanning [" in tty and "\rwriting  [" in tty, tty
-    assert re.search(r"writing  \[#{30}\] 100\.0%", tty), tty
+    # planning and writing go together, chunk by chunk (the output streams)
+    assert "\rreading " in tty and "\rplanning and writing [" in tty, tty
+    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 chunks", tty), tty
     # the bar is cleared before the summary, which starts on a clean line
     assert re.search(r"\r {79}\rcdpr-plan \S+: ", tty), tty
     assert "print time" in tty
@@ -93,16 +94,15 @@ def test_no_progress_into_a_pipe_or_a_file(tmp_path):
 
 
 def test_progress_follows_planning_and_writing(monkeypatch, tmp_path):
-    """In-process, with stderr taken for a terminal: the phases in order, the planning
-    counter and the writing bar reaching 100 %."""
+    """In-process, with stderr taken for a terminal: the phases in order, and the chunk
+    counter of planning and writing reaching its end."""
     monkeypatch.setattr(cli_mod, "_stderr_is_tty", lambda: True)
     res = cli(EXCERPT, "-c", GOLDEN_CONFIG, "-o", tmp_path / "o.csv", "--rate", "200")
     assert res.exit_code == 0, res.stderr
     err = res.stderr
-    i_read, i_plan, i_write = err.index("reading"), err.index("planning ["), err.index("writing  [")
-    assert i_read < i_plan < i_write < err.index("print time")
-    assert re.search(r"planning \[#{30}\] (\d+)/\1 chunks, \d+ subpaths", err), err
-    assert "100.0%" in err
+    i_read, i_plan = err.index("reading"), err.index("planning and writing [")
+    assert i_read < i_plan < err.index("print time")
+    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 chunks, \d+ subpaths", err), err
     # an error clears the line before its message
     res = cli(tmp_path / "missing.gcode", "-c", GOLDEN_CONFIG, "-o", tmp_path / "x.csv")
     assert res.exit_code == 3

@@ -123,8 +123,10 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
         n_jobs = jobs or pipeline.default_jobs()
         bar = _Progress(enabled=not quiet and _stderr_is_tty())
         bar.status(f"reading {name} ...")
+        # streamed: each chunk is planned, sampled, written and dropped in turn, so memory
+        # does not grow with the print's length (the bar counts chunks)
         job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
-                                 progress=bar.planning)
+                                 progress=bar.planning, stream=True)
         blocks = bar.writing(pipeline.iter_samples(job), job)
         with atomic_output(output, overwrite=overwrite, binary=True) as fh:
             if fmt == "csv":
@@ -194,13 +196,15 @@ class _Progress:
 
     def planning(self, done: int, total: int, n_subpaths: int):
         frac = done / total if total else 1.0
-        self._draw(f"planning [{'#' * int(frac * _BAR):<{_BAR}}] {done}/{total} chunks, "
-                   f"{n_subpaths} subpaths")
+        self._draw(f"planning and writing [{'#' * int(frac * _BAR):<{_BAR}}] {done}/{total} "
+                   f"chunks, {n_subpaths} subpaths")
 
     def writing(self, blocks, job):
         """Pass the blocks through, drawing the bar."""
-        if not self.enabled:
+        if not self.enabled or job.streaming:
+            # a streamed job's length is known only at its end: the planning bar goes on
             yield from blocks
+            _clear_line()
             return
         total = max(1, int(round(job.duration_s * job.rate_hz)) + 1)
         done = 0

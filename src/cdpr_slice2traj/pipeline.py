@@ -46,15 +46,59 @@ class Job:
     info: dict = field(default_factory=dict)
 
     @property
+    def streaming(self) -> bool:
+        """Plans made chunk by chunk as the samples are written (figures complete after)."""
+        return isinstance(self.plans, _LazyPlans)
+
+    @property
     def duration_s(self) -> float:
         # fsum: the same total whatever the chunking (-j N)
-        moving = math.fsum(float(d) for p in self.plans for d in p.duration_s)
+        durations = (self.plans.durations if self.streaming
+                     else [float(d) for p in self.plans for d in p.duration_s])
         dw = self.toolpaths.dwells.duration_s
-        return moving + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz)
+        return math.fsum(durations) + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz)
 
     @property
     def unresolved_jerk(self) -> int:
+        if self.streaming:
+            return self.plans.unresolved
         return int(sum(p.unresolved_jerk for p in self.plans))
+
+
+class _LazyPlans:
+    """The chunks of a job, planned when iterated (once), in order, in a process pool for
+    jobs > 1; each plan is dropped by the consumer after sampling, so memory stays flat
+    whatever the print's length. Records what the summary needs as chunks go by."""
+
+    def __init__(self, work, jobs, report, n_subpaths):
+        self.work, self.jobs, self.report, self.n_subpaths = work, jobs, report, n_subpaths
+        self.durations: list[float] = []
+        self.unresolved = 0
+        self.active: dict[str, float] = {}
+
+    def _record(self, plan):
+        self.durations.extend(float(d) for d in plan.duration_s)
+        self.unresolved += int(plan.unresolved_jerk)
+        for k, v in plan.active.items():
+            self.active[k] = self.active.get(k, 0.0) + v
+        self.report(self._done + 1, len(self.work), self.n_subpaths)
+
+    def __iter__(self):
+        self._done = 0
+        if self.jobs > 1 and len(self.work) > 1:
+            import multiprocessing as mp
+            with mp.get_context("fork").Pool(min(self.jobs, len(self.work)),
+                                             initializer=_worker_init) as pool:
+                for plan in pool.imap(_plan_chunk_light, self.work):
+                    self._record(plan)
+                    self._done += 1
+                    yield plan
+        else:
+            for w in self.work:
+                plan = _plan_chunk_light(w)
+                self._record(plan)
+                self._done += 1
+                yield plan
 
 
 def read_path_csv(path: str | Path) -> np.ndarray:
@@ -109,6 +153,13 @@ def _plan_chunk(args):
     return plan_subpaths(sub, cfg, keep_stages=keep, quantum_s=quantum)
 
 
+def _plan_chunk_light(args):
+    """A chunk's plan with its active limits measured and its bounds dropped (the
+    largest arrays, not needed for sampling)."""
+    plan = _plan_chunk(args)
+    return dataclasses.replace(plan, bounds=None, active=active_limits(plan))
+
+
 def _chunks(sub: Subpaths, target_points: int = 200_000):
     """Ranges of subpaths with about ``target_points`` points each."""
     ends = sub.offsets[1:]
@@ -121,11 +172,14 @@ def _chunks(sub: Subpaths, target_points: int = 200_000):
 
 
 def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
-                   keep_stages: bool = False, name: str = "<path>", progress=None) -> Job:
+                   keep_stages: bool = False, name: str = "<path>", progress=None,
+                   stream: bool = False) -> Job:
     """PATHSPLIT and MTTS for every subpath of ``tp``; ``jobs`` worker processes.
 
     ``progress(done, total, n_subpaths)``, if given, is called before planning and after
-    each planned chunk (``done`` of ``total`` chunks, in order)."""
+    each planned chunk (``done`` of ``total`` chunks, in order). With ``stream`` the
+    chunks are planned only as :func:`iter_samples` consumes them (once), and the job's
+    duration and summary are complete after that."""
     rate = float(rate_hz or cfg.output.rate_hz)
     t0 = time.perf_counter()
     sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
@@ -138,6 +192,11 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
     report = progress or (lambda done, total, n: None)
     report(0, len(work), int(sub.n))
+    if stream:
+        job = Job(name, cfg, tp, sub, _LazyPlans(work, jobs, report, int(sub.n)), rate,
+                  warnings=tuple(tp.warnings))
+        job.plan_time_s = time.perf_counter() - t0
+        return job
     plans = []
     if jobs > 1 and len(work) > 1:
         import multiprocessing as mp
@@ -219,9 +278,9 @@ def summary(job: Job) -> dict:
     lengths = sub.lengths_m()
     by_feature = {FEATURE_NAMES[k]: float(lengths[sub.kind == k].sum()) for k in range(3)}
     active: dict[str, float] = {}
-    for p in job.plans:
-        for k, v in active_limits(p).items():
-            active[k] = active.get(k, 0.0) + v
+    for k, v in (job.plans.active.items() if job.streaming else
+                 ((k, v) for p in job.plans for k, v in active_limits(p).items())):
+        active[k] = active.get(k, 0.0) + v
     t = job.totals
     return {
         "input": job.name, "duration_s": job.duration_s, "path_length_m": float(lengths.sum()),
@@ -284,7 +343,8 @@ def _no_motion_text(moves) -> str:
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
-              keep_stages: bool = False, data: bytes | None = None, progress=None) -> Job:
+              keep_stages: bool = False, data: bytes | None = None, progress=None,
+              stream: bool = False) -> Job:
     """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read).
 
     A G-code file in which nothing moves (a firmware macro, a config file) is an
@@ -305,7 +365,7 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
         sha = hashlib.sha256(data).hexdigest()
     front = time.perf_counter() - t0
     job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),
-                         progress=progress)
+                         progress=progress, stream=stream)
     job.front_time_s = front
     job.input_sha256 = sha
     job.info = info

@@ -49,6 +49,7 @@ class Plan:
     stages: list = field(default_factory=list)
     unresolved_jerk: int = 0
     repaired: int = 0           # re-plans after the planner's own check found an excess
+    active: dict = field(default_factory=dict)   # path length each limit binds (streamed jobs)
 
     def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = self.prof_off[j], self.prof_off[j + 1]
