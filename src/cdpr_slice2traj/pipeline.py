@@ -189,6 +189,9 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     # chunks of at most 200,000 points, and at least 4 per worker so that the pool stays
     # busy (the output does not depend on the chunking: subpaths are independent)
     target = 200_000 if jobs <= 1 else min(200_000, max(5_000, len(sub.points_m) // (4 * jobs) + 1))
+    if stream:
+        # a streamed chunk's profiles are what is held in memory: keep them small
+        target = min(target, 20_000)
     work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
     report = progress or (lambda done, total, n: None)
     report(0, len(work), int(sub.n))
