@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 from numba.typed import List
 
-from .acon import _backward
+from .acon import _backward, _forward
 from .arest import _sweep
 from .jcon import SECONDARY_MAX_SLOWDOWN, _jcon, secondary
 from .profile import knot_times
@@ -78,7 +78,7 @@ def _lower_near(s, env, bad_s, factor, current, reach):
 
 
 @nb.njit(cache=True)
-def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_back, dt, quantum, jmax,
+def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, dt, quantum, jmax,
              anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, repair_rounds, jcon_tol):
     """Final profiles of every subpath: (list of s, list of v, durations, unresolved, repaired)."""
     n_sub = len(offsets) - 1
@@ -92,7 +92,7 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_back, d
         b = offsets[j + 1]
         s = s_all[a:b]
         env = x_env.copy() if repair_rounds > 0 else x_env
-        ceiling = _lifted(x_back[a:b], x_env[a:b])
+        ceiling = _lifted(x_ceil[a:b], x_env[a:b])
         js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
         for attempt in range(repair_rounds):
             t = knot_times(js, jv)
@@ -117,7 +117,7 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_back, d
             lowered = _lower_near(s, env[a:b], bad_s, 0.9, cur, 0.01)
             env[a:b] = _neighbour_min(lowered, np.array([0, b - a], np.int64))
             xb = _backward(A, B, C, Q, R, env, s_all, a, b, np.inf)
-            ceiling = _lifted(xb, env[a:b])
+            ceiling = _lifted(_forward(A, B, C, Q, R, xb, s_all, a, b, np.inf), env[a:b])
             js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
             repaired += 1
         unresolved += left

@@ -150,3 +150,9 @@ def backward_one(bounds, x_env: np.ndarray, s_m: np.ndarray, a: int, b: int,
     """The backward bound of one subpath (rows a:b) under the envelope ``x_env`` (M,)."""
     j = np.inf if tangential_jerk_mps3 is None else float(tangential_jerk_mps3)
     return _backward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, x_env, s_m, a, b, j)
+
+
+def acon_one(bounds, x_env: np.ndarray, s_m: np.ndarray, a: int, b: int) -> np.ndarray:
+    """ACON (both passes, no jerk ramp) of one subpath (rows a:b) under ``x_env`` (M,)."""
+    bx = _backward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, x_env, s_m, a, b, np.inf)
+    return _forward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, bx, s_m, a, b, np.inf)

@@ -125,7 +125,7 @@ def _lower_near(s, env, bad_s, factor, current, reach_m=0.01):
     return out
 
 
-def _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum, repair_rounds, check):
+def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds, check):
     """The same stages in one compiled loop over all subpaths (no per-subpath Python)."""
     from ._plan_kernel import plan_all
     lo, hi = cfg.tension_bounds_npkg()
@@ -133,7 +133,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum, repair_rounds
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
     out_s, out_v, durations, unresolved, repaired = plan_all(
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
-        np.asarray(sub.offsets, np.int64), x_env, x_back, cfg.planner.time_step_s, quantum, jerk,
+        np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,
         np.inf if lim.speed_mps is None else lim.speed_mps, check, repair_rounds, 0.05)
@@ -169,11 +169,12 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         raise _workspace_error(sub, bounds, bad, cfg)
     # acceleration-level ACON; the jerk is limited at time resolution by the AREST
     # sweeps and JCON (the grid-level jerk ramp of acon() is too coarse near rest).
-    # The sweeps' ceiling is ACON's backward bound: the largest speed from which the rest
-    # of the subpath can still be followed
+    # The sweeps' ceiling is ACON's curve (both passes): where the envelope allows only a
+    # nonzero tangential acceleration, the backward bound alone can be flat, which no
+    # motion can follow there
     x_acon, x_back = _acon.acon(bounds, x_env, geom.s_m, sub.offsets, None)
     if not keep_stages:
-        return _plan_compiled(sub, cfg, geom, bounds, x_env, x_back, quantum_s or dt,
+        return _plan_compiled(sub, cfg, geom, bounds, x_env, x_acon, quantum_s or dt,
                               repair_rounds, check)
     out_s, out_v, durations, stages = [], [], np.zeros(sub.n), []
     unresolved = 0
@@ -181,7 +182,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     for j in range(sub.n):
         a, b = int(sub.offsets[j]), int(sub.offsets[j + 1])
         s = geom.s_m[a:b]
-        ceiling = _lifted(x_back[a:b], x_env[a:b])
+        ceiling = _lifted(x_acon[a:b], x_env[a:b])
         env = x_env
         for attempt in range(repair_rounds + 1):
             ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk, env)
@@ -195,7 +196,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
             cur = np.minimum(env[a:b], np.interp(s, js, jv * jv))
             env[a:b] = _vcon._neighbour_min(_lower_near(s, env[a:b], bad_s, 0.9, cur),
                                             np.array([0, b - a], np.int64))
-            ceiling = _lifted(_acon.backward_one(bounds, env, geom.s_m, a, b, None), env[a:b])
+            ceiling = _lifted(_acon.acon_one(bounds, env, geom.s_m, a, b), env[a:b])
             repaired += 1
         unresolved += left
         T = duration_s(js, jv)
