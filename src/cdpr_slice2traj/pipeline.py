@@ -75,6 +75,7 @@ class _LazyPlans:
         self.durations: list[float] = []
         self.unresolved = 0
         self.active: dict[str, float] = {}
+        self.wait_s = 0.0
 
     def _record(self, plan):
         self.durations.extend(float(d) for d in plan.duration_s)
@@ -85,17 +86,24 @@ class _LazyPlans:
 
     def __iter__(self):
         self._done = 0
+        self.wait_s = 0.0       # time spent waiting for plans (planning not hidden by writing)
         if self.jobs > 1 and len(self.work) > 1:
             import multiprocessing as mp
             with mp.get_context("fork").Pool(min(self.jobs, len(self.work)),
                                              initializer=_worker_init) as pool:
-                for plan in pool.imap(_plan_chunk_light, self.work):
+                it = pool.imap(_plan_chunk_light, self.work)
+                for _ in range(len(self.work)):
+                    t0 = time.perf_counter()
+                    plan = next(it)
+                    self.wait_s += time.perf_counter() - t0
                     self._record(plan)
                     self._done += 1
                     yield plan
         else:
             for w in self.work:
+                t0 = time.perf_counter()
                 plan = _plan_chunk_light(w)
+                self.wait_s += time.perf_counter() - t0
                 self._record(plan)
                 self._done += 1
                 yield plan
@@ -298,7 +306,8 @@ def summary(job: Job) -> dict:
         "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
         "unresolved_jerk_windows": job.unresolved_jerk,
         "warnings": len(job.warnings), "warning_lines": list(job.warnings[:20]),
-        "plan_time_s": job.plan_time_s, "front_end_time_s": job.front_time_s,
+        "plan_time_s": job.plan_time_s + (job.plans.wait_s if job.streaming else 0.0),
+        "front_end_time_s": job.front_time_s,
         "version": __version__,
     }
 
