@@ -73,11 +73,7 @@ def _durations(job):
 
 
 def _n_chunks(job):
-    from cdpr_slice2traj import pipeline
-    try:
-        return len(list(pipeline._chunks(job.subpaths)))     # private: informative only
-    except Exception:                                        # pragma: no cover
-        return None
+    return len(job.plans) if isinstance(job.plans, list) else None
 
 
 def main(argv=None) -> int:
@@ -163,10 +159,9 @@ def main(argv=None) -> int:
     dn, db = results["none", 1].duration_s, results["blend", 1].duration_s
     print(f"fill smoothing: none {dn:.3f} s, blend {db:.3f} s ({(db / dn - 1) * 100:+.2f} %); "
           f"paper-scale limits of laval-3dof.yaml (v 2 m/s, a 4 m/s^2, jerk 50 m/s^3)")
-    chunks = _n_chunks(results["none", 1])
+    chunks = _n_chunks(results["none", 2])
     if chunks == 1:
-        print("note: PATHSPLIT output fits in one planning chunk, so -j 2 runs serially "
-              "(pipeline._chunks groups about 200,000 points per chunk)")
+        print("note: PATHSPLIT output fits in one planning chunk, so -j 2 runs serially")
 
     if args.profile:
         import cProfile
