@@ -31,6 +31,7 @@ import pytest
 from cdpr_slice2traj import timelaw
 from cdpr_slice2traj.jcon import jcon
 from cdpr_slice2traj.profile import duration_s, interp_x
+from analytic import scurve_min_time
 
 DT = 0.001
 JCON_TOL = 0.05           # jcon()'s default tolerance on the third differences
@@ -91,19 +92,6 @@ def arest_like(L, vmax, amax, jmax):
     return s, v, T
 
 
-def scurve_min_time(L, v, a, j):
-    """Analytic rest-to-rest minimum time under |s'| <= v, |s''| <= a, |s'''| <= j."""
-    def phase(vp):
-        T = vp / a + a / j if vp * j >= a * a else 2.0 * math.sqrt(vp / j)
-        return T, 0.5 * vp * T
-    T, d = phase(v)
-    if 2.0 * d <= L:
-        return L / v + T
-    lo, hi = 0.0, v
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if 2.0 * phase(mid)[1] <= L else (lo, mid)
-    return 2.0 * phase(lo)[0]
 
 
 def output_jerk(s, v, dt=DT, pad=3):

@@ -5,7 +5,7 @@ Expected values, all computed here:
 * straight line, |s'| <= v, |s''| <= a: trapezoid T = L / v + v / a, or, when
   v^2 / a > L, triangle T = sqrt(4 L / a);
 * straight line with |s'''| <= j as well: the rest-to-rest minimum time of the jerk-limited
-  (7-phase) profile, ``scurve_min_time`` below;
+  (7-phase) profile, ``scurve_min_time`` (tests/analytic.py);
 * long circular arc under |a| <= a_max only: speed sqrt(a_max r) in the middle;
 * vertical line near the workspace edge, tension limits binding: for a = (0, 0, a_z) every
   tension is f (1 - a_z / g), so the optimum is the bang-bang solution of
@@ -35,6 +35,7 @@ from cdpr_slice2traj.errors import PlanningError, WorkspaceError
 from cdpr_slice2traj.geometry import evaluate
 from cdpr_slice2traj.planner import STAGES, plan_subpaths
 from cdpr_slice2traj.profile import duration_s, interp_x
+from analytic import scurve_min_time
 
 Q = 0.001                       # duration quantum (s)
 REL_NO_JERK, REL_JERK = 0.005, 0.02
@@ -44,25 +45,6 @@ LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
 TOP, BOTTOM = (0.0, -1.2, 4.5), (0.0, -1.2, 5.5)      # cable 3: 2.26 -> 2.03 N/kg at rest
 
 
-def scurve_min_time(L, v, a, j):
-    """Rest-to-rest minimum time under |s'| <= v, |s''| <= a, |s'''| <= j.
-
-    Accelerating from rest to a peak speed vp takes T(vp) = vp / a + a / j if a is reached
-    (vp j >= a^2), else 2 sqrt(vp / j), covering vp T(vp) / 2 (the phase is point-symmetric
-    about vp / 2). If L >= vp T(v), cruise: T = L / v + T(v); else the peak vp < v solves
-    vp T(vp) = L and T = 2 T(vp).
-    """
-    def phase(vp):
-        T = vp / a + a / j if vp * j >= a * a else 2.0 * math.sqrt(vp / j)
-        return T, 0.5 * vp * T
-    T, d = phase(v)
-    if 2.0 * d <= L:
-        return L / v + T
-    lo, hi = 0.0, v
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if 2.0 * phase(mid)[1] <= L else (lo, mid)
-    return 2.0 * phase(lo)[0]
 
 
 def test_scurve_formula_by_hand():

@@ -2,7 +2,7 @@
 
 * ``scurve(L, vmax, amax, jmax, dt)``: the fastest rest-to-rest move over L under
   |s'| <= vmax, |s''| <= amax, |s'''| <= jmax is the symmetric 7-phase profile whose
-  minimum time is ``scurve_min_time`` below (the same closed form as test_planner.py):
+  minimum time is ``scurve_min_time`` (tests/analytic.py) (the same closed form as test_planner.py):
   accelerating from rest to a peak speed vp takes T(vp) = vp / a + a / j if a is reached
   (vp j >= a^2), else 2 sqrt(vp / j), and covers vp T(vp) / 2; cruise if L >= vp T(v), else
   the peak vp < v solves vp T(vp) = L. Its duration as the profile convention reads it
@@ -42,6 +42,7 @@ from cdpr_slice2traj.pathsplit import pathsplit
 from cdpr_slice2traj.profile import knot_times
 from cdpr_slice2traj.types import Toolpaths
 from cdpr_slice2traj.vcon import vcon
+from analytic import scurve_min_time
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.001
@@ -51,19 +52,6 @@ VMAX, AMAX, JMAX = 2.0, 4.0, 50.0           # configs/laval-3dof.yaml limits
 REL_TOL, JERK_REL_TOL = 0.02, 0.10          # as test_planner_e2e.py / cdpr-plan check
 
 
-def scurve_min_time(L, v, a, j):
-    """Rest-to-rest minimum time under |s'| <= v, |s''| <= a, |s'''| <= j (see docstring)."""
-    def phase(vp):
-        T = vp / a + a / j if vp * j >= a * a else 2.0 * math.sqrt(vp / j)
-        return T, 0.5 * vp * T
-    T, d = phase(v)
-    if 2.0 * d <= L:
-        return L / v + T
-    lo, hi = 0.0, v
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if 2.0 * phase(mid)[1] <= L else (lo, mid)
-    return 2.0 * phase(lo)[0]
 
 
 def regime(L, v, a, j):
