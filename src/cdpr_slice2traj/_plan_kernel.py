@@ -10,7 +10,7 @@ from numba.typed import List
 
 from .acon import _backward, _forward
 from .arest import _sweep
-from .jcon import SECONDARY_MAX_SLOWDOWN, _jcon, secondary
+from .jcon import SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary
 from .profile import knot_times
 from .vcon import _neighbour_min
 from .verify import excess
@@ -55,10 +55,13 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env)
 @nb.njit(cache=True)
 def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
     """JCON's secondary technique for a subpath it left with jerk excess, taken when it
-    costs at most SECONDARY_MAX_SLOWDOWN of the subpath's time."""
+    costs at most SECONDARY_MAX_SLOWDOWN of the subpath's time or SECONDARY_MAX_EXTRA_S."""
     ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax, dt)
-    if len(ss) >= 2 and knot_times(ss, sv)[-1] <= SECONDARY_MAX_SLOWDOWN * knot_times(js, jv)[-1]:
-        return ss, sv, 0
+    if len(ss) >= 2:
+        t_old = knot_times(js, jv)[-1]
+        t_new = knot_times(ss, sv)[-1]
+        if t_new <= max(SECONDARY_MAX_SLOWDOWN * t_old, t_old + SECONDARY_MAX_EXTRA_S):
+            return ss, sv, 0
     return js, jv, left
 
 

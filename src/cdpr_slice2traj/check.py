@@ -10,9 +10,10 @@ position rebuilt from the cable lengths of sample k alone, l_k the cable lengths
 
 - speed            ``|v_k|``,  ``v_k = (p_{k+1} - p_{k-1}) / (2 dt)``
 - acceleration     ``|a_k|``,  ``a_k = (p_{k+1} - 2 p_k + p_{k-1}) / dt^2``
-- tangential jerk  ``|(s_{k+1} - 2 s_k + s_{k-1}) / dt^2|`` with ``s_k = |v_k|`` the speed,
-                   i.e. the second central difference of the speed = d^3 s / dt^3 where s is
-                   the arc length travelled (a stop with a kink in the speed shows up here)
+- tangential jerk  ``|a_t,{k+1} - a_t,{k-1}| / (2 dt)`` with ``a_t,k = v_k . a_k / |v_k|`` the
+                   tangential acceleration (d^3 s / dt^3, s the arc length travelled); below
+                   ``SLOW_MPS`` (1 mm/s), where the tangent is undefined, the jerk ``|p'''|``,
+                   which bounds it (a stop with a kink in the speed shows up either way)
 - jerk             ``|p_{k+2} - 2 p_{k+1} + 2 p_{k-1} - p_{k-2}| / (2 dt^3)`` (5-point central)
 - cable speed / acceleration / jerk: the same stencils on each cable length, worst cable
 - tensions         ``tau_k = M_k^-1 (g - a_k)`` per kg, M_k = [e_1 e_2 e_3] at p_k,
@@ -75,6 +76,7 @@ from .errors import InputError
 TOPIC = "/cdpr/trajectory"
 SCHEMA_NAME = "cdpr.TrajectorySample"
 FK_RESIDUAL_TOL_M = 1e-6     # cable lengths inconsistent with any point by more than this fail
+SLOW_MPS = 1e-3              # below this speed the tangent is undefined (see tangential jerk)
 CSV_CHUNK_BYTES = 1 << 23    # 8 MiB of CSV text per block
 MCAP_BATCH = 1 << 16         # messages decoded per block
 _GRID_SAMPLES = 1024         # samples looked at before the time grid is decided
@@ -1151,8 +1153,9 @@ class _Checker:
         if self.N > 3:
             self.notes.append("more than 3 cables: tensions are the minimum-norm distribution "
                               "M^T (M M^T)^-1 (g - a), a conservative choice")
-        self.notes.append("tangential jerk = second central difference of the speed |v| "
-                          "(d^3 s/dt^3); the machine is taken at rest before and after the file")
+        self.notes.append("tangential jerk = rate of the tangential acceleration v.a/|v| "
+                          "(d^3 s/dt^3), |p'''| below 1 mm/s; the machine is taken at rest before "
+                          "and after the file")
         return CheckReport(
             path=self.path, format=self.fmt, n_samples=self.n, n_cables=self.N, dt_s=self.dt,
             rate_hz=1.0 / self.dt, rate_source=self.rate_source,
@@ -1170,8 +1173,15 @@ class _Checker:
         d1 = P[:, 2:] - P[:, :-2]                              # centred at 1 .. m-2
         sig = np.sqrt(_dot(d1, d1)) * (0.5 / dt)              # speed |v| at 1 .. m-2
         acc = (pp1 - 2.0 * p0 + pm1) * (1.0 / (dt * dt))
-        jt = np.abs(sig[2:] - 2.0 * sig[1:-1] + sig[:-2]) * (1.0 / (dt * dt))
         jv = (pp2 - 2.0 * pp1 + 2.0 * pm1 - pm2) * (0.5 / dt ** 3)
+        # tangential jerk: the rate of the tangential acceleration a_t = v.a / |v|. Near rest
+        # the tangent is undefined (and |v| of noise-level steps kinks where the path turns):
+        # there the jerk's magnitude, which bounds it, is taken instead
+        a_c = (P[:, 2:] - 2.0 * P[:, 1:-1] + P[:, :-2]) * (1.0 / (dt * dt))   # at 1 .. m-2
+        a_t = _dot(d1, a_c) * (0.5 / dt) / np.maximum(sig, 1e-300)
+        jt = np.abs(a_t[2:] - a_t[:-2]) * (0.5 / dt)
+        slow = sig[1:-1] < SLOW_MPS
+        jt = np.where(slow, np.sqrt(_dot(jv, jv)), jt)
         stepv = p0 - pm1
         lm2, lm1, l0, lp1, lp2 = L[:, 0:m - 4], L[:, 1:m - 3], L[:, c], L[:, 3:m - 1], L[:, 4:m]
         ls = np.abs(lp1 - lm1) * (0.5 / dt)
