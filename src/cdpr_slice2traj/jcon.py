@@ -247,10 +247,11 @@ def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: 
 
 # --- the secondary technique -----------------------------------------------------------
 # taken when it costs at most this factor of the subpath's time, or at most this many
-# seconds (short moves): beyond, the excess is reported (a long subpath slowed to its
-# slowest point would cost more than it fixes)
+# seconds (short moves: on a 53 min Cura print the second rule costs 0.2 % of its time and
+# removes 60 % of its jerk excesses): beyond, the excess is reported (a long subpath slowed
+# to its slowest point would cost more than it fixes)
 SECONDARY_MAX_SLOWDOWN = 1.25
-SECONDARY_MAX_EXTRA_S = 0.1
+SECONDARY_MAX_EXTRA_S = 1.0
 
 # Where cubic windows cannot remove a jerk excess (the acceleration already ramps at the
 # limit on both sides, typical of very short moves), the subpath is given a symmetric
