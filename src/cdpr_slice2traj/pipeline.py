@@ -87,26 +87,27 @@ class _LazyPlans:
     def __iter__(self):
         self._done = 0
         self.wait_s = 0.0       # time spent waiting for plans (planning not hidden by writing)
-        if self.jobs > 1 and len(self.work) > 1:
-            import multiprocessing as mp
-            with mp.get_context("fork").Pool(min(self.jobs, len(self.work)),
-                                             initializer=_worker_init) as pool:
-                it = pool.imap(_plan_chunk_light, self.work)
-                for _ in range(len(self.work)):
-                    t0 = time.perf_counter()
-                    plan = next(it)
-                    self.wait_s += time.perf_counter() - t0
-                    self._record(plan)
-                    self._done += 1
-                    yield plan
-        else:
-            for w in self.work:
-                t0 = time.perf_counter()
-                plan = _plan_chunk_light(w)
-                self.wait_s += time.perf_counter() - t0
-                self._record(plan)
-                self._done += 1
-                yield plan
+        plans = _run_chunks(self.work, self.jobs, _plan_chunk_light)
+        while True:
+            t0 = time.perf_counter()
+            plan = next(plans, None)
+            self.wait_s += time.perf_counter() - t0
+            if plan is None:
+                return
+            self._record(plan)
+            self._done += 1
+            yield plan
+
+
+def _run_chunks(work, jobs, fn):
+    """fn over the chunks, in order: in a pool of ``jobs`` worker processes when there is
+    more than one of each, else in this process."""
+    if jobs > 1 and len(work) > 1:
+        import multiprocessing as mp
+        with mp.get_context("fork").Pool(min(jobs, len(work)), initializer=_worker_init) as pool:
+            yield from pool.imap(fn, work)
+    else:
+        yield from map(fn, work)
 
 
 def read_path_csv(path: str | Path) -> np.ndarray:
@@ -209,16 +210,9 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
         job.plan_time_s = time.perf_counter() - t0
         return job
     plans = []
-    if jobs > 1 and len(work) > 1:
-        import multiprocessing as mp
-        with mp.get_context("fork").Pool(min(jobs, len(work)), initializer=_worker_init) as pool:
-            for plan in pool.imap(_plan_chunk, work):       # in order, as map
-                plans.append(plan)
-                report(len(plans), len(work), int(sub.n))
-    else:
-        for w in work:
-            plans.append(_plan_chunk(w))
-            report(len(plans), len(work), int(sub.n))
+    for plan in _run_chunks(work, jobs, _plan_chunk):
+        plans.append(plan)
+        report(len(plans), len(work), int(sub.n))
     job = Job(name, cfg, tp, sub, plans, rate, warnings=tuple(tp.warnings))
     job.plan_time_s = time.perf_counter() - t0
     return job
