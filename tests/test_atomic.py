@@ -129,3 +129,21 @@ def test_sigint_mid_write_leaves_nothing(tmp_path):
             proc.kill()
     assert proc.returncode != 0 and b"KeyboardInterrupt" in err
     assert os.listdir(tmp_path) == []
+
+
+def test_remove_pending_removes_open_temporaries_only(tmp_path):
+    """What the CLI's interrupt handler calls when it cannot unwind: the open temporary file
+    goes, a committed output stays."""
+    from cdpr_slice2traj import atomic
+    with atomic_output(tmp_path / "done.csv", overwrite=False, binary=False) as fh:
+        fh.write("a\n")
+    with pytest.raises(OutputError):         # its file is gone: nothing to rename
+        with atomic_output(tmp_path / "open.csv", overwrite=False, binary=False) as fh:
+            fh.write("b\n")
+            fh.flush()
+            assert len(list(tmp_path.glob(".open.csv.*.tmp"))) == 1
+            atomic.remove_pending()
+            assert list(tmp_path.glob(".open.csv.*.tmp")) == []
+            assert atomic._PENDING == set()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["done.csv"]
+    assert (tmp_path / "done.csv").read_text() == "a\n"

@@ -365,9 +365,10 @@ def _big_input() -> Path:
     return big
 
 
-def _start(big, out):
+def _start(big, out, env=None):
     return subprocess.Popen([sys.executable, "-m", "cdpr_slice2traj.cli", str(big), "-c", str(CONFIG),
-                             "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                             "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env)
 
 
 def _interrupted_cleanly(proc, out: Path):
@@ -381,22 +382,28 @@ def _interrupted_cleanly(proc, out: Path):
     return err
 
 
-def test_sigint_after_a_second_leaves_nothing(tmp_path):
+@pytest.mark.parametrize("cache", ["cold", "warm"])
+def test_one_sigint_after_a_second_leaves_nothing(tmp_path, cache):
+    """One Ctrl-C, 1.5 s in: with an empty numba cache the run is compiling its kernels
+    (where ctypes would swallow a KeyboardInterrupt), with the cache it is planning."""
     big = _big_input()
     out = tmp_path / "big.csv"
-    proc = _start(big, out)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "nbcache")) if cache == "cold" else None
+    proc = _start(big, out, env)
     time.sleep(1.5)
     assert proc.poll() is None, "the run finished before it could be interrupted"
-    # a Ctrl-C that lands inside numba's cache callback (a first run compiling its kernels)
-    # is swallowed by ctypes; a user presses again: so does the test, until the run ends
-    for _ in range(40):
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=0.5)
-            break
-        except subprocess.TimeoutExpired:
-            continue
-    _interrupted_cleanly(proc, out)
+    proc.send_signal(signal.SIGINT)
+    err = _interrupted_cleanly(proc, out)
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert "interrupted; no output written" in err
+
+
+def test_interrupt_handler_restored_after_plan(small_csv, tmp_path):
+    """``plan`` handles Ctrl-C and SIGTERM itself, and gives the caller's handlers back."""
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    res = cli(small_csv, "-c", CONFIG, "-o", tmp_path / "o.csv", "-q")
+    assert res.exit_code == 0, res.stderr
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

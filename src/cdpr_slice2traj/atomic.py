@@ -17,6 +17,15 @@ from typing import IO, Iterator
 
 from .errors import OutputError
 
+_PENDING: set[str] = set()    # temporary files not yet renamed or removed
+
+
+def remove_pending() -> None:
+    """Remove every temporary file still open, for a process ending without unwinding
+    (the CLI's interrupt handler when a KeyboardInterrupt cannot be raised)."""
+    for tmp in list(_PENDING):
+        _remove(tmp)
+
 
 @contextlib.contextmanager
 def atomic_output(dest: str | Path, *, overwrite: bool, binary: bool) -> Iterator[IO]:
@@ -44,6 +53,7 @@ def atomic_output(dest: str | Path, *, overwrite: bool, binary: bool) -> Iterato
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     except OSError as exc:
         raise OutputError(f"cannot create output: {exc.strerror}", file=name) from None
+    _PENDING.add(tmp)
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         if binary:
@@ -63,6 +73,7 @@ def atomic_output(dest: str | Path, *, overwrite: bool, binary: bool) -> Iterato
             except OSError as exc:
                 raise OutputError(f"cannot write output: {exc.strerror}", file=name) from None
         _commit(tmp, path, overwrite=overwrite, name=name)
+        _PENDING.discard(tmp)
     except BaseException:
         _remove(tmp)
         raise
@@ -85,12 +96,13 @@ def _commit(tmp: str, path: Path, *, overwrite: bool, name: str) -> None:
                 raise OutputError("exists; use --overwrite", file=name) from None
             os.replace(tmp, path)
         else:
-            os.unlink(tmp)
+            _remove(tmp)
     except OSError as exc:
         raise OutputError(f"cannot write output: {exc.strerror}", file=name) from None
 
 
 def _remove(tmp: str) -> None:
+    _PENDING.discard(tmp)
     with contextlib.suppress(OSError):
         os.unlink(tmp)
 

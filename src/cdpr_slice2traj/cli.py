@@ -77,8 +77,30 @@ def _stderr_is_tty() -> bool:
         return False
 
 
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
+def _interrupt(signum, frame):
+    """Ctrl-C or SIGTERM: a KeyboardInterrupt, which unwinds and removes the output's
+    temporary file. Inside numba's compiler (a first run compiling its kernels) ctypes
+    would swallow it and the half-done compile would fail, so there the temporary files
+    and workers are removed here and the process ends at once."""
+    if not _in_compiler(frame):
+        raise KeyboardInterrupt
+    import multiprocessing as mp
+    from .atomic import remove_pending
+    remove_pending()
+    for child in mp.active_children():
+        child.terminate()
+    _clear_line()
+    click.echo("cdpr-plan: interrupted; no output written", err=True)
+    os._exit(130)
+
+
+def _in_compiler(frame) -> bool:
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if f"{os.sep}numba{os.sep}" in name or f"{os.sep}llvmlite{os.sep}" in name:
+            return True
+        frame = frame.f_back
+    return False
 
 
 @click.group(cls=_DefaultGroup, context_settings={"help_option_names": ["-h", "--help"]},
@@ -105,9 +127,20 @@ def main():
 @click.option("-v", "--verbose", is_flag=True, help="Tracebacks on errors.")
 def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
              quiet, verbose):
+    # restored on the way out, so a Python caller (or a test runner) keeps its own
+    old = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
+              quiet, verbose)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
+          quiet, verbose):
     from . import pipeline
     from .atomic import atomic_output
-    signal.signal(signal.SIGTERM, _sigterm)
     try:
         cfg = load_config(config_path)
         if rate_hz is not None and not rate_hz > 0:
