@@ -152,8 +152,10 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     first_touch = -1.0
     following = False
     L = s_grid[b - 1] - s_grid[a]
-    out_r = np.empty(max_steps * 2 + 200)
-    out_v = np.empty(max_steps * 2 + 200)
+    # grown as needed: a buffer sized for max_steps costs more to map than a short
+    # subpath takes to plan
+    out_r = np.empty(1024)
+    out_v = np.empty(1024)
     out_r[0] = 0.0
     out_v[0] = 0.0
     r = 0.0
@@ -163,6 +165,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     i = b - 2 if reverse else a
     kc = len(cs) - 2 if reverse else 0
     for _ in range(max_steps):
+        if n + 24 > len(out_r):
+            out_r = _grown(out_r, n)
+            out_v = _grown(out_v, n)
         sg = s_grid[a] + (L - r if reverse else r)
         i = _grid_index(s_grid, a, b, i, sg)
         # knots this step may cross (ahead by up to 1.5 v dt plus the next knot)
@@ -317,6 +322,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         out_v[n] = v_new
         n += 1
         r, v, acc = r_new, v_new, a_new
+    if n + len(cs) + 2 > len(out_r):
+        out_r = _grown(out_r, n, n + len(cs) + 2)
+        out_v = _grown(out_v, n, n + len(cs) + 2)
     if first_touch >= 0.0 and r >= splice_r and out_r[n - 1] < L:
         # take the ceiling's own knots from here to the end (forward sweeps only),
         # scaled to the speed reached so there is no jump (a uniformly slower stop
@@ -345,6 +353,14 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             rv[q] = out_v[q]
     rs, rv = _drop_rest_runs(rs, rv)
     return rs, rv, first_touch
+
+
+@nb.njit(cache=True)
+def _grown(buf, n, at_least=0):
+    """A copy of buf[:n] in a buffer twice as long (or at_least)."""
+    out = np.empty(max(2 * len(buf), at_least))
+    out[:n] = buf[:n]
+    return out
 
 
 @nb.njit(cache=True)

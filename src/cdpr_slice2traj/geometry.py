@@ -175,7 +175,15 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
         h01 = -2 * x ** 3 + 3 * x ** 2
         h11 = x ** 3 - x ** 2
         t = min(max(h10 * ds * g0 + h01 * h + h11 * ds * g1, 0.0), h)
-        for _ in range(1):
+        # where |p_u| is the same at both ends and the middle (a straight or evenly bent
+        # segment) the guess is already exact to rounding: the step (8 evaluations of
+        # |p_u|) is skipped
+        steps = 1
+        if abs(g1 - g0) <= 1e-12 * g0:
+            gm = 1.0 / max(_du(points, u, d2u, j, 0.5 * h, out_p), 1e-300)
+            if abs(gm - g0) <= 1e-12 * g0:
+                steps = 0
+        for _ in range(steps):
             f = _partial_length(points, u, d2u, j, t, out_p) - target
             sp = _du(points, u, d2u, j, t, out_p)
             if sp <= 0.0:
