@@ -94,7 +94,10 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
         a = offsets[j]
         b = offsets[j + 1]
         s = s_all[a:b]
-        env = x_env.copy() if repair_rounds > 0 else x_env
+        # the chunk's envelope, copied only when a repair lowers it (a copy per subpath
+        # would move the whole chunk's array 10^4 times)
+        env = x_env
+        own_env = False
         ceiling = _lifted(x_ceil[a:b], x_env[a:b])
         js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
         for attempt in range(repair_rounds):
@@ -113,6 +116,9 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
                 if ex[q] > 0.0:
                     bad_s[w] = ss[q]
                     w += 1
+            if not own_env:
+                env = x_env.copy()
+                own_env = True
             cur = np.empty(b - a)
             xq = np.interp(s, js, jv * jv)
             for i in range(b - a):
