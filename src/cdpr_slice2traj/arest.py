@@ -62,8 +62,9 @@ def _ceil(cs, cx, k, sq):
 
 @nb.njit(cache=True)
 def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
-                reverse):
+                reverse, floor_max, x_top):
     """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
+    (``floor_max``, rows a:b, bounds the floor at any x up to ``x_top``: _floor_bounds.)
 
     The braking ramps the acceleration down at jmax until it reaches the hardest braking
     the bounds allow where it is (which can lie well below today's: the ceiling may be a
@@ -80,16 +81,19 @@ def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt
     for _q in range(400):
         sg = s_grid[a] + (L - rq if reverse else rq)
         i = _grid_index(s_grid, a, b, i, min(max(sg, s_grid[a]), s_grid[b - 1]))
-        lo, hi = u_interval(A, B, C, Q, R, i, vq * vq)
-        floor = -hi if reverse else lo
-        if not (floor <= 20.0 and floor >= -20.0):
-            floor = -20.0 if floor < -20.0 else 0.0
-        if aq <= floor and held * h > 0.02:
-            # braking as hard as allowed for a while and still under: safe
-            return False
-        if aq <= floor:
-            held += 1
-        a2 = max(aq - jmax * h, floor)
+        a2 = aq - jmax * h
+        if not (a2 > floor_max[i - a] and vq * vq <= x_top):
+            # the floor may bind on this step: evaluate it (else it lies below a2)
+            lo, hi = u_interval(A, B, C, Q, R, i, vq * vq)
+            floor = -hi if reverse else lo
+            if not (floor <= 20.0 and floor >= -20.0):
+                floor = -20.0 if floor < -20.0 else 0.0
+            if aq <= floor and held * h > 0.02:
+                # braking as hard as allowed for a while and still under: safe
+                return False
+            if aq <= floor:
+                held += 1
+            a2 = max(a2, floor)
         v2 = vq + 0.5 * (aq + a2) * h
         if v2 <= 0.0:
             return False
@@ -104,6 +108,24 @@ def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt
         if vq * vq > xc:
             return True
     return False
+
+
+@nb.njit(cache=True)
+def _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse):
+    """Per row a:b, an upper bound of the look-ahead's (clipped) floor at any x in
+    [0, x_top]: the feasible (u, x) set of a row is convex, so its lower u edge (upper,
+    in reverse) is convex in x and largest at an end of the interval (an end outside the
+    set gives no bound)."""
+    out = np.empty(b - a)
+    for i in range(a, b):
+        lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
+        lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
+        m = max(-hi0, -hi1) if reverse else max(lo0, lo1)
+        if lo0 > hi0 or lo1 > hi1 or not m <= 20.0:
+            out[i - a] = 20.0
+        else:
+            out[i - a] = max(m, -20.0)
+    return out
 
 
 # relative error allowed in a knot interval's time (see _sub_steps)
@@ -164,6 +186,10 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     n = 1
     i = b - 2 if reverse else a
     kc = len(cs) - 2 if reverse else 0
+    x_top = 0.0
+    for q in range(len(cx)):
+        x_top = max(x_top, cx[q])
+    floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
     for _ in range(max_steps):
         if n + 24 > len(out_r):
             out_r = _grown(out_r, n)
@@ -216,7 +242,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 first_touch = r if first_touch < 0.0 else first_touch
                 break
         if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
-                                                       v, acc, a_new, r, dt, jmax, L, reverse):
+                                                       v, acc, a_new, r, dt, jmax, L, reverse,
+                                                       floor_max, x_top):
             a_new = max(acc - jmax * dt, amin)
         v_new = v + 0.5 * (acc + a_new) * dt
         if v_new < 0.0:
