@@ -115,8 +115,12 @@ def _same_side(sgn0, a, eps):
 @nb.njit(cache=True)
 def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign):
     """Smallest acceptable window around sample k: (ka, kb, T, A, B, C, D) or ka < 0."""
-    ka = k - 1
-    kb = k + 1
+    # the smallest window spans the whole stencil that read the excess at k: the third
+    # difference of grid 0 reads samples k-1 .. k+2 and that of the half-step grid the
+    # times k-1.5 .. k+1.5 dt, so a kink anywhere in k-2 .. k+2 may be the one read (a
+    # window k-1 .. k+1 can be accepted, and counted as a fix, with the kink outside it)
+    ka = max(k - 2, END_GUARD)
+    kb = min(k + 2, K - END_GUARD)
     # each side's sign is read a few samples outside the kink, so a window may
     # straddle the sign change the kink itself makes (a peak or a valley)
     sg_a = _sign(acc[max(k - 4, 0)], eps)
