@@ -107,11 +107,10 @@ def output_jerk(s, v, dt=DT, pad=3):
 # JCON has only the paper's primary (cubic) technique: a kink with the acceleration
 # already ramping at the full jerk limit on both sides is reported, not fixed (the
 # secondary technique of the paper's Fig. 9 is not implemented yet)
-_NO_FALLBACK = pytest.mark.xfail(strict=True, reason="JCON secondary technique (Fig. 9) "
-                                 "not implemented: the kink is reported as unresolved")
 CASES = [(0.6, 0.5, 2.0, 10.0), (0.6, 0.5, 2.0, 50.0), (0.1, 2.0, 4.0, 50.0),
          (1.0, 2.0, 4.0, 50.0), (0.3, 2.0, 4.0, 50.0)]
-CASES_RESOLVED = [pytest.param(*CASES[0], marks=_NO_FALLBACK)] + CASES[1:]
+CASES_RESOLVED = CASES     # the first case needed the secondary technique until JCON's first window
+                          # spanned the stencil that read the kink (jcon._find_window)
 
 
 @pytest.mark.parametrize("L, vmax, amax, jmax", CASES)
