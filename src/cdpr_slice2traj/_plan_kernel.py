@@ -12,6 +12,7 @@ from .acon import _backward, _forward
 from .arest import _sweep
 from .jcon import SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary
 from .profile import knot_times
+from .sampled_jerk import sampled_jerk
 from .vcon import _neighbour_min
 from .verify import excess
 
@@ -65,6 +66,87 @@ def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
     return js, jv, left
 
 
+# the output check allows the limit x (1 + check.jerk_rel_tol = 0.10) and its readings of
+# 1 nm lengths are noisy by 2-3 m/s^3: the planner's own reading keeps JCON's 5 %
+SAMPLED_JERK_TOL = 0.05
+# the safety net's candidates, fastest first: AREST and JCON again at these fractions of
+# the jerk limit (near rest on a curl of the path the check's |p'''| holds curvature
+# terms that grow with the jerk squared), then the S-curve at these
+RESHAPE_JERK = (0.8, 0.6, 0.45, 0.3, 0.2)
+FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
+
+
+@nb.njit(cache=True)
+def _to_quantum(js, jv, quantum):
+    """The profile stretched to a whole number of quanta: (v, duration)."""
+    T = knot_times(js, jv)[-1]
+    steps = max(1, int(np.ceil(T / quantum - 1e-9)))
+    return jv * (T / (steps * quantum)), steps * quantum
+
+
+@nb.njit(cache=True)
+def _within_limits(points, u_all, s_all, d2u, a, b, js, jv, dt, anchors, gravity, tau_min,
+                   tau_max, amax, vmax, check_tol):
+    """The planner's own check (verify.excess) of speed, acceleration and tensions."""
+    t = knot_times(js, jv)
+    _, ex = excess(points, u_all, s_all, d2u, a, b, t, js, jv, dt, anchors, gravity, tau_min,
+                   tau_max, amax, vmax, check_tol)
+    for q in range(len(ex)):
+        if ex[q] > 0.0:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _safety_net(A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jmax, dt, quantum,
+                jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, jv, dur):
+    """The final (stretched) profile of rows a:b, read at its output samples as the output
+    check reads the tangential jerk (sampled_jerk.py). Where it exceeds the limit, the
+    fastest of the candidates that read within it: AREST + JCON again at a lower jerk
+    (RESHAPE_JERK; kept only if the planner's check of speed, acceleration and tensions
+    passes too), and the secondary technique's jerk-limited S-curve (within every limit by
+    construction) at the limit or lower (FALLBACK_JERK: the first that reads within).
+    Returns (s, v, duration, samples still over, fell back)."""
+    if not jmax < np.inf:
+        return js, jv, dur, 0, False
+    limit = jmax * (1.0 + SAMPLED_JERK_TOL)
+    _, over = sampled_jerk(points, u_all, s_all, d2u, a, b, js, jv, quantum, limit)
+    if over == 0:
+        return js, jv, dur, 0, False
+    best_s = js
+    best_v = jv
+    best_d = np.inf
+    for f in RESHAPE_JERK:
+        rs, rv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax * f, jcon_tol, env)
+        T = knot_times(rs, rv)[-1]
+        if not np.isfinite(T) or T <= 0.0:
+            continue
+        rv2, d2 = _to_quantum(rs, rv, quantum)
+        if d2 >= best_d:
+            continue
+        _, o2 = sampled_jerk(points, u_all, s_all, d2u, a, b, rs, rv2, quantum, limit)
+        if o2 == 0 and _within_limits(points, u_all, s_all, d2u, a, b, rs, rv2, dt, anchors,
+                                      gravity, tau_min, tau_max, amax, vmax, check_tol):
+            # no break: a lower jerk is not always slower (JCON may hand a subpath to the
+            # secondary technique at one jerk and not at another)
+            best_s, best_v, best_d = rs, rv2, d2
+    L = s_all[b - 1] - s_all[a]
+    for f in FALLBACK_JERK:
+        ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax * f, dt)
+        if len(ss) < 2:
+            break
+        sv2, d2 = _to_quantum(ss, sv, quantum)
+        if d2 >= best_d:
+            break       # a lower jerk is slower still
+        _, o2 = sampled_jerk(points, u_all, s_all, d2u, a, b, ss, sv2, quantum, limit)
+        if o2 == 0:
+            best_s, best_v, best_d = ss, sv2, d2
+            break
+    if best_d < np.inf:
+        return best_s, best_v, best_d, 0, True
+    return js, jv, dur, over, False
+
+
 @nb.njit(cache=True)
 def _lower_near(s, env, bad_s, factor, current, reach):
     out = env.copy()
@@ -83,13 +165,15 @@ def _lower_near(s, env, bad_s, factor, current, reach):
 @nb.njit(cache=True)
 def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, dt, quantum, jmax,
              anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, repair_rounds, jcon_tol):
-    """Final profiles of every subpath: (list of s, list of v, durations, unresolved, repaired)."""
+    """Final profiles of every subpath: (list of s, list of v, durations, unresolved,
+    repaired, fallbacks); fallbacks: subpaths the safety net gave the S-curve."""
     n_sub = len(offsets) - 1
     out_s = List()
     out_v = List()
     durations = np.zeros(n_sub)
     unresolved = 0
     repaired = 0
+    fallbacks = 0
     for j in range(n_sub):
         a = offsets[j]
         b = offsets[j + 1]
@@ -123,16 +207,20 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
             ceiling = _lifted(_forward(A, B, C, Q, R, xb, s_all, a, b, np.inf), env[a:b])
             js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
             repaired += 1
-        unresolved += left
         T = knot_times(js, jv)[-1]
         if not np.isfinite(T) or T <= 0.0:
+            unresolved += left
             durations[j] = -1.0
             out_s.append(js)
             out_v.append(jv)
             continue
-        steps = max(1, int(np.ceil(T / quantum - 1e-9)))
-        scale = T / (steps * quantum)
-        out_s.append(js)
-        out_v.append(jv * scale)
-        durations[j] = steps * quantum
-    return out_s, out_v, durations, unresolved, repaired
+        sv, dur = _to_quantum(js, jv, quantum)
+        fs, fv, dur, over, fell = _safety_net(
+            A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jmax, dt, quantum,
+            jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, sv, dur)
+        unresolved += 0 if fell else left + over
+        fallbacks += 1 if fell else 0
+        out_s.append(fs)
+        out_v.append(fv)
+        durations[j] = dur
+    return out_s, out_v, durations, unresolved, repaired, fallbacks

@@ -25,7 +25,7 @@ from .pathsplit import Subpaths
 from .profile import duration_s
 from .timelaw import time_law
 from .verify import excess
-from ._plan_kernel import _use_secondary
+from ._plan_kernel import _safety_net, _to_quantum, _use_secondary
 
 STAGES = ("vcon", "acon", "arest", "jcon")
 
@@ -35,7 +35,9 @@ class Plan:
     """Planned subpaths. Profiles are ragged (s, v) polylines: rows prof_off[j]:prof_off[j+1].
 
     duration_s (S,) per subpath (a whole number of steps); stages: per subpath a dict
-    stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: JCON windows left as is.
+    stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: JCON windows left as is plus
+    output samples still reading above the tangential-jerk limit (the safety net found no
+    S-curve that reads within it); fallbacks: subpaths given the safety net's S-curve.
     """
 
     sub: Subpaths
@@ -50,6 +52,7 @@ class Plan:
     unresolved_jerk: int = 0
     repaired: int = 0           # re-plans after the planner's own check found an excess
     active: dict = field(default_factory=dict)   # path length each limit binds (streamed jobs)
+    fallbacks: int = 0          # subpaths whose samples read above the jerk limit: S-curve
 
     def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         a, b = self.prof_off[j], self.prof_off[j + 1]
@@ -131,7 +134,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
-    out_s, out_v, durations, unresolved, repaired = plan_all(
+    out_s, out_v, durations, unresolved, repaired, fallbacks = plan_all(
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
         np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
@@ -146,7 +149,8 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return Plan(sub, geom, bounds, np.concatenate(list(out_s)) if len(out_s) else np.zeros(0),
                 np.concatenate(list(out_v)) if len(out_v) else np.zeros(0), off, durations,
-                cfg.planner.time_step_s, [], int(unresolved), int(repaired))
+                cfg.planner.time_step_s, [], int(unresolved), int(repaired),
+                fallbacks=int(fallbacks))
 
 
 def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
@@ -179,6 +183,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     out_s, out_v, durations, stages = [], [], np.zeros(sub.n), []
     unresolved = 0
     repaired = 0
+    fallbacks = 0
     for j in range(sub.n):
         a, b = int(sub.offsets[j]), int(sub.offsets[j + 1])
         s = geom.s_m[a:b]
@@ -198,21 +203,30 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
                                             np.array([0, b - a], np.int64))
             ceiling = _lifted(_acon.acon_one(bounds, env, geom.s_m, a, b), env[a:b])
             repaired += 1
-        unresolved += left
         T = duration_s(js, jv)
         if not math.isfinite(T) or T <= 0:
             raise PlanningError(f"subpath {j} got no finite duration", line=int(sub.line[a]))
         q = quantum_s or dt
-        steps = max(1, math.ceil(T / q - 1e-9))
-        scale = T / (steps * q)
-        out_s.append(js)
-        out_v.append(jv * scale)
-        durations[j] = steps * q
+        sv, dur = _to_quantum(js, jv, q)
+        # the output's own reading of the tangential jerk; the S-curve where it exceeds
+        lo, hi = cfg.tension_bounds_npkg()
+        lim = cfg.limits
+        fs, fv, dur, over, fell = _safety_net(
+            bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.u_m, geom.s_m,
+            geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, 0.05,
+            cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+            np.inf if lim.accel_mps2 is None else lim.accel_mps2,
+            np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, dur)
+        unresolved += 0 if fell else left + over
+        fallbacks += int(fell)
+        out_s.append(fs)
+        out_v.append(fv)
+        durations[j] = dur
         if keep_stages:
             stages.append({"vcon": (s, np.sqrt(x_env[a:b])), "acon": (s, np.sqrt(x_acon[a:b])),
-                           "arest": (ms, mv), "jcon": (js, jv * scale)})
+                           "arest": (ms, mv), "jcon": (fs, fv)})
     counts = np.array([len(x) for x in out_s], np.int64)
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return Plan(sub, geom, bounds, np.concatenate(out_s) if out_s else np.zeros(0),
                 np.concatenate(out_v) if out_v else np.zeros(0), off, durations, dt, stages, unresolved,
-                repaired)
+                repaired, fallbacks=fallbacks)
