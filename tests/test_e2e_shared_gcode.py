@@ -7,10 +7,9 @@ Every file of the directory (but its SOURCES.md) is taken as it is:
   -o out.csv -j 2 --report run.json``) on the paper's robot (configs/laval-3dof.yaml) with
   the bed placed so that the part sits at the middle of the static workspace at the bed's
   height, and the written CSV is checked by ``check.check_trajectory``: the sample count is
-  the planned duration times the rate plus one, every limited quantity but the tangential
-  jerk holds (speed, acceleration, tensions, static workspace, position steps, cable
-  lengths consistent); the tangential jerk is not asserted here (the planner's jerk
-  handling is being reworked). The print time must lie between the G-code's own feedrate
+  the planned duration times the rate plus one, and every limited quantity holds (speed,
+  acceleration, tangential jerk, tensions, static workspace, position steps, cable
+  lengths consistent). The print time must lie between the G-code's own feedrate
   time (the planner honours F as a cap, so it cannot be faster) and a generous multiple of
   it, and the run must not take long.
 * a file without motion (a firmware macro, a firmware config) must give the one-line
@@ -55,9 +54,9 @@ PREFIX_LINES = {"screw.gcode": 12000, "puzzle_all.gcode": 12000, "cura_slicer.gc
 DEFAULT_PREFIX = 3000
 RATE_HZ = 1000.0
 WALL_S = 60.0                 # one file: plan, write and check (about 10 s each today)
-# what the checker must pass (the tangential jerk is left out, see the module docstring)
-MUST_PASS = ("speed", "accel", "tension_min", "tension_max", "static_tension_min",
-             "static_tension_max", "step", "fk_residual")
+# what the checker must pass
+MUST_PASS = ("speed", "accel", "tangential_jerk", "tension_min", "tension_max",
+             "static_tension_min", "static_tension_max", "step", "fk_residual")
 
 
 def shared_dir() -> Path | None:
@@ -182,7 +181,7 @@ def test_shared_gcode_plans_end_to_end(path, tmp_path):
         q = report.quantity(key)
         assert q.ok, f"{path.name}: {q.name} worst {q.worst} at t = {q.t_s} s (line " \
                      f"{q.gcode_line}), allowed {q.allowed}\n{table}"
-    assert {q.key for q in report.failures} <= {"tangential_jerk"}, table
+    assert not report.failures, table
     # the summary's figures agree with the file
     assert s["peak_speed_mps"] <= cfg.limits.speed_mps * 1.001
     assert report.quantity("speed").worst == pytest.approx(s["peak_speed_mps"], rel=0.05)
