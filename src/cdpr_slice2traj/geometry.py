@@ -152,6 +152,29 @@ def _arc_lengths(points, u, d2u, offsets):
     return s
 
 
+@nb.njit(cache=True, inline="always")
+def _coefs(points, u, d2u, j):
+    """Segment j's cubic in u: p = p_j + t (c1 + t (d2u_j / 2 + t c3)); (c1, c3), each (3,)
+    as scalars (the expressions of _du, so values are bit for bit the same)."""
+    h = u[j + 1] - u[j]
+    c1x = (points[j + 1, 0] - points[j, 0]) / h - h * (2.0 * d2u[j, 0] + d2u[j + 1, 0]) / 6.0
+    c1y = (points[j + 1, 1] - points[j, 1]) / h - h * (2.0 * d2u[j, 1] + d2u[j + 1, 1]) / 6.0
+    c1z = (points[j + 1, 2] - points[j, 2]) / h - h * (2.0 * d2u[j, 2] + d2u[j + 1, 2]) / 6.0
+    c3x = (d2u[j + 1, 0] - d2u[j, 0]) / (6.0 * h)
+    c3y = (d2u[j + 1, 1] - d2u[j, 1]) / (6.0 * h)
+    c3z = (d2u[j + 1, 2] - d2u[j, 2]) / (6.0 * h)
+    return c1x, c1y, c1z, c3x, c3y, c3z
+
+
+@nb.njit(cache=True, inline="always")
+def _speed_u(c, d2u, j, t):
+    """|dp/du| at offset t of segment j, from its _coefs."""
+    x = c[0] + t * (d2u[j, 0] + 3.0 * t * c[3])
+    y = c[1] + t * (d2u[j, 1] + 3.0 * t * c[4])
+    z = c[2] + t * (d2u[j, 2] + 3.0 * t * c[5])
+    return np.sqrt(x * x + y * y + z * z)
+
+
 @nb.njit(cache=True)
 def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
     """Point, dp/ds and d2p/ds2 (each (3,), into the out arrays) at arc length sq on rows
@@ -164,12 +187,13 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
     ds = s[j + 1] - s[j]
     target = min(max(sq - s[j], 0.0), ds)
     t = target * h / ds if ds > 0.0 else 0.0
+    c = _coefs(points, u, d2u, j)
     if ds > 0.0 and 0.0 < target < ds:
         # first guess: the cubic Hermite u(s) with the end slopes du/ds = 1/|p_u|, then
         # one step of Newton's method (|p_u| varies by about 1 % within a segment, so the
         # guess is already close and the step squares its error)
-        g0 = 1.0 / max(_du(points, u, d2u, j, 0.0, out_p), 1e-300)
-        g1 = 1.0 / max(_du(points, u, d2u, j, h, out_p), 1e-300)
+        g0 = 1.0 / max(_speed_u(c, d2u, j, 0.0), 1e-300)
+        g1 = 1.0 / max(_speed_u(c, d2u, j, h), 1e-300)
         x = target / ds
         h10 = x ** 3 - 2 * x ** 2 + x
         h01 = -2 * x ** 3 + 3 * x ** 2
@@ -180,12 +204,15 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
         # |p_u|) is skipped
         steps = 1
         if abs(g1 - g0) <= 1e-12 * g0:
-            gm = 1.0 / max(_du(points, u, d2u, j, 0.5 * h, out_p), 1e-300)
+            gm = 1.0 / max(_speed_u(c, d2u, j, 0.5 * h), 1e-300)
             if abs(gm - g0) <= 1e-12 * g0:
                 steps = 0
         for _ in range(steps):
-            f = _partial_length(points, u, d2u, j, t, out_p) - target
-            sp = _du(points, u, d2u, j, t, out_p)
+            acc = 0.0
+            for q in range(8):
+                acc += _GL_W[q] * _speed_u(c, d2u, j, t * _GL_X[q])
+            f = acc * t - target
+            sp = _speed_u(c, d2u, j, t)
             if sp <= 0.0:
                 break
             t = min(max(t - f / sp, 0.0), h)
@@ -193,9 +220,8 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
     pp = 0.0
     d1u = out_d1
     for k in range(3):
-        slope = (points[j + 1, k] - points[j, k]) / h
-        c1 = slope - h * (2.0 * d2u[j, k] + d2u[j + 1, k]) / 6.0
-        c3 = (d2u[j + 1, k] - d2u[j, k]) / (6.0 * h)
+        c1 = c[k]
+        c3 = c[3 + k]
         out_p[k] = points[j, k] + t * (c1 + t * (0.5 * d2u[j, k] + t * c3))
         d1u[k] = c1 + t * (d2u[j, k] + 3.0 * t * c3)
         out_d2[k] = d2u[j, k] + 6.0 * t * c3

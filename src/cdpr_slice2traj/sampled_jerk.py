@@ -65,9 +65,9 @@ def check_reading(P, dt):
     m = len(P)
     sig = np.zeros(m)
     at = np.zeros(m)
+    d = np.empty(3)
+    ac = np.empty(3)
     for k in range(1, m - 1):
-        d = np.empty(3)
-        ac = np.empty(3)
         nv = 0.0
         dot = 0.0
         for c in range(3):
