@@ -165,8 +165,8 @@ def _lower_near(s, env, bad_s, factor, current, reach):
 @nb.njit(cache=True)
 def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, dt, quantum, jmax,
              anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, repair_rounds, jcon_tol):
-    """Final profiles of every subpath: (list of s, list of v, durations, unresolved,
-    repaired, fallbacks); fallbacks: subpaths the safety net gave the S-curve."""
+    """Final profiles of every subpath: (s, v, offsets: ragged profiles; durations,
+    unresolved, repaired, fallbacks); fallbacks: subpaths the safety net replaced."""
     n_sub = len(offsets) - 1
     out_s = List()
     out_v = List()
@@ -229,4 +229,18 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
         out_s.append(fs)
         out_v.append(fv)
         durations[j] = dur
-    return out_s, out_v, durations, unresolved, repaired, fallbacks
+    prof_s, prof_off = _flatten(out_s)
+    prof_v, _ = _flatten(out_v)
+    return prof_s, prof_v, prof_off, durations, unresolved, repaired, fallbacks
+
+
+@nb.njit(cache=True)
+def _flatten(arrays):
+    """A list of arrays as one array and its offsets (len + 1,)."""
+    off = np.zeros(len(arrays) + 1, np.int64)
+    for q in range(len(arrays)):
+        off[q + 1] = off[q] + len(arrays[q])
+    out = np.empty(off[-1])
+    for q in range(len(arrays)):
+        out[off[q]:off[q + 1]] = arrays[q]
+    return out, off

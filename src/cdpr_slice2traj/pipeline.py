@@ -210,7 +210,9 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
         job.plan_time_s = time.perf_counter() - t0
         return job
     plans = []
-    for plan in _run_chunks(work, jobs, _plan_chunk):
+    # without the stages a chunk's bounds (the largest arrays) are not needed after
+    # planning: measured and dropped where the chunk was planned
+    for plan in _run_chunks(work, jobs, _plan_chunk if keep_stages else _plan_chunk_light):
         plans.append(plan)
         report(len(plans), len(work), int(sub.n))
     job = Job(name, cfg, tp, sub, plans, rate, warnings=tuple(tp.warnings))
@@ -243,38 +245,41 @@ def metadata(job: Job) -> dict[str, str]:
 
 def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
     """Path length (m) over which each limit binds the final profile (within ``rel``)."""
-    g, bd = plan.geom, plan.bounds
+    from .bounds import CAP_NAMES
+    g, bd, sub = plan.geom, plan.bounds, plan.sub
     out: dict[str, float] = {}
-    ds = np.diff(g.s_m, append=g.s_m[-1:])
-    for j in range(plan.sub.n):
-        a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
-        ps, pv = plan.profile(j)
-        s = g.s_m[a:b]
-        x = np.interp(s, ps, pv * pv)
-        xs = np.interp(np.minimum(s + 1e-4, ps[-1]), ps, pv * pv)
-        u = (xs - x) / (2e-4)
-        seg = ds[a:b].copy()
-        seg[-1] = 0.0
-        capped = x >= (1 - rel) * bd.xcap[a:b]
-        from .bounds import CAP_NAMES
-        for ci in np.unique(bd.cap_source[a:b][capped]):
-            m = capped & (bd.cap_source[a:b] == ci)
-            out[CAP_NAMES[ci]] = out.get(CAP_NAMES[ci], 0.0) + float(seg[m].sum())
-        lhs = bd.A[a:b] * u[:, None] + bd.B[a:b] * x[:, None]
-        c = bd.C[a:b]
-        near = lhs >= c - rel * np.abs(c) - 1e-9
-        for r, label in enumerate(bd.labels):
-            m = near[:, r] & np.isfinite(c[:, r])
-            if m.any():
-                key = label.rsplit(" ", 1)[0] if label.startswith("cable") else label
-                out[key] = out.get(key, 0.0) + float(seg[m].sum())
-        if np.isfinite(bd.R[a:b]).any():
-            q = bd.Q[a:b]
-            acc2 = q[:, 0] * u * u + q[:, 1] * u * x + q[:, 2] * x * x
-            m = acc2 >= (1 - 2 * rel) * bd.R[a:b]
-            if m.any():
-                out["acceleration"] = out.get("acceleration", 0.0) + float(seg[m].sum())
+    if sub.n == 0:
+        return out
+    x, u = _profile_on_grid(plan)
+    seg = np.diff(g.s_m, append=g.s_m[-1:])
+    seg[sub.offsets[1:] - 1] = 0.0              # the last point of each subpath
+    capped = x >= (1 - rel) * bd.xcap
+    for ci in np.unique(bd.cap_source[capped]):
+        m = capped & (bd.cap_source == ci)
+        out[CAP_NAMES[ci]] = out.get(CAP_NAMES[ci], 0.0) + float(seg[m].sum())
+    lhs = bd.A * u[:, None] + bd.B * x[:, None]
+    c = bd.C
+    near = (lhs >= c - rel * np.abs(c) - 1e-9) & np.isfinite(c)
+    for r, label in enumerate(bd.labels):
+        if near[:, r].any():
+            key = label.rsplit(" ", 1)[0] if label.startswith("cable") else label
+            out[key] = out.get(key, 0.0) + float(seg[near[:, r]].sum())
+    if np.isfinite(bd.R).any():
+        q = bd.Q
+        acc2 = q[:, 0] * u * u + q[:, 1] * u * x + q[:, 2] * x * x
+        m = acc2 >= (1 - 2 * rel) * bd.R
+        if m.any():
+            out["acceleration"] = out.get("acceleration", 0.0) + float(seg[m].sum())
     return out
+
+
+def _profile_on_grid(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+    """x = v^2 (M,) of each subpath's final profile at its grid points, and its slope
+    u = dx/ds / 2 read over 0.1 mm ahead."""
+    from .profile import x_on_grid
+    x, xs = x_on_grid(plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
+                      plan.geom.s_m, np.asarray(plan.sub.offsets, np.int64), 1e-4)
+    return x, (xs - x) / 2e-4
 
 
 def summary(job: Job) -> dict:
@@ -284,7 +289,8 @@ def summary(job: Job) -> dict:
     by_feature = {FEATURE_NAMES[k]: float(lengths[sub.kind == k].sum()) for k in range(3)}
     active: dict[str, float] = {}
     for k, v in (job.plans.active.items() if job.streaming else
-                 ((k, v) for p in job.plans for k, v in active_limits(p).items())):
+                 ((k, v) for p in job.plans
+                  for k, v in (active_limits(p) if p.bounds is not None else p.active).items())):
         active[k] = active.get(k, 0.0) + v
     t = job.totals
     return {

@@ -134,7 +134,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
-    out_s, out_v, durations, unresolved, repaired, fallbacks = plan_all(
+    prof_s, prof_v, off, durations, unresolved, repaired, fallbacks = plan_all(
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
         np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
@@ -145,10 +145,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
         j = int(bad[0])
         raise PlanningError(f"subpath {j} got no finite duration",
                             line=int(sub.line[sub.offsets[j]]))
-    counts = np.array([len(x) for x in out_s], np.int64)
-    off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    return Plan(sub, geom, bounds, np.concatenate(list(out_s)) if len(out_s) else np.zeros(0),
-                np.concatenate(list(out_v)) if len(out_v) else np.zeros(0), off, durations,
+    return Plan(sub, geom, bounds, prof_s, prof_v, off, durations,
                 cfg.planner.time_step_s, [], int(unresolved), int(repaired),
                 fallbacks=int(fallbacks))
 
