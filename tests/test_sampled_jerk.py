@@ -106,3 +106,23 @@ def test_the_safety_net_costs_little_on_the_curl(helpers):
     cfg, p = plan(helpers, cura_curl(), None)
     assert p.fallbacks == 1
     assert float(p.duration_s.sum()) <= 0.25
+
+
+def test_chunk_samples_match_subpath_samples(helpers):
+    """The compiled sampler of a whole plan (what the writers use) gives what the
+    per-subpath reference gives, on a zigzag (several subpaths) and the curl."""
+    from cdpr_slice2traj.assemble import chunk_samples
+    zig = [P0 + np.array([0.01 * i, 0.004 * (i % 2), 0.0]) for i in range(6)]
+    for points, cap in ((zig, 0.1), (cura_curl(), 0.025)):
+        _, pl = plan(helpers, points, cap)
+        start, pos, speed, acc, e, line = chunk_samples(pl, 1000.0)
+        assert pl.sub.n >= (5 if points is zig else 1)
+        for j in range(pl.sub.n):
+            n, p, sp, ac, ee, ln = subpath_samples(pl, j, 1000.0)
+            i0, i1 = start[j], start[j + 1]
+            assert i1 - i0 == n
+            np.testing.assert_allclose(pos[i0:i1], p, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(speed[i0:i1], sp, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(acc[i0:i1], ac, rtol=1e-12, atol=1e-10)
+            np.testing.assert_allclose(e[i0:i1], ee, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(line[i0:i1], ln)

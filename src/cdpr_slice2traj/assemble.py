@@ -11,12 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterator
 
+import numba as nb
 import numpy as np
 
 from . import timelaw
-from .geometry import evaluate
+from .geometry import eval_arc, evaluate
 from .kinematics import cable_lengths, tensions_npkg
 from .planner import Plan
+from .profile import knot_times
+from .timelaw import eval_hermite
 from .types import EventMarker, PathMarker, SampleBlock, Toolpaths
 
 
@@ -79,6 +82,66 @@ def subpath_samples(plan: Plan, j: int, rate_hz: float):
     seg = np.clip(np.searchsorted(knots, s, side="right"), 1, b - a - 1)
     line = plan.sub.line[a:b][seg]
     return n, pos, speed, acc, e, line
+
+
+def chunk_samples(plan: Plan, rate_hz: float):
+    """subpath_samples of every subpath of the plan in one compiled pass: (start (S + 1,)
+    sample offsets, pos (N, 3), speed (N,), acc (N, 3), e (N,), line (N,))."""
+    g, sub = plan.geom, plan.sub
+    return _chunk_samples(plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
+                          np.asarray(plan.duration_s, float), float(rate_hz), g.points_m, g.u_m,
+                          g.s_m, g.d2u, np.asarray(sub.offsets, np.int64),
+                          np.ascontiguousarray(sub.e_mm, float),
+                          np.ascontiguousarray(sub.line, np.int64))
+
+
+@nb.njit(cache=True)
+def _chunk_samples(prof_s, prof_v, prof_off, durations, rate, points, u, s_knots, d2u, offsets,
+                   e_mm, line):
+    n_sub = len(offsets) - 1
+    start = np.zeros(n_sub + 1, np.int64)
+    for j in range(n_sub):
+        start[j + 1] = start[j] + int(round(durations[j] * rate))
+    N = start[n_sub]
+    pos = np.empty((N, 3))
+    speed = np.empty(N)
+    acc = np.empty((N, 3))
+    e = np.empty(N)
+    ln = np.empty(N, np.int64)
+    p = np.empty(3)
+    d1 = np.empty(3)
+    d2 = np.empty(3)
+    for j in range(n_sub):
+        k0, k1 = prof_off[j], prof_off[j + 1]
+        a, b = offsets[j], offsets[j + 1]
+        n = start[j + 1] - start[j]
+        tk = knot_times(prof_s[k0:k1], prof_v[k0:k1])
+        tq = np.empty(n)
+        for i in range(n):
+            tq[i] = min(max(i / rate, tk[0]), tk[-1])
+        s, sd, sdd, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
+        knots = s_knots[a:b]
+        L = s_knots[b - 1]
+        e_sub = np.interp(s, knots, e_mm[a:b])
+        seg = np.searchsorted(knots, s, side="right")
+        q = a
+        for i in range(n):
+            r = start[j] + i
+            if b - a < 2:
+                for c in range(3):
+                    p[c] = points[a, c]
+                    d1[c] = 0.0
+                    d2[c] = 0.0
+            else:
+                q = eval_arc(points, u, s_knots, d2u, a, b, q, min(max(s[i], 0.0), L), p, d1, d2)
+            nrm = np.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
+            speed[r] = nrm * abs(sd[i])
+            for c in range(3):
+                pos[r, c] = p[c]
+                acc[r, c] = d1[c] * sdd[i] + d2[c] * (sd[i] * sd[i])
+            e[r] = e_sub[i]
+            ln[r] = line[a + min(max(seg[i], 1), b - a - 1)]
+    return start, pos, speed, acc, e, ln
 
 
 def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.ndarray,
@@ -153,6 +216,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
 
     for plan in plans:
         sub = plan.sub
+        start, c_pos, c_speed, c_acc, c_e, c_line = chunk_samples(plan, rate_hz)
         for j in range(sub.n):
             p = int(sub.path_index[j])
             if p != last_path:
@@ -160,8 +224,10 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                 a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
                 pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
                 last_path = p
-            n, pos, speed, acc, e, line = subpath_samples(plan, j, rate_hz)
-            cols.add(np.arange(k, k + n), pos, e, np.full(n, sub.kind[j], np.int8), line, speed, acc)
+            i0, i1 = int(start[j]), int(start[j + 1])
+            n = i1 - i0
+            cols.add(np.arange(k, k + n), c_pos[i0:i1], c_e[i0:i1], np.full(n, sub.kind[j], np.int8),
+                     c_line[i0:i1], c_speed[i0:i1], c_acc[i0:i1])
             k += n
             b = int(sub.offsets[j + 1]) - 1
             last = (sub.points_m[b], sub.e_mm[b], int(sub.line[b]))

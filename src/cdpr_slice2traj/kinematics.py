@@ -5,6 +5,7 @@ spool k to the end-effector; M = [e_1 ... e_N] (3, N); Newton: M tau = g - p''.
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -15,7 +16,20 @@ def cable_vectors(points_m: np.ndarray, anchors_m: np.ndarray) -> np.ndarray:
 
 def cable_lengths(points_m: np.ndarray, anchors_m: np.ndarray) -> np.ndarray:
     """Straight-line cable lengths, (K, 3) -> (K, N) metres (inverse kinematics)."""
-    return np.linalg.norm(cable_vectors(points_m, anchors_m), axis=2)
+    return _lengths(np.ascontiguousarray(points_m, float).reshape(-1, 3),
+                    np.ascontiguousarray(anchors_m, float).reshape(-1, 3))
+
+
+@nb.njit(cache=True)
+def _lengths(p, an):
+    out = np.empty((len(p), len(an)))
+    for k in range(len(p)):
+        for c in range(len(an)):
+            dx = p[k, 0] - an[c, 0]
+            dy = p[k, 1] - an[c, 1]
+            dz = p[k, 2] - an[c, 2]
+            out[k, c] = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return out
 
 
 def structure_matrices(points_m: np.ndarray, anchors_m: np.ndarray) -> np.ndarray:
@@ -35,11 +49,41 @@ def inverse_structure(points_m: np.ndarray, anchors_m: np.ndarray) -> np.ndarray
 
 def tensions_npkg(points_m: np.ndarray, accel_mps2: np.ndarray, anchors_m: np.ndarray,
                   gravity_mps2: float = 9.81) -> np.ndarray:
-    """Cable tensions per unit mass, tau = W (g - a), (K, 3) -> (K, 3) N/kg."""
-    w = inverse_structure(points_m, anchors_m)
-    rhs = -np.asarray(accel_mps2, float)
-    rhs = rhs + np.array([0.0, 0.0, gravity_mps2])
-    return np.einsum("kij,kj->ki", w, rhs)
+    """Cable tensions per unit mass, tau = W (g - a), (K, 3) -> (K, 3) N/kg (3 cables)."""
+    an = np.ascontiguousarray(anchors_m, float)
+    if an.shape[0] != 3:
+        raise ValueError("tensions_npkg needs exactly 3 cables")
+    return _tensions3(np.ascontiguousarray(points_m, float), np.ascontiguousarray(accel_mps2, float),
+                      an, float(gravity_mps2))
+
+
+@nb.njit(cache=True)
+def _tensions3(p, acc, an, g):
+    """M tau = g - a by Cramer's rule with cross products: tau_1 = r . (e_2 x e_3) / det
+    and cyclically, det = e_1 . (e_2 x e_3)."""
+    out = np.empty((len(p), 3))
+    e = np.empty((3, 3))
+    for k in range(len(p)):
+        for c in range(3):
+            dx = p[k, 0] - an[c, 0]
+            dy = p[k, 1] - an[c, 1]
+            dz = p[k, 2] - an[c, 2]
+            n = np.sqrt(dx * dx + dy * dy + dz * dz)
+            e[c, 0] = dx / n
+            e[c, 1] = dy / n
+            e[c, 2] = dz / n
+        rx = -acc[k, 0]
+        ry = -acc[k, 1]
+        rz = g - acc[k, 2]
+        for c in range(3):
+            u = e[(c + 1) % 3]
+            w = e[(c + 2) % 3]
+            cx = u[1] * w[2] - u[2] * w[1]
+            cy = u[2] * w[0] - u[0] * w[2]
+            cz = u[0] * w[1] - u[1] * w[0]
+            det = e[c, 0] * cx + e[c, 1] * cy + e[c, 2] * cz
+            out[k, c] = (rx * cx + ry * cy + rz * cz) / det
+    return out
 
 
 def static_tensions_npkg(points_m: np.ndarray, anchors_m: np.ndarray,
