@@ -324,14 +324,14 @@ def test_report_json(planned):
     out, report, res = planned
     for key in ("input", "duration_s", "path_length_m", "path_length_by_feature_m", "paths",
                 "subpaths", "samples", "rate_hz", "peak_speed_mps", "peak_tension_n",
-                "min_tension_n", "active_limits_m", "warnings", "plan_time_s", "version"):
+                "min_tension_n", "active_limits_m", "warnings", "plan_time_s", "plan_cpu_s", "version"):
         assert key in report, key
     assert report["paths"] == 1 and report["subpaths"] == 2      # split at the 90 degree corner
     length = sum(math.dist(a, b) for a, b in zip(SMALL_PATH, SMALL_PATH[1:]))
     assert report["path_length_m"] == pytest.approx(length, rel=1e-6)
     assert report["path_length_by_feature_m"]["boundary"] == pytest.approx(length, rel=1e-6)
     assert 0 < report["peak_speed_mps"] <= CFG.limits.speed_mps * 1.001
-    assert report["duration_s"] > 0 and report["plan_time_s"] >= 0
+    assert report["duration_s"] > 0 and report["plan_time_s"] >= 0 and report["plan_cpu_s"] > 0
     # without -q the same figures are printed on stderr, and stdout stays empty
     assert res.stdout == "" and "print time" in res.stderr and f"{report['samples']} samples" in res.stderr
 

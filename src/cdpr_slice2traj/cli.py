@@ -267,7 +267,8 @@ def format_summary(s: dict) -> str:
         f"{_where(s['min_tension_at'], 2)}",
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
-        f"  planning        {s['front_end_time_s']:.2f} s front end, {s['plan_time_s']:.2f} s MTTS",
+        f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "
+        f"(the writer waited {s['plan_time_s']:.2f} s for it)",
     ]
     if s.get("unresolved_jerk_windows"):
         lines.append(f"  jerk            {s['unresolved_jerk_windows']} place(s) where JCON could not spread the jerk")

@@ -76,10 +76,12 @@ class _LazyPlans:
         self.unresolved = 0
         self.active: dict[str, float] = {}
         self.wait_s = 0.0
+        self.cpu_s = 0.0        # planning CPU time, summed over the chunks (any process)
 
     def _record(self, plan):
         self.durations.extend(float(d) for d in plan.duration_s)
         self.unresolved += int(plan.unresolved_jerk)
+        self.cpu_s += plan.cpu_s
         for k, v in plan.active.items():
             self.active[k] = self.active.get(k, 0.0) + v
         self.report(self._done + 1, len(self.work), self.n_subpaths)
@@ -159,14 +161,18 @@ def _worker_init():
 
 def _plan_chunk(args):
     sub, cfg, quantum, keep = args
-    return plan_subpaths(sub, cfg, keep_stages=keep, quantum_s=quantum)
+    t0 = time.process_time()
+    plan = plan_subpaths(sub, cfg, keep_stages=keep, quantum_s=quantum)
+    return dataclasses.replace(plan, cpu_s=time.process_time() - t0)
 
 
 def _plan_chunk_light(args):
-    """A chunk's plan with its active limits measured and its bounds dropped (the
-    largest arrays, not needed for sampling)."""
+    """A chunk's plan with its active limits and planning CPU time measured and its bounds
+    dropped (the largest arrays, not needed for sampling)."""
+    t0 = time.process_time()
     plan = _plan_chunk(args)
-    return dataclasses.replace(plan, bounds=None, active=active_limits(plan))
+    active = active_limits(plan)
+    return dataclasses.replace(plan, bounds=None, active=active, cpu_s=time.process_time() - t0)
 
 
 def _chunks(sub: Subpaths, target_points: int = 200_000):
@@ -306,7 +312,11 @@ def summary(job: Job) -> dict:
         "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
         "unresolved_jerk_windows": job.unresolved_jerk,
         "warnings": len(job.warnings), "warning_lines": list(job.warnings[:20]),
+        # streamed, planning overlaps writing: plan_time_s is the wall time it was not
+        # hidden; plan_cpu_s the CPU time of planning the chunks, in whatever process
         "plan_time_s": job.plan_time_s + (job.plans.wait_s if job.streaming else 0.0),
+        "plan_cpu_s": (job.plans.cpu_s if job.streaming
+                       else math.fsum(p.cpu_s for p in job.plans)),
         "front_end_time_s": job.front_time_s,
         "version": __version__,
     }

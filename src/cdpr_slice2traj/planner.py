@@ -52,6 +52,7 @@ class Plan:
     unresolved_jerk: int = 0
     repaired: int = 0           # re-plans after the planner's own check found an excess
     active: dict = field(default_factory=dict)   # path length each limit binds (streamed jobs)
+    cpu_s: float = 0.0          # planning CPU time of the chunk (pipeline)
     fallbacks: int = 0          # subpaths whose samples read above the jerk limit: S-curve
 
     def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
