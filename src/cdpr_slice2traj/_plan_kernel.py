@@ -74,6 +74,9 @@ SAMPLED_JERK_TOL = 0.05
 # terms that grow with the jerk squared), then the S-curve at these
 RESHAPE_JERK = (0.8, 0.6, 0.45, 0.3, 0.2)
 FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
+# each reshape re-plans the whole subpath: on one longer than this (s) only the first is
+# tried before the S-curves (on a 34 s subpath the other four cost 0.8 s and all failed)
+RESHAPE_ALL_UP_TO_S = 5.0
 
 
 @nb.njit(cache=True)
@@ -116,7 +119,9 @@ def _safety_net(A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jm
     best_s = js
     best_v = jv
     best_d = np.inf
-    for f in RESHAPE_JERK:
+    for q, f in enumerate(RESHAPE_JERK):
+        if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
+            break
         rs, rv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax * f, jcon_tol, env)
         T = knot_times(rs, rv)[-1]
         if not np.isfinite(T) or T <= 0.0:
