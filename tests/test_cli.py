@@ -562,3 +562,4 @@ def test_check_on_a_malformed_file(tmp_path):
     bad.write_text(HEADER + "\n0.000000000,1,2,3,0,0,0,0\n0.001000000,1,two,3,0,0,0,0\n")
     line = assert_clean_failure(cli("check", bad, "-c", CONFIG), code=3)
     assert f"{bad}:3:" in line and "l2_m" in line
+

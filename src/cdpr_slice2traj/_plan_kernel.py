@@ -14,7 +14,7 @@ from .jcon import SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondar
 from .profile import knot_times
 from .sampled_jerk import sampled_jerk
 from .vcon import _neighbour_min
-from .verify import excess
+from .verify import excess, output_check
 
 
 @nb.njit(cache=True)
@@ -88,32 +88,51 @@ def _to_quantum(js, jv, quantum):
 
 
 @nb.njit(cache=True)
-def _within_limits(points, u_all, s_all, d2u, a, b, js, jv, dt, anchors, gravity, tau_min,
-                   tau_max, amax, vmax, check_tol):
-    """The planner's own check (verify.excess) of speed, acceleration and tensions."""
-    t = knot_times(js, jv)
-    _, ex = excess(points, u_all, s_all, d2u, a, b, t, js, jv, dt, anchors, gravity, tau_min,
-                   tau_max, amax, vmax, check_tol)
+def _checked(points, u_all, s_all, d2u, a, b, js, jv, dt, quantum, anchors, gravity, tau_min,
+             tau_max, amax, vmax, check_tol, jerk_limit):
+    """The output profile of (js, jv), stretched to whole quanta, checked by the planner:
+    (v, duration, s of the samples exceeding speed, acceleration or tension, samples whose
+    tangential jerk reads above ``jerk_limit`` or -1 if not read). The check samples at
+    the planner step; where that is the quantum (the output period) one evaluation of
+    the samples also gives the jerk reading."""
+    sv, dur = _to_quantum(js, jv, quantum)
+    if abs(quantum - dt) <= 1e-12 * dt:
+        ss, ex, over = output_check(points, u_all, s_all, d2u, a, b, js, sv, dt, anchors,
+                                    gravity, tau_min, tau_max, amax, vmax, check_tol, jerk_limit)
+    else:
+        ss, ex = excess(points, u_all, s_all, d2u, a, b, knot_times(js, sv), js, sv, dt, anchors,
+                        gravity, tau_min, tau_max, amax, vmax, check_tol)
+        over = -1
+    n_bad = 0
     for q in range(len(ex)):
         if ex[q] > 0.0:
-            return False
-    return True
+            n_bad += 1
+    bad_s = np.empty(n_bad)
+    w = 0
+    for q in range(len(ex)):
+        if ex[q] > 0.0:
+            bad_s[w] = ss[q]
+            w += 1
+    return sv, dur, bad_s, over
 
 
 @nb.njit(cache=True)
 def _safety_net(A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jmax, dt, quantum,
-                jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, jv, dur):
+                jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, jv, dur,
+                over):
     """The final (stretched) profile of rows a:b, read at its output samples as the output
     check reads the tangential jerk (sampled_jerk.py). Where it exceeds the limit, the
     fastest of the candidates that read within it: AREST + JCON again at a lower jerk
     (RESHAPE_JERK; kept only if the planner's check of speed, acceleration and tensions
     passes too), and the secondary technique's jerk-limited S-curve (within every limit by
     construction) at the limit or lower (FALLBACK_JERK: the first that reads within).
+    ``over``: the profile's samples read above the limit by _checked, or -1 (not read).
     Returns (s, v, duration, samples still over, fell back)."""
     if not jmax < np.inf:
         return js, jv, dur, 0, False
     limit = jmax * (1.0 + SAMPLED_JERK_TOL)
-    _, over = sampled_jerk(points, u_all, s_all, d2u, a, b, js, jv, quantum, limit)
+    if over < 0:
+        _, over = sampled_jerk(points, u_all, s_all, d2u, a, b, js, jv, quantum, limit)
     if over == 0:
         return js, jv, dur, 0, False
     best_s = js
@@ -126,12 +145,14 @@ def _safety_net(A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jm
         T = knot_times(rs, rv)[-1]
         if not np.isfinite(T) or T <= 0.0:
             continue
-        rv2, d2 = _to_quantum(rs, rv, quantum)
-        if d2 >= best_d:
+        if _to_quantum(rs, rv, quantum)[1] >= best_d:
             continue
-        _, o2 = sampled_jerk(points, u_all, s_all, d2u, a, b, rs, rv2, quantum, limit)
-        if o2 == 0 and _within_limits(points, u_all, s_all, d2u, a, b, rs, rv2, dt, anchors,
-                                      gravity, tau_min, tau_max, amax, vmax, check_tol):
+        rv2, d2, bad_s, o2 = _checked(points, u_all, s_all, d2u, a, b, rs, rv, dt, quantum,
+                                      anchors, gravity, tau_min, tau_max, amax, vmax, check_tol,
+                                      limit)
+        if o2 < 0:
+            _, o2 = sampled_jerk(points, u_all, s_all, d2u, a, b, rs, rv2, quantum, limit)
+        if o2 == 0 and len(bad_s) == 0:
             # no break: a lower jerk is not always slower (JCON may hand a subpath to the
             # secondary technique at one jerk and not at another)
             best_s, best_v, best_d = rs, rv2, d2
@@ -189,22 +210,18 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
         own_env = False
         ceiling = _lifted(x_ceil[a:b], x_env[a:b])
         js, jv, left = _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, env)
+        limit = jmax * (1.0 + SAMPLED_JERK_TOL)
+        over = -1
         for attempt in range(repair_rounds):
-            t = knot_times(js, jv)
-            ss, ex = excess(points, u_all, s_all, d2u, a, b, t, js, jv, dt, anchors, gravity,
-                            tau_min, tau_max, amax, vmax, check_tol)
-            n_bad = 0
-            for q in range(len(ex)):
-                if ex[q] > 0.0:
-                    n_bad += 1
-            if n_bad == 0:
+            T = knot_times(js, jv)[-1]
+            if not np.isfinite(T) or T <= 0.0:
                 break
-            bad_s = np.empty(n_bad)
-            w = 0
-            for q in range(len(ex)):
-                if ex[q] > 0.0:
-                    bad_s[w] = ss[q]
-                    w += 1
+            sv, dur, bad_s, over = _checked(points, u_all, s_all, d2u, a, b, js, jv, dt, quantum,
+                                            anchors, gravity, tau_min, tau_max, amax, vmax,
+                                            check_tol, limit)
+            if len(bad_s) == 0:
+                break
+            over = -1
             if not own_env:
                 env = x_env.copy()
                 own_env = True
@@ -228,7 +245,8 @@ def plan_all(A, B, C, Q, R, points, s_all, u_all, d2u, offsets, x_env, x_ceil, d
         sv, dur = _to_quantum(js, jv, quantum)
         fs, fv, dur, over, fell = _safety_net(
             A, B, C, Q, R, points, u_all, s_all, d2u, a, b, env, ceiling, jmax, dt, quantum,
-            jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, sv, dur)
+            jcon_tol, anchors, gravity, tau_min, tau_max, amax, vmax, check_tol, js, sv, dur,
+            over)
         unresolved += 0 if fell else left + over
         fallbacks += 1 if fell else 0
         out_s.append(fs)

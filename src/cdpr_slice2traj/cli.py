@@ -78,12 +78,10 @@ def _stderr_is_tty() -> bool:
 
 
 def _interrupt(signum, frame):
-    """Ctrl-C or SIGTERM: a KeyboardInterrupt, which unwinds and removes the output's
-    temporary file. Inside numba's compiler (a first run compiling its kernels) ctypes
-    would swallow it and the half-done compile would fail, so there the temporary files
-    and workers are removed here and the process ends at once."""
-    if not _in_compiler(frame):
-        raise KeyboardInterrupt
+    """Ctrl-C or SIGTERM: remove the output's temporary files, end the pool workers and
+    exit 130 at once. Not a KeyboardInterrupt: one landing inside numba's compiler (a first
+    run compiling its kernels) is swallowed by ctypes and breaks the compile, and one
+    landing inside the pool's result handling can deadlock the pool's shutdown."""
     import multiprocessing as mp
     from .atomic import remove_pending
     remove_pending()
@@ -91,16 +89,8 @@ def _interrupt(signum, frame):
         child.terminate()
     _clear_line()
     click.echo("cdpr-plan: interrupted; no output written", err=True)
+    sys.stderr.flush()
     os._exit(130)
-
-
-def _in_compiler(frame) -> bool:
-    while frame is not None:
-        name = frame.f_code.co_filename
-        if f"{os.sep}numba{os.sep}" in name or f"{os.sep}llvmlite{os.sep}" in name:
-            return True
-        frame = frame.f_back
-    return False
 
 
 @click.group(cls=_DefaultGroup, context_settings={"help_option_names": ["-h", "--help"]},

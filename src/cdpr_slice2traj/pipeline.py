@@ -157,6 +157,26 @@ def _worker_init():
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+
+
+def _die_with_parent():
+    """A worker ends when the process that forked it does (Linux: PR_SET_PDEATHSIG), so
+    none is left behind holding the pool's locks and the parent's pipes open, whatever
+    way the parent ended (an interrupted CLI exits at once)."""
+    import ctypes
+    import signal
+    import sys
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))      # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    import multiprocessing as mp
+    parent = mp.parent_process()
+    if parent is not None and os.getppid() != parent.pid:
+        os._exit(1)             # the parent ended before the request took effect
 
 
 def _plan_chunk(args):

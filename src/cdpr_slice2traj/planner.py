@@ -23,9 +23,7 @@ from .errors import PlanningError, WorkspaceError
 from .geometry import Geometry, fit_geometry
 from .pathsplit import Subpaths
 from .profile import duration_s
-from .timelaw import time_law
-from .verify import excess
-from ._plan_kernel import _safety_net, _to_quantum, _use_secondary
+from ._plan_kernel import SAMPLED_JERK_TOL, _checked, _safety_net, _to_quantum, _use_secondary
 
 STAGES = ("vcon", "acon", "arest", "jcon")
 
@@ -102,16 +100,20 @@ def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
     return ms, mv, js, jv, left
 
 
-def _violations(geom, a, b, s_prof, v_prof, dt, cfg, rel_tol):
-    """Path positions (m) where the subpath's time law exceeds speed, acceleration or tension."""
-    t, sk, vk = time_law(s_prof, v_prof)
+def _violations(geom, a, b, s_prof, v_prof, dt, quantum, cfg, rel_tol):
+    """Path positions (m) where the subpath's output profile (stretched to whole quanta)
+    exceeds speed, acceleration or tension, and its samples whose tangential jerk reads
+    above the limit (-1: not read); _plan_kernel._checked."""
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
-    ss, ex = excess(geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, t, sk, vk, dt, cfg.anchors(),
-                    cfg.robot.gravity_mps2, lo, hi,
-                    np.inf if lim.accel_mps2 is None else lim.accel_mps2,
-                    np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol)
-    return ss[ex > 0]
+    jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
+    _, _, bad_s, over = _checked(
+        geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, s_prof, v_prof, dt, quantum,
+        cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+        np.inf if lim.accel_mps2 is None else lim.accel_mps2,
+        np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol,
+        jerk * (1.0 + SAMPLED_JERK_TOL))
+    return bad_s, over
 
 
 def _lower_near(s, env, bad_s, factor, current, reach_m=0.01):
@@ -187,11 +189,16 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         s = geom.s_m[a:b]
         ceiling = _lifted(x_acon[a:b], x_env[a:b])
         env = x_env
+        q = quantum_s or dt
+        over = -1
         for attempt in range(repair_rounds + 1):
             ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk, env)
-            bad_s = _violations(geom, a, b, js, jv, dt, cfg, check)
-            if len(bad_s) == 0 or attempt == repair_rounds:
+            if attempt == repair_rounds or not math.isfinite(duration_s(js, jv)):
+                break       # the last re-plan is not checked here (nor in the kernel)
+            bad_s, over = _violations(geom, a, b, js, jv, dt, q, cfg, check)
+            if len(bad_s) == 0:
                 break
+            over = -1
             # lower the envelope there and redo the backward bound, which keeps the
             # ceiling one that can always be braked from
             if env is x_env:
@@ -204,7 +211,6 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         T = duration_s(js, jv)
         if not math.isfinite(T) or T <= 0:
             raise PlanningError(f"subpath {j} got no finite duration", line=int(sub.line[a]))
-        q = quantum_s or dt
         sv, dur = _to_quantum(js, jv, q)
         # the output's own reading of the tangential jerk; the S-curve where it exceeds
         lo, hi = cfg.tension_bounds_npkg()
@@ -214,7 +220,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
             geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, 0.05,
             cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
             np.inf if lim.accel_mps2 is None else lim.accel_mps2,
-            np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, dur)
+            np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, dur, over)
         unresolved += 0 if fell else left + over
         fallbacks += int(fell)
         out_s.append(fs)

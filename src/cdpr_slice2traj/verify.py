@@ -11,6 +11,8 @@ import numba as nb
 import numpy as np
 
 from .geometry import eval_arc
+from .profile import knot_times
+from .sampled_jerk import PAD, check_reading
 from .timelaw import eval_hermite
 
 
@@ -21,8 +23,41 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
 
     Returns (s of each sample (K,), excess (K,)). Limits given as inf are skipped.
     """
+    K = int(np.ceil(t_law[-1] / dt)) + 1
+    return _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anchors,
+                   gravity, tau_min, tau_max, amax, vmax, rel_tol, np.empty((0, 3)), 0)
+
+
+@nb.njit(cache=True)
+def output_check(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors, gravity,
+                 tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
+    """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
+    one evaluation of its samples: the profile lasts a whole number n of steps dt, its
+    samples are k dt, k = 0 .. n. Returns (s (n+1,), excess (n+1,), samples whose jerk
+    reads above ``jerk_limit``)."""
+    t_law = knot_times(s_law, v_law)
+    n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
+    P = np.empty((n + 1 + 2 * PAD, 3))
+    ss, ex = _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, n + 1,
+                     anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol, P, PAD)
+    for q in range(PAD):
+        for c in range(3):
+            P[q, c] = P[PAD, c]
+            P[PAD + n + 1 + q, c] = P[PAD + n, c]
+    jt = check_reading(P, dt)
+    over = 0
+    for k in range(PAD - 1, PAD + n + 2):
+        if jt[k] > jerk_limit:
+            over += 1
+    return ss, ex, over
+
+
+@nb.njit(cache=True)
+def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anchors, gravity,
+            tau_min, tau_max, amax, vmax, rel_tol, P, pad):
+    """excess at K samples k dt (clipped to the law's end); with P (K + 2 pad, 3) not
+    empty, the sample positions go to its rows pad .. pad + K - 1."""
     total = t_law[-1]
-    K = int(np.ceil(total / dt)) + 1
     tq = np.minimum(np.arange(K) * dt, total)
     ss, sd, sdd, _ = eval_hermite(t_law, s_law, v_law, tq)
     ex = np.zeros(K)
@@ -36,6 +71,9 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
     for q in range(K):
         x = min(max(ss[q], 0.0), s_knots[b - 1])
         j = eval_arc(points, u_knots, s_knots, d2u, a, b, j, x, p, p1, p2)
+        if len(P) > 0:
+            for k in range(3):
+                P[pad + q, k] = p[k]
         for k in range(3):
             acc[k] = p1[k] * sdd[q] + p2[k] * sd[q] * sd[q]
         worst = -1.0
