@@ -221,9 +221,10 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     quantum = 1.0 / rate
     if cfg.planner.time_step_s > quantum:
         quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
-    # chunks of at most 200,000 points, and at least 4 per worker so that the pool stays
-    # busy (the output does not depend on the chunking: subpaths are independent)
-    target = 200_000 if jobs <= 1 else min(200_000, max(5_000, len(sub.points_m) // (4 * jobs) + 1))
+    # chunks of at most 200,000 points, and about 16 per worker: a chunk's cost follows
+    # its print time, not its points, so many small chunks keep the workers evenly busy
+    # (the output does not depend on the chunking: subpaths are independent)
+    target = 200_000 if jobs <= 1 else min(200_000, max(2_000, len(sub.points_m) // (16 * jobs) + 1))
     if stream:
         # a streamed chunk's profiles are what is held in memory: keep them small
         target = min(target, 20_000)
