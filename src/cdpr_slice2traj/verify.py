@@ -1,9 +1,11 @@
 """The planner's own check of a planned subpath, on its output time law.
 
-Samples the cubic-spline time law at the planner step, maps it through the geometry and
-recomputes speed, total acceleration and cable tensions (tau = W (g - a)) from scratch.
-Where a limit is exceeded the planner lowers its ceiling there and plans the subpath
-again (planner.py). This is not the user-facing `check`, which reads the written file.
+Samples the cubic-spline time law of the output profile (stretched to whole samples) at
+the planner step, maps it through the geometry and recomputes speed, total acceleration
+and cable tensions (tau = W (g - a)) from scratch; where the step is the output period
+the same evaluation gives the tangential jerk reading of sampled_jerk.py. Where a limit
+is exceeded the planner lowers its ceiling there and plans the subpath again
+(_plan_kernel). This is not the user-facing `check`, which reads the written file.
 """
 from __future__ import annotations
 
