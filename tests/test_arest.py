@@ -12,8 +12,6 @@ the planner (``plan.stages[j]["arest"]``).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 

@@ -32,7 +32,6 @@ import pytest
 
 from cdpr_slice2traj import timelaw
 from cdpr_slice2traj.errors import PlanningError, WorkspaceError
-from cdpr_slice2traj.geometry import evaluate
 from cdpr_slice2traj.planner import STAGES, plan_subpaths
 from cdpr_slice2traj.profile import duration_s, interp_x
 from analytic import scurve_min_time

@@ -16,7 +16,6 @@ workspace.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
