@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cdpr_slice2traj.bounds import build_bounds
 from cdpr_slice2traj.config import load_config_text
+from cdpr_slice2traj.geometry import fit_geometry
 from cdpr_slice2traj.pathsplit import pathsplit
 from cdpr_slice2traj.planner import plan_subpaths
 from cdpr_slice2traj.types import Toolpaths
@@ -55,6 +57,15 @@ def subpaths_of(points, cfg, *, exact: bool = False):
     return pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
 
 
+def bounds_of(points, limits: dict, *, exact: bool = True):
+    """(config, subpaths, geometry, bounds) of one polyline that PATHSPLIT keeps whole."""
+    cfg = make_config(limits)
+    sub = subpaths_of(points, cfg, exact=exact)
+    assert sub.n == 1
+    geom = fit_geometry(sub.points_m, sub.offsets)
+    return cfg, sub, geom, build_bounds(geom, sub.speed_cap_mps, cfg)
+
+
 def plan_points(points, cfg, *, exact: bool = False, keep_stages: bool = True):
     """The Plan of one polyline, every duration a whole number of 1 ms."""
     return plan_subpaths(subpaths_of(points, cfg, exact=exact), cfg, keep_stages=keep_stages,
@@ -87,5 +98,6 @@ def helpers():
     """The functions above, as ``helpers.make_config(...)`` etc."""
     return types.SimpleNamespace(
         LAVAL_ANCHORS=np.array(LAVAL_ANCHORS), G=G, ROOT=ROOT, config_text=config_text,
-        make_config=make_config, subpaths_of=subpaths_of, plan_points=plan_points,
+        make_config=make_config, subpaths_of=subpaths_of, bounds_of=bounds_of,
+        plan_points=plan_points,
         unit_vectors=unit_vectors, tensions=tensions, circle_arc=circle_arc)

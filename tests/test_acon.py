@@ -18,8 +18,6 @@ import numpy as np
 import pytest
 
 from cdpr_slice2traj.acon import acon
-from cdpr_slice2traj.bounds import build_bounds
-from cdpr_slice2traj.geometry import fit_geometry
 from cdpr_slice2traj.vcon import vcon
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tension_min_npkg": 2.0, "tension_max_npkg": 8.0}
@@ -28,11 +26,7 @@ END = 20                                                # knots near the ends of
 
 
 def run_acon(helpers, points, limits, *, jerk=None, exact=True):
-    cfg = helpers.make_config(limits)
-    sub = helpers.subpaths_of(points, cfg, exact=exact)
-    assert sub.n == 1
-    g = fit_geometry(sub.points_m, sub.offsets)
-    bd = build_bounds(g, sub.speed_cap_mps, cfg)
+    cfg, sub, g, bd = helpers.bounds_of(points, limits, exact=exact)
     x_env, bad = vcon(bd, sub.offsets)
     assert not bad.any()
     x, x_back = acon(bd, x_env, g.s_m, sub.offsets, jerk)

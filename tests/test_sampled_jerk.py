@@ -30,7 +30,7 @@ from cdpr_slice2traj.check import check_arrays
 from cdpr_slice2traj.kinematics import cable_lengths
 from cdpr_slice2traj.pathsplit import pathsplit
 from cdpr_slice2traj.planner import plan_subpaths
-from cdpr_slice2traj.sampled_jerk import sampled_jerk
+from cdpr_slice2traj.verify import sampled_jerk
 from cdpr_slice2traj.types import Toolpaths
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,

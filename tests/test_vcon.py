@@ -21,19 +21,13 @@ import math
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.bounds import build_bounds
-from cdpr_slice2traj.geometry import fit_geometry
 from cdpr_slice2traj.vcon import vcon
 
 END = 20          # knots left out at each end of a circle (natural spline end effect)
 
 
 def envelope(helpers, points, limits, *, exact=True):
-    cfg = helpers.make_config(limits)
-    sub = helpers.subpaths_of(points, cfg, exact=exact)
-    assert sub.n == 1
-    geom = fit_geometry(sub.points_m, sub.offsets)
-    bd = build_bounds(geom, sub.speed_cap_mps, cfg)
+    cfg, sub, geom, bd = helpers.bounds_of(points, limits, exact=exact)
     x, bad = vcon(bd, sub.offsets)
     return sub.points_m, np.sqrt(x), bad, cfg
 

@@ -12,9 +12,8 @@ from .acon import _backward, _forward
 from .arest import _sweep
 from .jcon import SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary
 from .profile import knot_times
-from .sampled_jerk import sampled_jerk
 from .vcon import _neighbour_min
-from .verify import excess, output_check
+from .verify import excess, output_check, sampled_jerk
 
 
 @nb.njit(cache=True)

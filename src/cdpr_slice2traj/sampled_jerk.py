@@ -20,43 +20,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .geometry import eval_arc
-from .profile import knot_times
-from .timelaw import eval_hermite
-
 SLOW_MPS = 1e-3     # as check.SLOW_MPS
 PAD = 3             # rest samples before and after the subpath
-
-
-@nb.njit(cache=True)
-def sampled_positions(points, u_knots, s_knots, d2u, a, b, s_prof, v_prof, dt):
-    """Positions (PAD + n + 1 + PAD, 3) of the profile's samples at k dt, k = 0 .. n-1,
-    its end point (sample n: the next subpath's first) and rest on both sides; and n."""
-    tk = knot_times(s_prof, v_prof)
-    T = tk[-1]
-    n = int(np.ceil(T / dt - 1e-6)) if np.isfinite(T) else 0
-    n = max(n, 1)
-    tq = np.minimum(np.arange(n) * dt, T)
-    ss, _, _, _ = eval_hermite(tk, s_prof, v_prof, tq)
-    P = np.empty((n + 1 + 2 * PAD, 3))
-    p = np.empty(3)
-    p1 = np.empty(3)
-    p2 = np.empty(3)
-    L = s_knots[b - 1]
-    j = a
-    for i in range(n):
-        x = min(max(ss[i], 0.0), L)
-        j = eval_arc(points, u_knots, s_knots, d2u, a, b, j, x, p, p1, p2)
-        for c in range(3):
-            P[PAD + i, c] = p[c]
-    j = eval_arc(points, u_knots, s_knots, d2u, a, b, j, L, p, p1, p2)
-    for c in range(3):
-        P[PAD + n, c] = p[c]
-    for q in range(PAD):
-        for c in range(3):
-            P[q, c] = P[PAD, c]
-            P[PAD + n + 1 + q, c] = P[PAD + n, c]
-    return P, n
 
 
 @nb.njit(cache=True)
@@ -88,19 +53,3 @@ def check_reading(P, dt):
         else:
             jt[k] = abs(at[k + 1] - at[k - 1]) * 0.5 / dt
     return jt
-
-
-@nb.njit(cache=True)
-def sampled_jerk(points, u_knots, s_knots, d2u, a, b, s_prof, v_prof, dt, limit):
-    """(worst reading, number of samples over ``limit``) of the profile's output samples,
-    from the sample before its start to the one after its end."""
-    P, n = sampled_positions(points, u_knots, s_knots, d2u, a, b, s_prof, v_prof, dt)
-    jt = check_reading(P, dt)
-    worst = 0.0
-    over = 0
-    for k in range(PAD - 1, PAD + n + 2):
-        if jt[k] > worst:
-            worst = jt[k]
-        if jt[k] > limit:
-            over += 1
-    return worst, over

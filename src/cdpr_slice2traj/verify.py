@@ -37,6 +37,27 @@ def output_check(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors,
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
     samples are k dt, k = 0 .. n. Returns (s (n+1,), excess (n+1,), samples whose jerk
     reads above ``jerk_limit``)."""
+    ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt,
+                                    anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
+                                    jerk_limit)
+    return ss, ex, over
+
+
+@nb.njit(cache=True)
+def sampled_jerk(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, jerk_limit):
+    """(worst reading, samples over ``jerk_limit``) of the tangential jerk of the profile's
+    output samples, from the sample before its start to the one after its end."""
+    _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt,
+                                      np.zeros((3, 3)), 0.0, -np.inf, np.inf, np.inf, np.inf,
+                                      0.0, jerk_limit)
+    return worst, over
+
+
+@nb.njit(cache=True)
+def _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors, gravity,
+                  tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
+    """(s, excess, worst jerk reading, samples over jerk_limit) of the profile's samples
+    k dt, k = 0 .. n, padded with rest on both sides for the reading."""
     t_law = knot_times(s_law, v_law)
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
     P = np.empty((n + 1 + 2 * PAD, 3))
@@ -47,11 +68,13 @@ def output_check(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors,
             P[q, c] = P[PAD, c]
             P[PAD + n + 1 + q, c] = P[PAD + n, c]
     jt = check_reading(P, dt)
+    worst = 0.0
     over = 0
     for k in range(PAD - 1, PAD + n + 2):
+        worst = max(worst, jt[k])
         if jt[k] > jerk_limit:
             over += 1
-    return ss, ex, over
+    return ss, ex, worst, over
 
 
 @nb.njit(cache=True)
@@ -85,36 +108,37 @@ def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anc
         if amax < np.inf:
             an = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
             worst = max(worst, an / amax - 1.0 - rel_tol)
-        for c in range(3):
-            d0 = p[0] - anchors[c, 0]
-            d1 = p[1] - anchors[c, 1]
-            dz = p[2] - anchors[c, 2]
-            nrm = np.sqrt(d0 * d0 + d1 * d1 + dz * dz)
-            m[0, c] = d0 / nrm
-            m[1, c] = d1 / nrm
-            m[2, c] = dz / nrm
-        # tau = W^-1 (g - a): solve by Cramer's rule, no allocation per sample
-        gx = -acc[0]
-        gy = -acc[1]
-        gz = gravity - acc[2]
-        det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-               - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-               + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
-        for c in range(3):
-            # column c of m replaced by the right-hand side
-            a00 = gx if c == 0 else m[0, 0]
-            a10 = gy if c == 0 else m[1, 0]
-            a20 = gz if c == 0 else m[2, 0]
-            a01 = gx if c == 1 else m[0, 1]
-            a11 = gy if c == 1 else m[1, 1]
-            a21 = gz if c == 1 else m[2, 1]
-            a02 = gx if c == 2 else m[0, 2]
-            a12 = gy if c == 2 else m[1, 2]
-            a22 = gz if c == 2 else m[2, 2]
-            tau = (a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20)
-                   + a02 * (a10 * a21 - a11 * a20)) / det
-            worst = max(worst, (tau_min - tau) / span - rel_tol)
-            if tau_max < np.inf:
-                worst = max(worst, (tau - tau_max) / span - rel_tol)
+        if tau_min > -np.inf or tau_max < np.inf:
+            for c in range(3):
+                d0 = p[0] - anchors[c, 0]
+                d1 = p[1] - anchors[c, 1]
+                dz = p[2] - anchors[c, 2]
+                nrm = np.sqrt(d0 * d0 + d1 * d1 + dz * dz)
+                m[0, c] = d0 / nrm
+                m[1, c] = d1 / nrm
+                m[2, c] = dz / nrm
+            # tau = W^-1 (g - a): solve by Cramer's rule, no allocation per sample
+            gx = -acc[0]
+            gy = -acc[1]
+            gz = gravity - acc[2]
+            det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
+                   - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+                   + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+            for c in range(3):
+                # column c of m replaced by the right-hand side
+                a00 = gx if c == 0 else m[0, 0]
+                a10 = gy if c == 0 else m[1, 0]
+                a20 = gz if c == 0 else m[2, 0]
+                a01 = gx if c == 1 else m[0, 1]
+                a11 = gy if c == 1 else m[1, 1]
+                a21 = gz if c == 1 else m[2, 1]
+                a02 = gx if c == 2 else m[0, 2]
+                a12 = gy if c == 2 else m[1, 2]
+                a22 = gz if c == 2 else m[2, 2]
+                tau = (a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20)
+                       + a02 * (a10 * a21 - a11 * a20)) / det
+                worst = max(worst, (tau_min - tau) / span - rel_tol)
+                if tau_max < np.inf:
+                    worst = max(worst, (tau - tau_max) / span - rel_tol)
         ex[q] = worst
     return ss, ex
