@@ -65,8 +65,9 @@ def test_sweeps_on_a_straight_line_give_the_trapezoid(helpers):
     assert_rest_to_rest(fs, fv, L)
     assert np.all(fv <= np.minimum(vmax, np.minimum(v_up(fs, amax), v_up(L - fs, amax)))
                   * (1 + 1e-9) + 1e-12)
-    # time-optimal: L / v + v / a = 1.45 s, to 0.1 %
-    assert duration_s(fs, fv) == pytest.approx(L / vmax + vmax / amax, rel=1e-3)
+    # time-optimal: L / v + v / a = 1.45 s (exactly: without a jerk limit the
+    # acceleration jumps to its limit at the first knot)
+    assert duration_s(fs, fv) == pytest.approx(L / vmax + vmax / amax, rel=1e-9)
     assert duration_s(fs, fv) >= (L / vmax + vmax / amax) * (1 - 1e-9)
 
 

@@ -32,6 +32,7 @@ import pytest
 
 from cdpr_slice2traj import timelaw
 from cdpr_slice2traj.errors import PlanningError, WorkspaceError
+from cdpr_slice2traj.jcon import jcon
 from cdpr_slice2traj.planner import STAGES, plan_subpaths
 from cdpr_slice2traj.profile import duration_s, interp_x
 from analytic import scurve_min_time
@@ -232,6 +233,23 @@ def staged(helpers):
 PAIRS = [(a, b) for i, a in enumerate(STAGES) for b in STAGES[i + 1:] if a != "acon"]
 
 
+def _took_secondary(st):
+    """Whether the final profile is the secondary technique's S-curve rather than JCON's
+    windows on AREST; if so it must be faster than the windows, or they left an excess."""
+    ms, mv = st["arest"]
+    js, jv, left = jcon(ms, mv, 1e-3, LAVAL["tangential_jerk_mps3"])
+    fs, fv = st["jcon"]     # stretched to whole output samples (1 ms)
+    if len(fs) == len(js) and np.array_equal(fs, js):
+        return False
+    assert left > 0 or duration_s(fs, fv) <= math.ceil(duration_s(js, jv) / 1e-3 - 1e-9) * 1e-3 + 1e-9
+    return True
+
+
+def test_the_secondary_is_taken_where_faster(staged):
+    """On the L corner's 5 mm legs the S-curve beats JCON's windows on AREST."""
+    assert any(_took_secondary(st) for st in staged["L_corner"].stages)
+
+
 @pytest.mark.parametrize("upper, lower", PAIRS, ids=[f"{a}>={b}" for a, b in PAIRS])
 @pytest.mark.parametrize("path", ["paper_path", "circle_near_edge", "vertical", "line", "L_corner"])
 def test_stages_only_slow_down(staged, path, upper, lower):
@@ -243,6 +261,8 @@ def test_stages_only_slow_down(staged, path, upper, lower):
     rel = SLOWER_REL if (upper in ("arest", "jcon")) == (lower in ("arest", "jcon")) else 1e-4
     worst = []
     for j, st in enumerate(plan.stages):
+        if (upper, lower) == ("arest", "jcon") and _took_secondary(st):
+            continue        # a profile of its own, under VCON (the pairs with vcon check it)
         su, vu = st[upper]
         sl, vl = st[lower]
         q = np.union1d(su, sl)

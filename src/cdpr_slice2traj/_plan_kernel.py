@@ -10,7 +10,8 @@ from numba.typed import List
 
 from .acon import _backward, _forward
 from .arest import _sweep
-from .jcon import SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary
+from .jcon import (SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary,
+                   secondary_choice)
 from .profile import knot_times
 from .vcon import _neighbour_min
 from .verify import excess, output_check, sampled_jerk
@@ -44,9 +45,7 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env)
                        20_000_000)
     if jmax < np.inf:
         js, jv, left = _jcon(fs, fv, dt, jmax, jcon_tol, 12, 4000)
-        if left > 0:
-            js, jv, left = _use_secondary(A, B, C, Q, R, a, b, L, ceiling_env, jmax, dt,
-                                          js, jv, left)
+        js, jv, left = _use_secondary(A, B, C, Q, R, a, b, L, ceiling_env, jmax, dt, js, jv, left)
     else:
         js, jv, left = fs, fv, 0
     return js, jv, left
@@ -54,14 +53,28 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env)
 
 @nb.njit(cache=True)
 def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
-    """JCON's secondary technique for a subpath it left with jerk excess, taken when it
-    costs at most SECONDARY_MAX_SLOWDOWN of the subpath's time or SECONDARY_MAX_EXTRA_S."""
+    """JCON's secondary technique (a jerk-limited S-curve within every limit): taken where
+    it saves at least one planner step over JCON's result (on a short straight move it is
+    the optimum, which the sweeps' steps approach only to a few percent; a smaller gain
+    vanishes when the duration is rounded up to whole samples), and for a subpath JCON
+    left with jerk excess when it costs at most SECONDARY_MAX_SLOWDOWN of the subpath's
+    time or SECONDARY_MAX_EXTRA_S. The S-curve's time is known before its knots are made."""
+    t_old = knot_times(js, jv)[-1]
+    if left > 0:
+        slowest = max(SECONDARY_MAX_SLOWDOWN * t_old, t_old + SECONDARY_MAX_EXTRA_S)
+    else:
+        slowest = (np.ceil(t_old / dt - 1e-9) - 1.0) * dt
+    x_low = np.inf
+    for i in range(a, b):
+        x_low = min(x_low, env[i])
+    if not L <= slowest * np.sqrt(max(x_low, 0.0)):
+        return js, jv, left     # even cruising at the envelope's lowest speed is slower
+    t_sec, _, _ = secondary_choice(A, B, C, Q, R, a, b, L, env, jmax)
+    if not t_sec <= slowest:
+        return js, jv, left
     ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax, dt)
-    if len(ss) >= 2:
-        t_old = knot_times(js, jv)[-1]
-        t_new = knot_times(ss, sv)[-1]
-        if t_new <= max(SECONDARY_MAX_SLOWDOWN * t_old, t_old + SECONDARY_MAX_EXTRA_S):
-            return ss, sv, 0
+    if len(ss) >= 2 and knot_times(ss, sv)[-1] <= slowest + 1e-9 * dt:
+        return ss, sv, 0
     return js, jv, left
 
 

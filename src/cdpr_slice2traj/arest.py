@@ -245,6 +245,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                                                        v, acc, a_new, r, dt, jmax, L, reverse,
                                                        floor_max, x_top):
             a_new = max(acc - jmax * dt, amin)
+        if jmax == INF:
+            acc = a_new     # no jerk limit: the acceleration jumps at the knot
         v_new = v + 0.5 * (acc + a_new) * dt
         if v_new < 0.0:
             v_new = 0.0

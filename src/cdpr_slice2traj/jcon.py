@@ -306,7 +306,7 @@ def scurve_time(L, vmax, amax, jmax):
 @nb.njit(cache=True)
 def scurve(L, vmax, amax, jmax, dt):
     """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
-    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 8 on the jerk
+    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 4 on the jerk
     phases (denser from and to rest), every dt on the others."""
     vp = _peak_speed(L, vmax, amax, jmax)
     d, tj, ta = _scurve_distance(vp, amax, jmax)
@@ -315,7 +315,7 @@ def scurve(L, vmax, amax, jmax, dt):
     # phases: (duration, jerk)
     dur = np.array([tj, ta, tj, tc, tj, ta, tj])
     jk = np.array([jmax, 0.0, -jmax, 0.0, -jmax, 0.0, jmax])
-    h = dt / 8.0
+    h = dt / 4.0
     n_max = int(np.sum(dur) / h) + 2000
     out_s = np.empty(n_max + 8)
     out_v = np.empty(n_max + 8)
@@ -334,7 +334,7 @@ def scurve(L, vmax, amax, jmax, dt):
         j = jk[ph]
         elapsed = 0.0
         # constant-acceleration phases are read exactly at any knot spacing
-        hp = h if j != 0.0 else 8.0 * h
+        hp = h if j != 0.0 else dt
         while left > 1e-15 and n < n_max:
             st = min(hp, left)
             if ph == 0:
@@ -379,18 +379,18 @@ def safe_limits(A, B, C, Q, R, a, b, x_lim):
 
 
 @nb.njit(cache=True)
-def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
-    """The secondary technique's profile for rows a:b, or an empty one if none fits."""
+def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax):
+    """(time, x = v^2 cap, acceleration cap) of the secondary technique's fastest S-curve
+    for rows a:b; time inf if none fits. Costs one pass over the rows per speed cap, not
+    the profile."""
     x_top = np.inf
     for i in range(a, b):
         x_top = min(x_top, x_env[i])
-    best_s = np.zeros(0)
-    best_v = np.zeros(0)
     best_t = np.inf
     best_x = 0.0
     best_a = 0.0
     if not (x_top > 0.0) or not np.isfinite(x_top):
-        return best_s, best_v
+        return best_t, best_x, best_a
     # at the envelope itself only one u may be left: trade speed for acceleration room
     for f in (0.98, 0.9, 0.7, 0.5, 0.3, 0.15):
         x_lim = f * x_top
@@ -400,6 +400,13 @@ def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
         t = scurve_time(L, np.sqrt(x_lim), 0.999 * amax, jmax * 0.999)
         if t < best_t:
             best_t, best_x, best_a = t, x_lim, amax
-    if np.isfinite(best_t):
-        best_s, best_v = scurve(L, np.sqrt(best_x), 0.999 * best_a, jmax * 0.999, dt)
-    return best_s, best_v
+    return best_t, best_x, best_a
+
+
+@nb.njit(cache=True)
+def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
+    """The secondary technique's profile for rows a:b, or an empty one if none fits."""
+    best_t, best_x, best_a = secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax)
+    if not np.isfinite(best_t):
+        return np.zeros(0), np.zeros(0)
+    return scurve(L, np.sqrt(best_x), 0.999 * best_a, jmax * 0.999, dt)

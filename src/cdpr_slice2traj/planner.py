@@ -88,13 +88,14 @@ def _lifted(x: np.ndarray, env: np.ndarray) -> np.ndarray:
 
 
 def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
-    """AREST then JCON (both techniques) on one subpath under ``ceiling`` (x at its knots);
+    """AREST then JCON (both techniques: the secondary where it is faster than the windows
+    or they left an excess) on one subpath under ``ceiling`` (x at its knots);
     ``env`` is the envelope (M,) the secondary technique keeps under."""
     s = s_all[a:b]
     e_s, e_v, tail = _arest.end_curve(bounds, s_all, a, b, s, np.sqrt(ceiling), dt, jerk)
     ms, mv = _arest.forward_curve(bounds, s_all, a, b, e_s, e_v, dt, jerk, splice_from_s=tail)
     js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
-    if left > 0:
+    if jerk is not None:
         js, jv, left = _use_secondary(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, a, b,
                                       s_all[b - 1] - s_all[a], env, float(jerk), dt, js, jv, left)
     return ms, mv, js, jv, left
