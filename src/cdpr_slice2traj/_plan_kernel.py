@@ -64,12 +64,7 @@ def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
         slowest = max(SECONDARY_MAX_SLOWDOWN * t_old, t_old + SECONDARY_MAX_EXTRA_S)
     else:
         slowest = (np.ceil(t_old / dt - 1e-9) - 1.0) * dt
-    x_low = np.inf
-    for i in range(a, b):
-        x_low = min(x_low, env[i])
-    if not L <= slowest * np.sqrt(max(x_low, 0.0)):
-        return js, jv, left     # even cruising at the envelope's lowest speed is slower
-    t_sec, _, _ = secondary_choice(A, B, C, Q, R, a, b, L, env, jmax)
+    t_sec, _, _ = secondary_choice(A, B, C, Q, R, a, b, L, env, jmax, slowest)
     if not t_sec <= slowest:
         return js, jv, left
     ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax, dt)

@@ -379,9 +379,10 @@ def safe_limits(A, B, C, Q, R, a, b, x_lim):
 
 
 @nb.njit(cache=True)
-def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax):
+def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
     """(time, x = v^2 cap, acceleration cap) of the secondary technique's fastest S-curve
-    for rows a:b; time inf if none fits. Costs one pass over the rows per speed cap, not
+    for rows a:b; time inf if none fits, or if even cruising at the envelope's lowest
+    speed takes longer than ``t_max``. Costs one pass over the rows per speed cap, not
     the profile."""
     x_top = np.inf
     for i in range(a, b):
@@ -389,7 +390,7 @@ def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax):
     best_t = np.inf
     best_x = 0.0
     best_a = 0.0
-    if not (x_top > 0.0) or not np.isfinite(x_top):
+    if not (x_top > 0.0) or not np.isfinite(x_top) or not L <= t_max * np.sqrt(x_top):
         return best_t, best_x, best_a
     # at the envelope itself only one u may be left: trade speed for acceleration room
     for f in (0.98, 0.9, 0.7, 0.5, 0.3, 0.15):
