@@ -37,7 +37,9 @@ from cdpr_slice2traj._bounds_kernels import u_interval
 from cdpr_slice2traj.bounds import build_bounds
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj.geometry import fit_geometry
-from cdpr_slice2traj.jcon import SECONDARY_MAX_SLOWDOWN, jcon, safe_limits, scurve, secondary
+from cdpr_slice2traj._plan_kernel import _fewest_steps, _unbeatable_secondary
+from cdpr_slice2traj.jcon import (SECONDARY_MAX_SLOWDOWN, SECONDARY_SPEED_FRACTIONS, jcon, safe_limits,
+                                  scurve, secondary)
 from cdpr_slice2traj.pathsplit import pathsplit
 from cdpr_slice2traj.profile import knot_times
 from cdpr_slice2traj.types import Toolpaths
@@ -245,7 +247,7 @@ def test_secondary_profile_keeps_under_the_safe_limits(laval, name):
     # it is the fastest of its fractions (recomputed here from the documented recipe)
     T = float(knot_times(ss, sv)[-1])
     times = []
-    for f in (0.98, 0.9, 0.7, 0.5, 0.3, 0.15):
+    for f in SECONDARY_SPEED_FRACTIONS:
         am = safe_limits(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, f * x_top)
         if am > 1e-3 and np.isfinite(am):
             s2, v2 = scurve(L, math.sqrt(f * x_top), 0.999 * am, 0.999 * JMAX, DT)
@@ -356,3 +358,61 @@ def test_the_secondary_technique_is_exercised(helpers, laval):
     assert left > 0
     assert plan.unresolved_jerk == 0
     assert float(plan.duration_s[0]) <= SECONDARY_MAX_SLOWDOWN * float(knot_times(js, jv)[-1]) + 0.001
+
+
+# ------------------------------------------------------------------------- the bound that skips the sweeps
+
+@pytest.mark.parametrize("L", [3e-3, 0.05, 0.3, 1.0])
+def test_fewest_steps_on_a_straight_line_is_the_analytic_minimum(laval, L):
+    """On a straight line the envelope is the speed cap and the acceleration norm is the
+    tangential acceleration: the bound is the jerk-limited minimum, rounded up to steps."""
+    bd, x_env, s_all, a, b = planner_bounds(straight(L), laval)
+    assert x_env[a:b].max() == pytest.approx(VMAX ** 2, rel=1e-12)
+    Lg = float(s_all[b - 1] - s_all[a])
+    want = math.ceil(scurve_min_time(Lg, VMAX, AMAX, JMAX) / DT - 1e-9)
+    assert _fewest_steps(bd.Q, bd.R, a, b, Lg, x_env, JMAX, DT) == want
+
+
+def test_fewest_steps_without_an_acceleration_limit_is_the_jerk_and_speed_bound(helpers):
+    cfg = helpers.make_config({"speed_mps": VMAX, "tangential_jerk_mps3": JMAX,
+                               "tension_min_npkg": 2.0, "tension_max_npkg": 8.0})
+    bd, x_env, s_all, a, b = planner_bounds(straight(0.3), cfg)
+    Lg = float(s_all[b - 1] - s_all[a])
+    want = math.ceil(scurve_min_time(Lg, VMAX, np.inf, JMAX) / DT - 1e-9)
+    assert _fewest_steps(bd.Q, bd.R, a, b, Lg, x_env, JMAX, DT) == want
+
+
+BOUND_PATHS = {**{f"line-{L * 1e3:g}mm": straight(L) for L in (5e-4, 3e-3, 0.05, 0.3)},
+               "arc-r5mm": quarter_arc(5e-3, 8), "arc-r50mm": quarter_arc(5e-2, 40),
+               "u-turn": u_turn(), "vertical-10mm": SUBPATHS["vertical-10mm"]}
+
+
+@pytest.mark.parametrize("name", sorted(BOUND_PATHS))
+def test_no_profile_within_the_limits_beats_the_bound(helpers, laval, name):
+    """JCON's windows on AREST (the profile the bound lets the planner skip), wherever they
+    leave no excess, take at least _fewest_steps steps; the planned profile too."""
+    plan = helpers.plan_points(BOUND_PATHS[name], laval, keep_stages=True)
+    x_env, _ = vcon(plan.bounds, plan.sub.offsets)
+    s_all = plan.geom.s_m
+    for j, st in enumerate(plan.stages):
+        a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
+        n_min = _fewest_steps(plan.bounds.Q, plan.bounds.R, a, b, float(s_all[b - 1] - s_all[a]),
+                              x_env, JMAX, DT)
+        js, jv, left = jcon(*st["arest"], DT, JMAX)
+        if left == 0:
+            assert knot_times(js, jv)[-1] > (n_min - 1) * DT, (j, knot_times(js, jv)[-1], n_min)
+        assert plan.duration_s[j] >= n_min * DT - 1e-9
+
+
+def test_the_unbeatable_secondary_is_the_plan_of_a_short_move(helpers, laval):
+    bd, x_env, s_all, a, b = planner_bounds(straight(3e-3), laval)
+    ss, sv, ok = _unbeatable_secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, s_all, a, b, x_env, JMAX, DT)
+    assert ok
+    want_s, want_v = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, float(s_all[b - 1] - s_all[a]),
+                               x_env, JMAX, DT)
+    assert np.array_equal(ss, want_s) and np.array_equal(sv, want_v)
+    plan = helpers.plan_points(straight(3e-3), laval)
+    ps, pv = plan.profile(0)
+    assert np.allclose(ps, ss, rtol=0, atol=1e-15)
+    n = math.ceil(knot_times(ss, sv)[-1] / DT - 1e-9)
+    assert plan.duration_s[0] == pytest.approx(n * DT, abs=1e-12)

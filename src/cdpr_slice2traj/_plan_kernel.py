@@ -10,8 +10,8 @@ from numba.typed import List
 
 from .acon import _backward, _forward
 from .arest import _sweep
-from .jcon import (SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, secondary,
-                   secondary_choice)
+from .jcon import (SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, scurve_time,
+                   secondary, secondary_choice)
 from .profile import knot_times
 from .vcon import _neighbour_min
 from .verify import excess, output_check, sampled_jerk
@@ -35,6 +35,10 @@ def _lifted(xb, env):
 
 @nb.njit(cache=True)
 def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env):
+    if jmax < np.inf:
+        ss, sv, ok = _unbeatable_secondary(A, B, C, Q, R, s_all, a, b, ceiling_env, jmax, dt)
+        if ok:
+            return ss, sv, 0
     s = s_all[a:b]
     cv = np.sqrt(np.maximum(ceiling, 0.0))
     es, ev, touch = _sweep(A, B, C, Q, R, s_all, a, b, s, cv * cv, dt, jmax, True, True, np.inf,
@@ -49,6 +53,45 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env)
     else:
         js, jv, left = fs, fv, 0
     return js, jv, left
+
+
+@nb.njit(cache=True)
+def _fewest_steps(Q, R, a, b, L, env, jmax, dt):
+    """Planner steps below which no profile of rows a:b within the limits can come: the
+    S-curve over L under the highest envelope speed of the rows, the largest tangential
+    acceleration any row's acceleration-norm ellipse allows, and the jerk limit."""
+    x_top = 0.0
+    u_top = 0.0
+    for i in range(a, b):
+        x_top = max(x_top, env[i])
+        if not R[i] < np.inf:
+            u_top = np.inf
+            continue
+        # max |u| on Q0 u^2 + Q1 u x + Q2 x^2 <= R over all x (x = 0 if the ellipse is flat)
+        det = Q[i, 0] * Q[i, 2] - 0.25 * Q[i, 1] * Q[i, 1]
+        if det > 1e-12 * Q[i, 0] * Q[i, 2] and det > 0.0:
+            u_top = max(u_top, np.sqrt(R[i] * Q[i, 2] / det))
+        elif Q[i, 1] == 0.0 and Q[i, 0] > 0.0:
+            u_top = max(u_top, np.sqrt(R[i] / Q[i, 0]))
+        else:
+            u_top = np.inf
+    t = scurve_time(L, np.sqrt(x_top), u_top, jmax)
+    return max(1.0, np.ceil(t / dt - 1e-9)) if np.isfinite(t) else np.inf
+
+
+@nb.njit(cache=True)
+def _unbeatable_secondary(A, B, C, Q, R, s_all, a, b, env, jmax, dt):
+    """JCON's secondary S-curve for rows a:b, if it takes no more planner steps than
+    _fewest_steps (then the sweeps and the windows cannot do better, and are skipped:
+    most of a print's short moves are settled here): (s, v, True), else (_, _, False)."""
+    L = s_all[b - 1] - s_all[a]
+    t_min = _fewest_steps(Q, R, a, b, L, env, jmax, dt) * dt
+    t_sec, _, _ = secondary_choice(A, B, C, Q, R, a, b, L, env, jmax, t_min)
+    if t_sec <= t_min:
+        ss, sv = secondary(A, B, C, Q, R, a, b, L, env, jmax, dt)
+        if len(ss) >= 2 and knot_times(ss, sv)[-1] <= t_min + 1e-9 * dt:
+            return ss, sv, True
+    return np.zeros(0), np.zeros(0), False
 
 
 @nb.njit(cache=True)

@@ -378,6 +378,12 @@ def safe_limits(A, B, C, Q, R, a, b, x_lim):
     return amax
 
 
+# the secondary technique's speed caps, as fractions of the envelope's lowest x: where the
+# envelope is a speed cap the whole u-interval is left at it, but where it is a tension
+# limit only one u may be: below it, speed is traded for acceleration room
+SECONDARY_SPEED_FRACTIONS = (1.0, 0.98, 0.9, 0.7, 0.5, 0.3, 0.15)
+
+
 @nb.njit(cache=True)
 def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
     """(time, x = v^2 cap, acceleration cap) of the secondary technique's fastest S-curve
@@ -392,8 +398,7 @@ def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
     best_a = 0.0
     if not (x_top > 0.0) or not np.isfinite(x_top) or not L <= t_max * np.sqrt(x_top):
         return best_t, best_x, best_a
-    # at the envelope itself only one u may be left: trade speed for acceleration room
-    for f in (0.98, 0.9, 0.7, 0.5, 0.3, 0.15):
+    for f in SECONDARY_SPEED_FRACTIONS:
         x_lim = f * x_top
         amax = safe_limits(A, B, C, Q, R, a, b, x_lim)
         if not (amax > 1e-3) or not np.isfinite(amax):

@@ -23,7 +23,8 @@ from .errors import PlanningError, WorkspaceError
 from .geometry import Geometry, fit_geometry
 from .pathsplit import Subpaths
 from .profile import duration_s
-from ._plan_kernel import SAMPLED_JERK_TOL, _checked, _safety_net, _to_quantum, _use_secondary
+from ._plan_kernel import (SAMPLED_JERK_TOL, _checked, _safety_net, _to_quantum,
+                           _unbeatable_secondary, _use_secondary)
 
 STAGES = ("vcon", "acon", "arest", "jcon")
 
@@ -88,16 +89,23 @@ def _lifted(x: np.ndarray, env: np.ndarray) -> np.ndarray:
 
 
 def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
-    """AREST then JCON (both techniques: the secondary where it is faster than the windows
-    or they left an excess) on one subpath under ``ceiling`` (x at its knots);
-    ``env`` is the envelope (M,) the secondary technique keeps under."""
+    """AREST then JCON (both techniques: the secondary where no profile can take fewer
+    steps, where it is faster than the windows or where they left an excess) on one
+    subpath under ``ceiling`` (x at its knots); ``env`` is the envelope (M,) the secondary
+    technique keeps under. (The compiled loop skips the sweeps where the secondary is
+    unbeatable; here they run for the stage curves, and the choice is the same.)"""
     s = s_all[a:b]
     e_s, e_v, tail = _arest.end_curve(bounds, s_all, a, b, s, np.sqrt(ceiling), dt, jerk)
     ms, mv = _arest.forward_curve(bounds, s_all, a, b, e_s, e_v, dt, jerk, splice_from_s=tail)
     js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
     if jerk is not None:
-        js, jv, left = _use_secondary(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, a, b,
-                                      s_all[b - 1] - s_all[a], env, float(jerk), dt, js, jv, left)
+        B = bounds
+        ss, sv, ok = _unbeatable_secondary(B.A, B.B, B.C, B.Q, B.R, s_all, a, b, env,
+                                           float(jerk), dt)
+        if ok:
+            return ms, mv, ss, sv, 0
+        js, jv, left = _use_secondary(B.A, B.B, B.C, B.Q, B.R, a, b, s_all[b - 1] - s_all[a],
+                                      env, float(jerk), dt, js, jv, left)
     return ms, mv, js, jv, left
 
 
