@@ -34,7 +34,7 @@ from cdpr_slice2traj import timelaw
 from cdpr_slice2traj.errors import PlanningError, WorkspaceError
 from cdpr_slice2traj.jcon import jcon
 from cdpr_slice2traj.planner import STAGES, plan_subpaths
-from cdpr_slice2traj.profile import duration_s, interp_x
+from cdpr_slice2traj.profile import duration_s, interp_x, knot_times
 from analytic import scurve_min_time
 
 Q = 0.001                       # duration quantum (s)
@@ -291,12 +291,17 @@ def test_stage_curves_cover_the_subpath_and_the_last_is_the_plan(staged, path):
             assert s[0] == 0.0 and abs(s[-1] - lengths[j]) < 1e-9, (name, s[-1] - lengths[j])
             if name != "vcon":          # the envelope is not a motion: it need not rest
                 assert v[0] == 0.0 and v[-1] == 0.0, name
-        ps, pv = plan.profile(j)
-        assert np.array_equal(ps, st["jcon"][0]) and np.array_equal(pv, st["jcon"][1])
+        # the last stage is the plan's law, as a polyline (its knots and samples of it)
+        pt, ps, pv = plan.law(j)
+        s_law, v_law, _, _ = timelaw.sample((pt, ps, pv), np.linspace(0.0, pt[-1], 2001))
+        assert np.allclose(np.interp(s_law, *st["jcon"]) ** 2, v_law ** 2, rtol=0, atol=1e-4 * pv.max() ** 2)
         # every duration is a whole number of quanta, and it is the profile's
         n = plan.duration_s[j] / Q
         assert abs(n - round(n)) < 1e-9
-        assert duration_s(ps, pv) == pytest.approx(plan.duration_s[j], abs=1e-9)
+        assert pt[-1] == pytest.approx(plan.duration_s[j], abs=1e-9)
+        if not _took_secondary(st):
+            # a sweep's or JCON's profile: its times are its own (constant acceleration)
+            assert np.allclose(pt, knot_times(ps, pv), rtol=1e-12, atol=1e-12)
 
 
 def test_compiled_driver_plans_the_same_durations(helpers, staged):

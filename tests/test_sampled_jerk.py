@@ -94,8 +94,8 @@ def test_the_planners_reading_is_the_checks(helpers):
     worst_check = check_arrays(t, L, cfg).quantity("tangential_jerk").worst
     g = p.geom
     a, b = int(p.sub.offsets[0]), int(p.sub.offsets[1])
-    s, v = p.profile(0)
-    worst, over = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, s, v, 0.001, 52.5)
+    t_law, s, v = p.law(0)
+    worst, over = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 52.5)
     assert over == 0
     assert worst == pytest.approx(worst_check, abs=3.0)
 

@@ -1,15 +1,15 @@
 """JCON's secondary technique (jcon.py, "the secondary technique"), against analytic answers.
 
-* ``scurve(L, vmax, amax, jmax, dt)``: the fastest rest-to-rest move over L under
+* ``scurve(L, vmax, amax, jmax)``: the fastest rest-to-rest move over L under
   |s'| <= vmax, |s''| <= amax, |s'''| <= jmax is the symmetric 7-phase profile whose
   minimum time is ``scurve_min_time`` (tests/analytic.py) (the same closed form as test_planner.py):
   accelerating from rest to a peak speed vp takes T(vp) = vp / a + a / j if a is reached
   (vp j >= a^2), else 2 sqrt(vp / j), and covers vp T(vp) / 2; cruise if L >= vp T(v), else
-  the peak vp < v solves vp T(vp) = L. Its duration as the profile convention reads it
-  (profile.knot_times) should be that time to 1e-5 + 20 us; it ends exactly at L, at rest, never
-  above vmax; sampled through the output time law (timelaw.time_law + sample) at 1 kHz,
-  at several sample phases, the acceleration is within amax (+1e-6) and the third
-  differences of s within jmax (+2 %, the sampling phase).
+  the peak vp < v solves vp T(vp) = L. Its knots are its phase ends with their times,
+  whose last is that time (to 1e-12); it ends exactly at L, at rest, never above vmax;
+  sampled through the output time law (timelaw.time_law with the knot times + sample) at
+  1 kHz, at several sample phases, the acceleration is within amax and the third
+  differences of s within jmax (+1e-6: the law is the constant-jerk pieces themselves).
 * ``safe_limits``: on the bounds of a real subpath (built as the planner builds them:
   pathsplit -> fit_geometry -> build_bounds -> vcon), the returned a_max is such that the
   feasible u-interval (_bounds_kernels.u_interval) contains [-a_max, a_max] at every point
@@ -98,27 +98,25 @@ def test_scurve_case_regime(L, vmax, amax, jmax, v_hit, a_hit):
 
 @pytest.mark.parametrize("L, vmax, amax, jmax, v_hit, a_hit", SCURVE_CASES)
 def test_scurve_duration_is_the_analytic_minimum(L, vmax, amax, jmax, v_hit, a_hit):
-    s, v = scurve(L, vmax, amax, jmax, DT)
-    T = float(knot_times(s, v)[-1])
+    s, v, t = scurve(L, vmax, amax, jmax)
     want = scurve_min_time(L, vmax, amax, jmax)
-    # the time law reads each knot interval as constant acceleration: on the jerk pieces
-    # near rest that is up to about 10 us fast in all (the sampled limits, which are what
-    # the controller gets, are checked below)
-    assert T == pytest.approx(want, rel=1e-5, abs=2e-5), (
-        f"knot_times duration {T:.9f} s vs analytic {want:.9f} s "
-        f"({(T / want - 1):+.3e} relative, {(T - want) * 1e6:+.2f} us)")
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0.0) and len(t) <= 8
+    assert t[-1] == pytest.approx(want, rel=1e-12), f"{t[-1]:.12f} s vs analytic {want:.12f} s"
+    # on each piece the law's jerk is one of 0, +-jmax (the Hermite cubic is the piece)
+    _, _, _, jk = timelaw.sample((t, s, v), 0.5 * (t[1:] + t[:-1]))
+    assert np.all(np.isclose(np.abs(jk), jmax, rtol=1e-6) | (np.abs(jk) <= 1e-6 * jmax)), jk
 
 
 @pytest.mark.parametrize("L, vmax, amax, jmax, v_hit, a_hit", SCURVE_CASES)
 def test_scurve_ends_exactly_at_L(L, vmax, amax, jmax, v_hit, a_hit):
-    s, _ = scurve(L, vmax, amax, jmax, DT)
+    s, _, _ = scurve(L, vmax, amax, jmax)
     assert s[0] == 0.0
     assert s[-1] == L, f"s[-1] - L = {s[-1] - L:.3g} m"
 
 
 @pytest.mark.parametrize("L, vmax, amax, jmax, v_hit, a_hit", SCURVE_CASES)
 def test_scurve_ends_and_speed(L, vmax, amax, jmax, v_hit, a_hit):
-    s, v = scurve(L, vmax, amax, jmax, DT)
+    s, v, _ = scurve(L, vmax, amax, jmax)
     assert s[-1] == pytest.approx(L, rel=1e-12)
     assert v[0] == 0.0 and v[-1] == 0.0
     assert np.all(np.diff(s) > 0.0) and np.all(v >= 0.0)
@@ -132,8 +130,7 @@ def test_scurve_ends_and_speed(L, vmax, amax, jmax, v_hit, a_hit):
 @pytest.mark.parametrize("phase", [0.0, 0.0003, 0.0007])
 @pytest.mark.parametrize("L, vmax, amax, jmax, v_hit, a_hit", SCURVE_CASES)
 def test_scurve_sampled_limits(L, vmax, amax, jmax, v_hit, a_hit, phase):
-    s, v = scurve(L, vmax, amax, jmax, DT)
-    law = timelaw.time_law(s, v)
+    law = timelaw.time_law(*scurve(L, vmax, amax, jmax))
     T = float(law[0][-1])
     # samples at phase + k dt, with a few at rest before and after (clipped to the span)
     tq = phase + DT * np.arange(-4, int(math.ceil(T / DT)) + 5)
@@ -143,7 +140,7 @@ def test_scurve_sampled_limits(L, vmax, amax, jmax, v_hit, a_hit, phase):
     a2 = np.abs(np.diff(ss, 2)) / DT ** 2
     assert a2.max() <= amax * (1 + 1e-6), float(a2.max())
     j3 = np.abs(np.diff(ss, 3)) / DT ** 3
-    assert j3.max() <= jmax * (1 + 0.02), f"third differences {j3.max():.4f} > {jmax} m/s^3 + 2 %"
+    assert j3.max() <= jmax * (1 + 1e-6), f"third differences {j3.max():.6f} > {jmax} m/s^3"
     if a_hit:
         assert np.abs(sa).max() >= amax * (1 - 1e-3)
 
@@ -238,31 +235,31 @@ def test_safe_limits_on_the_arc_see_the_centripetal_acceleration(laval, frac):
 def test_secondary_profile_keeps_under_the_safe_limits(laval, name):
     bd, x_env, s_all, a, b = planner_bounds(SUBPATHS[name], laval)
     L = float(s_all[b - 1] - s_all[a])
-    ss, sv = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, L, x_env, JMAX, DT)
+    ss, sv, st = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, L, x_env, JMAX)
     assert len(ss) >= 2
     assert ss[0] == 0.0 and ss[-1] == pytest.approx(L, rel=1e-12)
     assert sv[0] == 0.0 and sv[-1] == 0.0
     x_top = float(x_env[a:b].min())
     assert (sv * sv).max() <= x_top * (1 + 1e-12)
     # it is the fastest of its fractions (recomputed here from the documented recipe)
-    T = float(knot_times(ss, sv)[-1])
+    T = float(st[-1])
     times = []
     for f in SECONDARY_SPEED_FRACTIONS:
         am = safe_limits(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, f * x_top)
         if am > 1e-3 and np.isfinite(am):
-            s2, v2 = scurve(L, math.sqrt(f * x_top), 0.999 * am, 0.999 * JMAX, DT)
-            times.append(float(knot_times(s2, v2)[-1]))
+            times.append(float(scurve(L, math.sqrt(f * x_top), 0.999 * am, 0.999 * JMAX)[2][-1]))
     assert T == pytest.approx(min(times), rel=1e-12)
-    # the profile's piece accelerations, at the knots' points and speeds, are allowed
-    u = (sv[1:] ** 2 - sv[:-1] ** 2) / (2 * np.diff(ss))
-    idx = np.clip(np.searchsorted(s_all[a:b] - s_all[a], ss[:-1], side="right") - 1, 0, b - a - 1) + a
+    # its law's acceleration, read every 0.1 ms with its speed, is allowed at the grid
+    # points on both sides
+    tq = np.union1d(st, np.arange(0.0, T, 1e-4))
+    s, v, u, _ = timelaw.sample((st, ss, sv), tq)
+    idx = np.clip(np.searchsorted(s_all[a:b] - s_all[a], s, side="right") - 1, 0, b - a - 1) + a
     worst = 0.0
-    for k in range(len(u)):
+    for k in range(len(tq)):
         for i in {int(idx[k]), min(int(idx[k]) + 1, b - 1)}:
-            for x in (sv[k] ** 2, sv[k + 1] ** 2):
-                lo, hi = u_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, i, float(x))
-                worst = max(worst, u[k] - hi, lo - u[k])
-    assert worst <= 1e-9, f"a piece acceleration is outside its interval by {worst:.3g} m/s^2"
+            lo, hi = u_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, i, float(v[k] ** 2))
+            worst = max(worst, u[k] - hi, lo - u[k])
+    assert worst <= 1e-9, f"the acceleration is outside its interval by {worst:.3g} m/s^2"
 
 
 @pytest.mark.parametrize("name", sorted(SUBPATHS))
@@ -271,10 +268,10 @@ def test_secondary_no_faster_than_the_analytic_minimum(laval, name):
     not be below the analytic jerk-limited minimum under those."""
     bd, x_env, s_all, a, b = planner_bounds(SUBPATHS[name], laval)
     L = float(s_all[b - 1] - s_all[a])
-    ss, sv = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, L, x_env, JMAX, DT)
-    T = float(knot_times(ss, sv)[-1])
+    _, _, st = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, L, x_env, JMAX)
+    T = float(st[-1])
     want = scurve_min_time(L, VMAX, AMAX, JMAX)
-    assert T >= want * (1 - 1e-5) - 2e-5, (
+    assert T >= want * (1 - 1e-12), (
         f"secondary {T:.6f} s < analytic minimum {want:.6f} s under the global limits "
         f"({(T - want) * 1e6:+.1f} us)")
 
@@ -406,13 +403,14 @@ def test_no_profile_within_the_limits_beats_the_bound(helpers, laval, name):
 
 def test_the_unbeatable_secondary_is_the_plan_of_a_short_move(helpers, laval):
     bd, x_env, s_all, a, b = planner_bounds(straight(3e-3), laval)
-    ss, sv, ok = _unbeatable_secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, s_all, a, b, x_env, JMAX, DT)
+    ss, sv, st, ok = _unbeatable_secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, s_all, a, b, x_env,
+                                           JMAX, DT)
     assert ok
-    want_s, want_v = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, float(s_all[b - 1] - s_all[a]),
-                               x_env, JMAX, DT)
-    assert np.array_equal(ss, want_s) and np.array_equal(sv, want_v)
+    want = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, float(s_all[b - 1] - s_all[a]), x_env, JMAX)
+    assert all(np.array_equal(x, y) for x, y in zip((ss, sv, st), want))
     plan = helpers.plan_points(straight(3e-3), laval)
-    ps, pv = plan.profile(0)
+    pt, ps, pv = plan.law(0)
     assert np.allclose(ps, ss, rtol=0, atol=1e-15)
-    n = math.ceil(knot_times(ss, sv)[-1] / DT - 1e-9)
+    n = math.ceil(st[-1] / DT - 1e-9)
     assert plan.duration_s[0] == pytest.approx(n * DT, abs=1e-12)
+    assert pt[-1] == pytest.approx(n * DT, abs=1e-12)      # stretched to whole steps

@@ -18,7 +18,6 @@ from . import timelaw
 from .geometry import eval_arc, evaluate
 from .kinematics import cable_lengths, tensions_npkg
 from .planner import Plan
-from .profile import knot_times
 from .timelaw import eval_hermite
 from .types import EventMarker, PathMarker, SampleBlock, Toolpaths
 
@@ -68,9 +67,9 @@ def subpath_samples(plan: Plan, j: int, rate_hz: float):
 
     Returns (n, pos (n, 3), speed (n,), acc (n, 3), e (n,), line (n,)).
     """
-    s_prof, v_prof = plan.profile(j)
+    t_prof, s_prof, v_prof = plan.law(j)
     n = int(round(plan.duration_s[j] * rate_hz))
-    law = timelaw.time_law(s_prof, v_prof)
+    law = timelaw.time_law(s_prof, v_prof, t_prof)
     t = np.arange(n) / rate_hz
     s, sd, sdd, _ = timelaw.sample(law, t)
     pos, d1, d2 = evaluate(plan.geom, j, s, with_derivatives=True)
@@ -88,7 +87,8 @@ def chunk_samples(plan: Plan, rate_hz: float):
     """subpath_samples of every subpath of the plan in one compiled pass: (start (S + 1,)
     sample offsets, pos (N, 3), speed (N,), acc (N, 3), e (N,), line (N,))."""
     g, sub = plan.geom, plan.sub
-    return _chunk_samples(plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
+    return _chunk_samples(plan.prof_s, plan.prof_v, plan.prof_t,
+                          np.asarray(plan.prof_off, np.int64),
                           np.asarray(plan.duration_s, float), float(rate_hz), g.points_m, g.u_m,
                           g.s_m, g.d2u, np.asarray(sub.offsets, np.int64),
                           np.ascontiguousarray(sub.e_mm, float),
@@ -96,8 +96,8 @@ def chunk_samples(plan: Plan, rate_hz: float):
 
 
 @nb.njit(cache=True)
-def _chunk_samples(prof_s, prof_v, prof_off, durations, rate, points, u, s_knots, d2u, offsets,
-                   e_mm, line):
+def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u, s_knots, d2u,
+                   offsets, e_mm, line):
     n_sub = len(offsets) - 1
     start = np.zeros(n_sub + 1, np.int64)
     for j in range(n_sub):
@@ -115,7 +115,7 @@ def _chunk_samples(prof_s, prof_v, prof_off, durations, rate, points, u, s_knots
         k0, k1 = prof_off[j], prof_off[j + 1]
         a, b = offsets[j], offsets[j + 1]
         n = start[j + 1] - start[j]
-        tk = knot_times(prof_s[k0:k1], prof_v[k0:k1])
+        tk = prof_t[k0:k1]
         tq = np.empty(n)
         for i in range(n):
             tq[i] = min(max(i / rate, tk[0]), tk[-1])

@@ -278,19 +278,18 @@ def _scurve_distance(vp, amax, jmax):
 
 @nb.njit(cache=True)
 def _peak_speed(L, vmax, amax, jmax):
+    """The peak speed of the fastest rest-to-rest S-curve over L: vmax if it cruises, else
+    the vp whose ramp up and down covers L (closed form in either regime)."""
     d, _, _ = _scurve_distance(vmax, amax, jmax)
     if 2.0 * d <= L:
         return vmax
-    lo = 0.0
-    hi = vmax
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        dm, _, _ = _scurve_distance(mid, amax, jmax)
-        if 2.0 * dm > L:
-            hi = mid
-        else:
-            lo = mid
-    return lo
+    # amax not reached: 2 vp sqrt(vp / j) = L
+    vp = (0.5 * L * np.sqrt(jmax)) ** (2.0 / 3.0)
+    if vp * jmax >= amax * amax:
+        # reached: vp (vp / a + a / j) = L
+        q = amax / jmax
+        vp = 0.5 * amax * (np.sqrt(q * q + 4.0 * L / amax) - q)
+    return min(vp, vmax)
 
 
 @nb.njit(cache=True)
@@ -303,67 +302,65 @@ def scurve_time(L, vmax, amax, jmax):
     return 2.0 * (2.0 * tj + ta) + max(L - 2.0 * d, 0.0) / vp
 
 
+# pieces shorter than this (s) are merged into a neighbour (whose jerk then differs from
+# the true one for less than this)
+SCURVE_MIN_PIECE_S = 1e-9
+
+
 @nb.njit(cache=True)
-def scurve(L, vmax, amax, jmax, dt):
-    """(s, v) knots of the fastest rest-to-rest move over L with |v| <= vmax, |a| <= amax,
-    |jerk| <= jmax, constant jerk between phase ends; knots every dt / 4 on the jerk
-    phases (denser from and to rest), every dt on the others."""
+def scurve(L, vmax, amax, jmax):
+    """(s, v, t) knots of the fastest rest-to-rest move over L with |v| <= vmax,
+    |a| <= amax, |jerk| <= jmax: its phase ends (at most 8 knots), constant jerk between
+    them. Its time law needs the knot times t: the Hermite cubic through (t, s, v) at
+    both ends of a constant-jerk piece is that piece exactly (profile.py)."""
     vp = _peak_speed(L, vmax, amax, jmax)
     d, tj, ta = _scurve_distance(vp, amax, jmax)
     tc = (L - 2.0 * d) / vp if vp > 0.0 else 0.0
     tc = max(tc, 0.0)
-    # phases: (duration, jerk)
     dur = np.array([tj, ta, tj, tc, tj, ta, tj])
     jk = np.array([jmax, 0.0, -jmax, 0.0, -jmax, 0.0, jmax])
-    h = dt / 4.0
-    n_max = int(np.sum(dur) / h) + 2000
-    out_s = np.empty(n_max + 8)
-    out_v = np.empty(n_max + 8)
-    out_s[0] = 0.0
-    out_v[0] = 0.0
+    rs = np.zeros(8)
+    rv = np.zeros(8)
+    rt = np.zeros(8)
     s = 0.0
     v = 0.0
     a = 0.0
+    t = 0.0
     n = 1
-    # from and to rest the knots are spaced geometrically (h ~ 1 % of the time from rest):
-    # the time law reads each interval as constant acceleration, which on a jerk piece
-    # misreads its time by about h^2 / (6 t^2) there
-    c = 0.02
     for ph in range(7):
-        left = dur[ph]
+        h = dur[ph]
+        if not h > 0.0:
+            continue
         j = jk[ph]
-        elapsed = 0.0
-        # constant-acceleration phases are read exactly at any knot spacing
-        hp = h if j != 0.0 else dt
-        while left > 1e-15 and n < n_max:
-            st = min(hp, left)
-            if ph == 0:
-                st = min(st, max(c * elapsed, 1e-5))
-            elif ph == 6:
-                st = min(st, max(c * left / (1.0 + c), 1e-5))
-            elapsed += st
-            s += v * st + 0.5 * a * st * st + j * st ** 3 / 6.0
-            v += a * st + 0.5 * j * st * st
-            a += j * st
-            left -= st
-            out_s[n] = s
-            out_v[n] = max(v, 0.0)
-            n += 1
-    rs = out_s[:n].copy()
-    rv = out_v[:n].copy()
-    if rs[n - 1] > 0.0:
-        rs *= L / rs[n - 1]
+        s += v * h + 0.5 * a * h * h + j * h ** 3 / 6.0
+        v += a * h + 0.5 * j * h * h
+        a += j * h
+        t += h
+        rs[n] = s
+        rv[n] = max(v, 0.0)
+        rt[n] = t
+        n += 1
+    # a sliver of a phase is merged into a neighbouring piece (the ends stay)
+    keep = np.ones(n, np.bool_)
+    last = 0
+    for q in range(1, n):
+        if rt[q] - rt[last] >= SCURVE_MIN_PIECE_S:
+            last = q
+        elif q < n - 1:
+            keep[q] = False
+        elif last > 0:
+            keep[last] = False
+    rs = rs[:n][keep]
+    rv = rv[:n][keep]
+    rt = rt[:n][keep]
+    n = len(rs)
+    if n < 2 or not rs[n - 1] > 0.0:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    # round-off: end exactly at L, at rest
+    rs *= L / rs[n - 1]
     rs[n - 1] = L
     rv[n - 1] = 0.0
-    # strictly increasing s with both ends kept (steps near rest fall below an ulp of L)
-    keep = np.ones(n, np.bool_)
-    nxt = rs[n - 1]
-    for q in range(n - 2, 0, -1):
-        if rs[q] >= nxt or rs[q] <= 0.0:
-            keep[q] = False
-        else:
-            nxt = rs[q]
-    return rs[keep], rv[keep]
+    return rs, rv, rt
 
 
 @nb.njit(cache=True)
@@ -410,9 +407,17 @@ def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
 
 
 @nb.njit(cache=True)
-def secondary(A, B, C, Q, R, a, b, L, x_env, jmax, dt):
-    """The secondary technique's profile for rows a:b, or an empty one if none fits."""
+def secondary(A, B, C, Q, R, a, b, L, x_env, jmax):
+    """The secondary technique's profile (s, v, t) for rows a:b, or an empty one if none
+    fits."""
     best_t, best_x, best_a = secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax)
-    if not np.isfinite(best_t):
-        return np.zeros(0), np.zeros(0)
-    return scurve(L, np.sqrt(best_x), 0.999 * best_a, jmax * 0.999, dt)
+    return chosen_scurve(L, best_t, best_x, best_a, jmax)
+
+
+@nb.njit(cache=True)
+def chosen_scurve(L, t, x_lim, a_lim, jmax):
+    """The S-curve (s, v, t) of a secondary_choice (t, x_lim, a_lim), or an empty one if
+    t is inf."""
+    if not np.isfinite(t):
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return scurve(L, np.sqrt(x_lim), 0.999 * a_lim, jmax * 0.999)

@@ -301,12 +301,10 @@ def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
 
 
 def _profile_on_grid(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
-    """x = v^2 (M,) of each subpath's final profile at its grid points, and its slope
-    u = dx/ds / 2 read over 0.1 mm ahead."""
-    from .profile import x_on_grid
-    x, xs = x_on_grid(plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
-                      plan.geom.s_m, np.asarray(plan.sub.offsets, np.int64), 1e-4)
-    return x, (xs - x) / 2e-4
+    """x = v^2 and u = s'' (M,) of each subpath's final time law at its grid points."""
+    from .timelaw import law_on_grid
+    return law_on_grid(plan.prof_t, plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
+                       plan.geom.s_m, np.asarray(plan.sub.offsets, np.int64))
 
 
 def summary(job: Job) -> dict:

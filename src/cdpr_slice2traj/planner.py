@@ -22,7 +22,8 @@ from .config import Config
 from .errors import PlanningError, WorkspaceError
 from .geometry import Geometry, fit_geometry
 from .pathsplit import Subpaths
-from .profile import duration_s
+from .profile import knot_times
+from .timelaw import polyline
 from ._plan_kernel import (SAMPLED_JERK_TOL, _checked, _safety_net, _to_quantum,
                            _unbeatable_secondary, _use_secondary)
 
@@ -31,7 +32,8 @@ STAGES = ("vcon", "acon", "arest", "jcon")
 
 @dataclass(frozen=True)
 class Plan:
-    """Planned subpaths. Profiles are ragged (s, v) polylines: rows prof_off[j]:prof_off[j+1].
+    """Planned subpaths. Profiles are ragged (s, v) polylines with their knot times t, the
+    time law's (profile.py): rows prof_off[j]:prof_off[j+1].
 
     duration_s (S,) per subpath (a whole number of steps); stages: per subpath a dict
     stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: JCON windows left as is plus
@@ -44,6 +46,7 @@ class Plan:
     bounds: Bounds
     prof_s: np.ndarray
     prof_v: np.ndarray
+    prof_t: np.ndarray
     prof_off: np.ndarray
     duration_s: np.ndarray
     dt_s: float
@@ -55,8 +58,14 @@ class Plan:
     fallbacks: int = 0          # subpaths whose samples read above the jerk limit: S-curve
 
     def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """(s (K,), v (K,)) knots of subpath j."""
         a, b = self.prof_off[j], self.prof_off[j + 1]
         return self.prof_s[a:b], self.prof_v[a:b]
+
+    def law(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t (K,), s (K,), v (K,)) of subpath j's time law (timelaw.sample)."""
+        a, b = self.prof_off[j], self.prof_off[j + 1]
+        return self.prof_t[a:b], self.prof_s[a:b], self.prof_v[a:b]
 
 
 def _workspace_error(sub: Subpaths, bounds: Bounds, bad: np.ndarray, cfg: Config) -> WorkspaceError:
@@ -100,24 +109,24 @@ def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
     js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
     if jerk is not None:
         B = bounds
-        ss, sv, ok = _unbeatable_secondary(B.A, B.B, B.C, B.Q, B.R, s_all, a, b, env,
-                                           float(jerk), dt)
+        ss, sv, st, ok = _unbeatable_secondary(B.A, B.B, B.C, B.Q, B.R, s_all, a, b, env,
+                                               float(jerk), dt)
         if ok:
-            return ms, mv, ss, sv, 0
-        js, jv, left = _use_secondary(B.A, B.B, B.C, B.Q, B.R, a, b, s_all[b - 1] - s_all[a],
-                                      env, float(jerk), dt, js, jv, left)
-    return ms, mv, js, jv, left
+            return ms, mv, ss, sv, st, 0
+        return (ms, mv) + _use_secondary(B.A, B.B, B.C, B.Q, B.R, a, b, s_all[b - 1] - s_all[a],
+                                         env, float(jerk), dt, js, jv, left)
+    return ms, mv, js, jv, knot_times(js, jv), left
 
 
-def _violations(geom, a, b, s_prof, v_prof, dt, quantum, cfg, rel_tol):
+def _violations(geom, a, b, s_prof, v_prof, t_prof, dt, quantum, cfg, rel_tol):
     """Path positions (m) where the subpath's output profile (stretched to whole quanta)
     exceeds speed, acceleration or tension, and its samples whose tangential jerk reads
     above the limit (-1: not read); _plan_kernel._checked."""
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
-    _, _, bad_s, over = _checked(
-        geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, s_prof, v_prof, dt, quantum,
+    _, _, _, bad_s, over = _checked(
+        geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, s_prof, v_prof, t_prof, dt, quantum,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,
         np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol,
@@ -146,7 +155,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
-    prof_s, prof_v, off, durations, unresolved, repaired, fallbacks = plan_all(
+    prof_s, prof_v, prof_t, off, durations, unresolved, repaired, fallbacks = plan_all(
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
         np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
@@ -157,7 +166,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
         j = int(bad[0])
         raise PlanningError(f"subpath {j} got no finite duration",
                             line=int(sub.line[sub.offsets[j]]))
-    return Plan(sub, geom, bounds, prof_s, prof_v, off, durations,
+    return Plan(sub, geom, bounds, prof_s, prof_v, prof_t, off, durations,
                 cfg.planner.time_step_s, [], int(unresolved), int(repaired),
                 fallbacks=int(fallbacks))
 
@@ -189,7 +198,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     if not keep_stages:
         return _plan_compiled(sub, cfg, geom, bounds, x_env, x_acon, quantum_s or dt,
                               repair_rounds, check)
-    out_s, out_v, durations, stages = [], [], np.zeros(sub.n), []
+    out_s, out_v, out_t, durations, stages = [], [], [], np.zeros(sub.n), []
     unresolved = 0
     repaired = 0
     fallbacks = 0
@@ -201,10 +210,10 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         q = quantum_s or dt
         over = -1
         for attempt in range(repair_rounds + 1):
-            ms, mv, js, jv, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk, env)
-            if attempt == repair_rounds or not math.isfinite(duration_s(js, jv)):
+            ms, mv, js, jv, jt, left = _shape(bounds, geom.s_m, a, b, ceiling, dt, jerk, env)
+            if attempt == repair_rounds or not math.isfinite(jt[-1]):
                 break       # the last re-plan is not checked here (nor in the kernel)
-            bad_s, over = _violations(geom, a, b, js, jv, dt, q, cfg, check)
+            bad_s, over = _violations(geom, a, b, js, jv, jt, dt, q, cfg, check)
             if len(bad_s) == 0:
                 break
             over = -1
@@ -217,29 +226,42 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
                                             np.array([0, b - a], np.int64))
             ceiling = _lifted(_acon.acon_one(bounds, env, geom.s_m, a, b), env[a:b])
             repaired += 1
-        T = duration_s(js, jv)
+        T = jt[-1]
         if not math.isfinite(T) or T <= 0:
             raise PlanningError(f"subpath {j} got no finite duration", line=int(sub.line[a]))
-        sv, dur = _to_quantum(js, jv, q)
+        sv, st, dur = _to_quantum(jv, jt, q)
         # the output's own reading of the tangential jerk; the S-curve where it exceeds
         lo, hi = cfg.tension_bounds_npkg()
         lim = cfg.limits
-        fs, fv, dur, over, fell = _safety_net(
+        fs, fv, ft, dur, over, fell = _safety_net(
             bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.u_m, geom.s_m,
             geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, 0.05,
             cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
             np.inf if lim.accel_mps2 is None else lim.accel_mps2,
-            np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, dur, over)
+            np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, st, dur, over)
         unresolved += 0 if fell else left + over
         fallbacks += int(fell)
         out_s.append(fs)
         out_v.append(fv)
+        out_t.append(ft)
         durations[j] = dur
         if keep_stages:
             stages.append({"vcon": (s, np.sqrt(x_env[a:b])), "acon": (s, np.sqrt(x_acon[a:b])),
-                           "arest": (ms, mv), "jcon": (fs, fv)})
+                           "arest": (ms, mv), "jcon": _stage_curve(ft, fs, fv, dt)})
     counts = np.array([len(x) for x in out_s], np.int64)
     off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    return Plan(sub, geom, bounds, np.concatenate(out_s) if out_s else np.zeros(0),
-                np.concatenate(out_v) if out_v else np.zeros(0), off, durations, dt, stages, unresolved,
-                repaired, fallbacks=fallbacks)
+    return Plan(sub, geom, bounds, _cat(out_s), _cat(out_v), _cat(out_t), off, durations, dt,
+                stages, unresolved, repaired, fallbacks=fallbacks)
+
+
+def _stage_curve(t, s, v, dt):
+    """The final law as a curve in the stages' convention (x linear in s between knots):
+    its own knots, or where its times are not theirs (the S-curve's phase ends, constant
+    jerk between) samples of it every dt / 8 as well."""
+    if np.allclose(t, knot_times(s, v), rtol=1e-9, atol=1e-12):
+        return s, v
+    return polyline(t, s, v, dt / 8)
+
+
+def _cat(parts: list) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0)

@@ -5,6 +5,10 @@ tangential acceleration between knots (x = v^2 linear in s). Its time law is exa
 dt = 2 ds / (v_k + v_k+1) and s(t) is quadratic on each piece. Profiles are the common
 currency of VCON, ACON, AREST and JCON, and what the library returns for each stage
 (the data of the paper's Fig. 11).
+
+The planner's final profiles carry their knot times too (Plan.prof_t): knot_times of the
+above for the sweeps' and JCON's, and for the secondary technique's S-curve its phase
+ends at their exact times, with constant jerk between them (timelaw.py).
 """
 from __future__ import annotations
 
@@ -66,36 +70,6 @@ def interp_x(s_knots, x_knots, s_query):
         f = min(max(f, 0.0), 1.0)
         out[i] = x_knots[k] + f * (x_knots[k + 1] - x_knots[k])
     return out
-
-
-@nb.njit(cache=True)
-def x_on_grid(prof_s, prof_v, prof_off, s_grid, offsets, ahead):
-    """x = v^2 (M,) of each subpath's profile (ragged, prof_off) at its grid points
-    (ragged, offsets), and at ``ahead`` further on (capped at the profile's end); linear
-    in s between knots, the end knot's value beyond either end."""
-    m = len(s_grid)
-    x = np.empty(m)
-    xa = np.empty(m)
-    for j in range(len(offsets) - 1):
-        k0 = prof_off[j]
-        k1 = prof_off[j + 1]
-        end = prof_s[k1 - 1]
-        for i in range(offsets[j], offsets[j + 1]):
-            x[i] = _x_at(prof_s, prof_v, k0, k1, s_grid[i])
-            xa[i] = _x_at(prof_s, prof_v, k0, k1, min(s_grid[i] + ahead, end))
-    return x, xa
-
-
-@nb.njit(cache=True, inline="always")
-def _x_at(ps, pv, k0, k1, sq):
-    if sq <= ps[k0]:
-        return pv[k0] * pv[k0]
-    if sq >= ps[k1 - 1]:
-        return pv[k1 - 1] * pv[k1 - 1]
-    k = np.searchsorted(ps[k0:k1], sq, side="right") - 1 + k0
-    x0 = pv[k] * pv[k]
-    x1 = pv[k + 1] * pv[k + 1]
-    return (x1 - x0) / (ps[k + 1] - ps[k]) * (sq - ps[k]) + x0
 
 
 def lower_envelope(curves, s_end: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,9 +1,10 @@
 """The output time law s(t) of a profile, and its resampling in time.
 
 The law is the piecewise cubic Hermite spline through the profile's knots: values s_i at
-their exact times t_i, slopes the knot speeds v_i. On each piece the profile's
-acceleration is constant, and the Hermite cubic through those end values and slopes is
-then exactly the planned quadratic, so resampling at any rate (k / rate) reproduces the
+their exact times t_i, slopes the knot speeds v_i. On each piece of a sweep's or JCON's
+profile the acceleration is constant, and the Hermite cubic through those end values and
+slopes is then exactly the planned quadratic (on a piece of the secondary technique's
+S-curve the jerk is constant, and the cubic is that piece exactly, given its times), so resampling at any rate (k / rate) reproduces the
 planned speed and acceleration with no overshoot. (An interpolating C2 spline through
 the same knots, ``clamped_spline`` below, rings by several percent in acceleration
 wherever the planned acceleration changes quickly, which is exactly where the limits
@@ -88,11 +89,13 @@ def eval_hermite(t, y, dy, tq):
     return s, v, a, j
 
 
-def time_law(s_m: np.ndarray, v_mps: np.ndarray):
-    """(t_knots (K,), s_knots (K,), v_knots (K,)) of the profile's output time law."""
+def time_law(s_m: np.ndarray, v_mps: np.ndarray, t_s: np.ndarray | None = None):
+    """(t_knots (K,), s_knots (K,), v_knots (K,)) of the profile's output time law; the
+    knot times are the profile's own (constant acceleration between knots) unless given."""
     s = np.ascontiguousarray(s_m, float)
     v = np.ascontiguousarray(v_mps, float)
-    return knot_times(s, v), s, v
+    t = knot_times(s, v) if t_s is None else np.ascontiguousarray(t_s, float)
+    return t, s, v
 
 
 def sample(law, t_query_s: np.ndarray):
@@ -100,3 +103,56 @@ def sample(law, t_query_s: np.ndarray):
     t, s, v = law
     tq = np.clip(np.ascontiguousarray(t_query_s, float), t[0], t[-1])
     return eval_hermite(t, s, v, tq)
+
+
+def polyline(t_s: np.ndarray, s_m: np.ndarray, v_mps: np.ndarray, step_s: float):
+    """The law (t, s, v) as (s, v) knots: its own knots and samples every ``step_s``."""
+    law = (np.asarray(t_s, float), np.asarray(s_m, float), np.asarray(v_mps, float))
+    tq = np.union1d(law[0], np.arange(0.0, float(law[0][-1]), step_s))
+    s, v, _, _ = sample(law, tq)
+    keep = np.concatenate([[True], np.diff(s) > 0])
+    s, v = s[keep], np.maximum(v[keep], 0.0)
+    s[-1], v[-1] = law[1][-1], law[2][-1]       # the end exactly (no round-off of the cubic)
+    return s, v
+
+
+@nb.njit(cache=True)
+def law_on_grid(prof_t, prof_s, prof_v, prof_off, s_grid, offsets):
+    """x = s'^2 and u = s'' (M,) of each subpath's time law (ragged, prof_off) at its grid
+    points (ragged, offsets; s from 0 at each subpath's start): on each Hermite piece the
+    time of s_grid[i] is found by bisection (s(t) increases on it)."""
+    m = len(s_grid)
+    x = np.zeros(m)
+    u = np.zeros(m)
+    for j in range(len(offsets) - 1):
+        k0 = prof_off[j]
+        k1 = prof_off[j + 1]
+        if k1 - k0 < 2:
+            continue
+        k = k0
+        for i in range(offsets[j], offsets[j + 1]):
+            sq = min(max(s_grid[i], prof_s[k0]), prof_s[k1 - 1])
+            while k < k1 - 2 and prof_s[k + 1] < sq:
+                k += 1
+            h = prof_t[k + 1] - prof_t[k]
+            if not h > 0.0:
+                x[i] = prof_v[k + 1] ** 2
+                continue
+            y0 = prof_s[k]
+            d0 = prof_v[k]
+            d = (prof_s[k + 1] - y0) / h
+            c2 = (3.0 * d - 2.0 * d0 - prof_v[k + 1]) / h
+            c3 = (d0 + prof_v[k + 1] - 2.0 * d) / (h * h)
+            lo = 0.0
+            hi = h
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                if y0 + mid * (d0 + mid * (c2 + mid * c3)) < sq:
+                    lo = mid
+                else:
+                    hi = mid
+            tau = 0.5 * (lo + hi)
+            v = max(d0 + tau * (2.0 * c2 + 3.0 * tau * c3), 0.0)
+            x[i] = v * v
+            u[i] = 2.0 * c2 + 6.0 * tau * c3
+    return x, u

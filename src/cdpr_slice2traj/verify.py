@@ -13,7 +13,6 @@ import numba as nb
 import numpy as np
 
 from .geometry import eval_arc
-from .profile import knot_times
 from .sampled_jerk import PAD, check_reading
 from .timelaw import eval_hermite
 
@@ -31,34 +30,33 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
 
 
 @nb.njit(cache=True)
-def output_check(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors, gravity,
+def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
                  tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
     samples are k dt, k = 0 .. n. Returns (s (n+1,), excess (n+1,), samples whose jerk
     reads above ``jerk_limit``)."""
-    ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt,
-                                    anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
+    ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
+                                    dt, anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
                                     jerk_limit)
     return ss, ex, over
 
 
 @nb.njit(cache=True)
-def sampled_jerk(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, jerk_limit):
+def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, jerk_limit):
     """(worst reading, samples over ``jerk_limit``) of the tangential jerk of the profile's
     output samples, from the sample before its start to the one after its end."""
-    _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt,
-                                      np.zeros((3, 3)), 0.0, -np.inf, np.inf, np.inf, np.inf,
+    _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
+                                      dt, np.zeros((3, 3)), 0.0, -np.inf, np.inf, np.inf, np.inf,
                                       0.0, jerk_limit)
     return worst, over
 
 
 @nb.njit(cache=True)
-def _read_samples(points, u_knots, s_knots, d2u, a, b, s_law, v_law, dt, anchors, gravity,
-                  tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
+def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors,
+                  gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
     """(s, excess, worst jerk reading, samples over jerk_limit) of the profile's samples
     k dt, k = 0 .. n, padded with rest on both sides for the reading."""
-    t_law = knot_times(s_law, v_law)
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
     P = np.empty((n + 1 + 2 * PAD, 3))
     ss, ex = _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, n + 1,
