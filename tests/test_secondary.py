@@ -38,8 +38,8 @@ from cdpr_slice2traj.bounds import build_bounds
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj.geometry import fit_geometry
 from cdpr_slice2traj._plan_kernel import _fewest_steps, _unbeatable_secondary
-from cdpr_slice2traj.jcon import (SECONDARY_MAX_SLOWDOWN, SECONDARY_SPEED_FRACTIONS, jcon, safe_limits,
-                                  scurve, secondary)
+from cdpr_slice2traj.jcon import (SCURVE_MARGIN, SECONDARY_MAX_SLOWDOWN,
+                                  SECONDARY_SPEED_FRACTIONS, jcon, safe_limits, scurve, secondary)
 from cdpr_slice2traj.pathsplit import pathsplit
 from cdpr_slice2traj.profile import knot_times
 from cdpr_slice2traj.types import Toolpaths
@@ -247,7 +247,8 @@ def test_secondary_profile_keeps_under_the_safe_limits(laval, name):
     for f in SECONDARY_SPEED_FRACTIONS:
         am = safe_limits(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, f * x_top)
         if am > 1e-3 and np.isfinite(am):
-            times.append(float(scurve(L, math.sqrt(f * x_top), 0.999 * am, 0.999 * JMAX)[2][-1]))
+            law = scurve(L, math.sqrt(f * x_top), SCURVE_MARGIN * am, SCURVE_MARGIN * JMAX)
+            times.append(float(law[2][-1]))
     assert T == pytest.approx(min(times), rel=1e-12)
     # its law's acceleration, read every 0.1 ms with its speed, is allowed at the grid
     # points on both sides

@@ -379,6 +379,9 @@ def safe_limits(A, B, C, Q, R, a, b, x_lim):
 # envelope is a speed cap the whole u-interval is left at it, but where it is a tension
 # limit only one u may be: below it, speed is traded for acceleration room
 SECONDARY_SPEED_FRACTIONS = (1.0, 0.98, 0.9, 0.7, 0.5, 0.3, 0.15)
+# the S-curve keeps this fraction of its acceleration and jerk limits: its time law is
+# exact (phase ends at their times), so only round-off needs room
+SCURVE_MARGIN = 1.0 - 1e-6
 
 
 @nb.njit(cache=True)
@@ -400,7 +403,7 @@ def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
         amax = safe_limits(A, B, C, Q, R, a, b, x_lim)
         if not (amax > 1e-3) or not np.isfinite(amax):
             continue
-        t = scurve_time(L, np.sqrt(x_lim), 0.999 * amax, jmax * 0.999)
+        t = scurve_time(L, np.sqrt(x_lim), SCURVE_MARGIN * amax, SCURVE_MARGIN * jmax)
         if t < best_t:
             best_t, best_x, best_a = t, x_lim, amax
     return best_t, best_x, best_a
@@ -420,4 +423,4 @@ def chosen_scurve(L, t, x_lim, a_lim, jmax):
     t is inf."""
     if not np.isfinite(t):
         return np.zeros(0), np.zeros(0), np.zeros(0)
-    return scurve(L, np.sqrt(x_lim), 0.999 * a_lim, jmax * 0.999)
+    return scurve(L, np.sqrt(x_lim), SCURVE_MARGIN * a_lim, SCURVE_MARGIN * jmax)
