@@ -15,7 +15,7 @@ import numba as nb
 import numpy as np
 
 from . import timelaw
-from .geometry import eval_arc, evaluate
+from .geometry import eval_arcs, evaluate
 from .kinematics import cable_lengths, tensions_npkg
 from .planner import Plan
 from .timelaw import eval_hermite
@@ -108,9 +108,6 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
     acc = np.empty((N, 3))
     e = np.empty(N)
     ln = np.empty(N, np.int64)
-    p = np.empty(3)
-    d1 = np.empty(3)
-    d2 = np.empty(3)
     for j in range(n_sub):
         k0, k1 = prof_off[j], prof_off[j + 1]
         a, b = offsets[j], offsets[j + 1]
@@ -121,24 +118,22 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
             tq[i] = min(max(i / rate, tk[0]), tk[-1])
         s, sd, sdd, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
         knots = s_knots[a:b]
-        L = s_knots[b - 1]
         e_sub = np.interp(s, knots, e_mm[a:b])
         seg = np.searchsorted(knots, s, side="right")
-        q = a
+        r0 = start[j]
+        if b - a < 2:
+            pos[r0:r0 + n] = points[a]
+            d1 = np.zeros((n, 3))
+            d2 = np.zeros((n, 3))
+        else:
+            d1 = np.empty((n, 3))
+            d2 = np.empty((n, 3))
+            eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, d2)
         for i in range(n):
-            r = start[j] + i
-            if b - a < 2:
-                for c in range(3):
-                    p[c] = points[a, c]
-                    d1[c] = 0.0
-                    d2[c] = 0.0
-            else:
-                q = eval_arc(points, u, s_knots, d2u, a, b, q, min(max(s[i], 0.0), L), p, d1, d2)
-            nrm = np.sqrt(d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2])
-            speed[r] = nrm * abs(sd[i])
+            r = r0 + i
+            speed[r] = np.sqrt(d1[i, 0] ** 2 + d1[i, 1] ** 2 + d1[i, 2] ** 2) * abs(sd[i])
             for c in range(3):
-                pos[r, c] = p[c]
-                acc[r, c] = d1[c] * sdd[i] + d2[c] * (sd[i] * sd[i])
+                acc[r, c] = d1[i, c] * sdd[i] + d2[i, c] * (sd[i] * sd[i])
             e[r] = e_sub[i]
             ln[r] = line[a + min(max(seg[i], 1), b - a - 1)]
     return start, pos, speed, acc, e, ln

@@ -175,38 +175,51 @@ def _speed_u(c, d2u, j, t):
     return np.sqrt(x * x + y * y + z * z)
 
 
-@nb.njit(cache=True)
-def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
-    """Point, dp/ds and d2p/ds2 (each (3,), into the out arrays) at arc length sq on rows
-    a:b; j is a segment hint, the segment used is returned."""
+@nb.njit(cache=True, inline="always")
+def _segment_of(s, a, b, j, sq):
+    """The segment of rows a:b holding arc length sq, from the hint j (a query at a knot
+    belongs to the segment that ends there)."""
     while j < b - 2 and s[j + 1] < sq:
         j += 1
     while j > a and s[j] > sq:
         j -= 1
+    return j
+
+
+@nb.njit(cache=True, inline="always")
+def _segment_data(points, u, d2u, j):
+    """(c: _coefs, 1/|p_u| at both ends, Newton steps) of segment j: where |p_u| is the
+    same at both ends and the middle (a straight or evenly bent segment) the Hermite
+    guess of u(s) is exact to rounding and the Newton step (8 evaluations of |p_u|) is
+    skipped."""
+    h = u[j + 1] - u[j]
+    c = _coefs(points, u, d2u, j)
+    g0 = 1.0 / max(_speed_u(c, d2u, j, 0.0), 1e-300)
+    g1 = 1.0 / max(_speed_u(c, d2u, j, h), 1e-300)
+    steps = 1
+    if abs(g1 - g0) <= 1e-12 * g0:
+        gm = 1.0 / max(_speed_u(c, d2u, j, 0.5 * h), 1e-300)
+        if abs(gm - g0) <= 1e-12 * g0:
+            steps = 0
+    return c, g0, g1, steps
+
+
+@nb.njit(cache=True, inline="always")
+def _on_segment(points, u, s, d2u, j, c, g0, g1, steps, sq, out_p, out_d1, out_d2):
+    """Point, dp/ds and d2p/ds2 at arc length sq on segment j (its _segment_data)."""
     h = u[j + 1] - u[j]
     ds = s[j + 1] - s[j]
     target = min(max(sq - s[j], 0.0), ds)
     t = target * h / ds if ds > 0.0 else 0.0
-    c = _coefs(points, u, d2u, j)
     if ds > 0.0 and 0.0 < target < ds:
         # first guess: the cubic Hermite u(s) with the end slopes du/ds = 1/|p_u|, then
         # one step of Newton's method (|p_u| varies by about 1 % within a segment, so the
         # guess is already close and the step squares its error)
-        g0 = 1.0 / max(_speed_u(c, d2u, j, 0.0), 1e-300)
-        g1 = 1.0 / max(_speed_u(c, d2u, j, h), 1e-300)
         x = target / ds
         h10 = x ** 3 - 2 * x ** 2 + x
         h01 = -2 * x ** 3 + 3 * x ** 2
         h11 = x ** 3 - x ** 2
         t = min(max(h10 * ds * g0 + h01 * h + h11 * ds * g1, 0.0), h)
-        # where |p_u| is the same at both ends and the middle (a straight or evenly bent
-        # segment) the guess is already exact to rounding: the step (8 evaluations of
-        # |p_u|) is skipped
-        steps = 1
-        if abs(g1 - g0) <= 1e-12 * g0:
-            gm = 1.0 / max(_speed_u(c, d2u, j, 0.5 * h), 1e-300)
-            if abs(gm - g0) <= 1e-12 * g0:
-                steps = 0
         for _ in range(steps):
             acc = 0.0
             for q in range(8):
@@ -233,7 +246,33 @@ def eval_arc(points, u, s, d2u, a, b, j, sq, out_p, out_d1, out_d2):
         for k in range(3):
             out_d2[k] = (out_d2[k] - pp / (sp * sp) * d1u[k]) / (sp * sp)
             out_d1[k] = d1u[k] / sp
-    return j
+
+
+@nb.njit(cache=True)
+def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
+    """Points, dp/ds and d2p/ds2 at the arc lengths sq (K,) (clipped to rows a:b) into the
+    out arrays (K, 3). Nondecreasing queries are fastest: each segment's data is then
+    computed once."""
+    j = a
+    jd = -1
+    c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g0 = 0.0
+    g1 = 0.0
+    steps = 0
+    p = np.empty(3)
+    d1 = np.empty(3)
+    d2 = np.empty(3)
+    for q in range(len(sq)):
+        x = min(max(sq[q], 0.0), s[b - 1])
+        j = _segment_of(s, a, b, j, x)
+        if j != jd:
+            c, g0, g1, steps = _segment_data(points, u, d2u, j)
+            jd = j
+        _on_segment(points, u, s, d2u, j, c, g0, g1, steps, x, p, d1, d2)
+        for k in range(3):
+            out_p[q, k] = p[k]
+            out_d1[q, k] = d1[k]
+            out_d2[q, k] = d2[k]
 
 
 @nb.njit(cache=True)
@@ -270,20 +309,6 @@ def fit_geometry(points_m: np.ndarray, offsets: np.ndarray) -> Geometry:
     return Geometry(p, off, s, d1, d2, u, d2u)
 
 
-@nb.njit(cache=True)
-def _eval(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
-    j = a
-    p = np.empty(3)
-    d1 = np.empty(3)
-    d2 = np.empty(3)
-    for q in range(len(sq)):
-        j = eval_arc(points, u, s, d2u, a, b, j, sq[q], p, d1, d2)
-        for k in range(3):
-            out_p[q, k] = p[k]
-            out_d1[q, k] = d1[k]
-            out_d2[q, k] = d2[k]
-
-
 def evaluate(geom: Geometry, j: int, s_query_m: np.ndarray, with_derivatives: bool = False):
     """Points of subpath ``j`` at sorted arc lengths ``s_query_m`` (K,) -> (K, 3).
 
@@ -299,5 +324,5 @@ def evaluate(geom: Geometry, j: int, s_query_m: np.ndarray, with_derivatives: bo
         d1[:] = 0.0
         d2[:] = 0.0
     else:
-        _eval(geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, sq, out, d1, d2)
+        eval_arcs(geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, sq, out, d1, d2)
     return (out, d1, d2) if with_derivatives else out

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .geometry import eval_arc
+from .geometry import eval_arcs
 from .sampled_jerk import PAD, check_reading
 from .timelaw import eval_hermite
 
@@ -84,19 +84,17 @@ def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anc
     tq = np.minimum(np.arange(K) * dt, total)
     ss, sd, sdd, _ = eval_hermite(t_law, s_law, v_law, tq)
     ex = np.zeros(K)
-    j = a
     span = tau_max - tau_min if tau_max < np.inf else 1.0
-    p = np.empty(3)
-    p1 = np.empty(3)
-    p2 = np.empty(3)
+    pos = P[pad:pad + K] if len(P) > 0 else np.empty((K, 3))
+    D1 = np.empty((K, 3))
+    D2 = np.empty((K, 3))
+    eval_arcs(points, u_knots, s_knots, d2u, a, b, ss, pos, D1, D2)
     acc = np.empty(3)
     m = np.empty((3, 3))
     for q in range(K):
-        x = min(max(ss[q], 0.0), s_knots[b - 1])
-        j = eval_arc(points, u_knots, s_knots, d2u, a, b, j, x, p, p1, p2)
-        if len(P) > 0:
-            for k in range(3):
-                P[pad + q, k] = p[k]
+        p = pos[q]
+        p1 = D1[q]
+        p2 = D2[q]
         for k in range(3):
             acc[k] = p1[k] * sdd[q] + p2[k] * sd[q] * sd[q]
         worst = -1.0
