@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from .config import Config
@@ -59,8 +60,7 @@ def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
     """
     d = cable_vectors(g.points_m, anchors_m)
     e = d / np.linalg.norm(d, axis=2, keepdims=True)              # (M, N, 3)
-    M = np.transpose(e, (0, 2, 1))
-    W = np.linalg.inv(M)                                          # (M, 3, 3)
+    W = _inverse_of_columns(e)                                    # (M, 3, 3)
     f = W[:, :, 2] * gravity
     wd1 = np.einsum("mij,mj->mi", W, g.d1)
     wd2 = np.einsum("mij,mj->mi", W, g.d2)
@@ -70,6 +70,25 @@ def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
     B = np.concatenate([wd2, -wd2], axis=1)
     C = np.concatenate([f - tau_min, tau_max - f], axis=1)
     return A, B, C, f
+
+
+@nb.njit(cache=True)
+def _inverse_of_columns(e):
+    """inv(M) (M, 3, 3) of each matrix M whose columns are e[m, 0], e[m, 1], e[m, 2]: its
+    rows are the cross products e1 x e2, e2 x e0, e0 x e1 over det M."""
+    W = np.empty((e.shape[0], 3, 3))
+    for m in range(e.shape[0]):
+        for r in range(3):
+            p = e[m, (r + 1) % 3]
+            q = e[m, (r + 2) % 3]
+            W[m, r, 0] = p[1] * q[2] - p[2] * q[1]
+            W[m, r, 1] = p[2] * q[0] - p[0] * q[2]
+            W[m, r, 2] = p[0] * q[1] - p[1] * q[0]
+        det = e[m, 0, 0] * W[m, 0, 0] + e[m, 0, 1] * W[m, 0, 1] + e[m, 0, 2] * W[m, 0, 2]
+        for r in range(3):
+            for k in range(3):
+                W[m, r, k] /= det
+    return W
 
 
 def cable_derivatives(g: Geometry, anchors_m):

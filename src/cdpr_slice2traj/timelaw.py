@@ -145,7 +145,7 @@ def law_on_grid(prof_t, prof_s, prof_v, prof_off, s_grid, offsets):
             c3 = (d0 + prof_v[k + 1] - 2.0 * d) / (h * h)
             lo = 0.0
             hi = h
-            for _ in range(50):
+            for _ in range(32):     # to 2^-32 of the piece's time: ample for a report
                 mid = 0.5 * (lo + hi)
                 if y0 + mid * (d0 + mid * (c2 + mid * c3)) < sq:
                     lo = mid
