@@ -187,48 +187,89 @@ def _segment_of(s, a, b, j, sq):
 
 
 @nb.njit(cache=True, inline="always")
-def _segment_data(points, u, d2u, j):
-    """(c: _coefs, 1/|p_u| at both ends, Newton steps) of segment j: where |p_u| is the
-    same at both ends and the middle (a straight or evenly bent segment) the Hermite
-    guess of u(s) is exact to rounding and the Newton step (8 evaluations of |p_u|) is
-    skipped."""
-    h = u[j + 1] - u[j]
-    c = _coefs(points, u, d2u, j)
-    g0 = 1.0 / max(_speed_u(c, d2u, j, 0.0), 1e-300)
-    g1 = 1.0 / max(_speed_u(c, d2u, j, h), 1e-300)
-    steps = 1
-    if abs(g1 - g0) <= 1e-12 * g0:
-        gm = 1.0 / max(_speed_u(c, d2u, j, 0.5 * h), 1e-300)
-        if abs(gm - g0) <= 1e-12 * g0:
-            steps = 0
-    return c, g0, g1, steps
+def _u_curvature(c, d2u, j, t, g):
+    """d2u/ds2 at offset t of segment j, given g = 1/|p_u| there: -(p_u . p_uu) g^4."""
+    pp = 0.0
+    for k in range(3):
+        pp += (c[k] + t * (d2u[j, k] + 3.0 * t * c[3 + k])) * (d2u[j, k] + 6.0 * t * c[3 + k])
+    return -pp * g ** 4
 
 
 @nb.njit(cache=True, inline="always")
-def _on_segment(points, u, s, d2u, j, c, g0, g1, steps, sq, out_p, out_d1, out_d2):
+def _quintic_u(x, h, ds, g0, g1, k0, k1):
+    """u - u_j at the fraction x of segment j's arc length: the quintic Hermite through
+    u and its first two derivatives in s at both ends."""
+    x2 = x * x
+    x3 = x2 * x
+    x4 = x3 * x
+    x5 = x4 * x
+    h1 = x - 6.0 * x3 + 8.0 * x4 - 3.0 * x5
+    h2 = 0.5 * x2 - 1.5 * x3 + 1.5 * x4 - 0.5 * x5
+    h3 = 0.5 * x3 - x4 + 0.5 * x5
+    h4 = -4.0 * x3 + 7.0 * x4 - 3.0 * x5
+    h5 = 10.0 * x3 - 15.0 * x4 + 6.0 * x5
+    return ds * (g0 * h1 + g1 * h4) + ds * ds * (k0 * h2 + k1 * h3) + h * h5
+
+
+@nb.njit(cache=True, inline="always")
+def _newton_u(c, d2u, j, h, t, target):
+    """One Newton step of u - u_j towards the arc length ``target`` into segment j (its
+    length by 8-point Gauss-Legendre)."""
+    acc = 0.0
+    for q in range(8):
+        acc += _GL_W[q] * _speed_u(c, d2u, j, t * _GL_X[q])
+    sp = _speed_u(c, d2u, j, t)
+    if sp <= 0.0:
+        return t
+    return min(max(t - (acc * t - target) / sp, 0.0), h)
+
+
+# the quintic guess of u(s) is used as is where, at the segment's middle, it is within
+# this fraction of the segment's u-length of Newton's answer (the step squares an error)
+QUINTIC_TOL = 1e-13
+
+
+@nb.njit(cache=True, inline="always")
+def _segment_data(points, u, s, d2u, j):
+    """(c: _coefs, (1/|p_u| at both ends, d2u/ds2 at both ends), Newton steps) of segment
+    j: where the quintic guess of u(s) is exact to QUINTIC_TOL at the middle (a straight
+    or evenly bent segment, most of any path) it is u(s); elsewhere a cubic guess and a
+    Newton step (8 evaluations of |p_u|)."""
+    h = u[j + 1] - u[j]
+    ds = s[j + 1] - s[j]
+    c = _coefs(points, u, d2u, j)
+    g0 = 1.0 / max(_speed_u(c, d2u, j, 0.0), 1e-300)
+    g1 = 1.0 / max(_speed_u(c, d2u, j, h), 1e-300)
+    k0 = _u_curvature(c, d2u, j, 0.0, g0)
+    k1 = _u_curvature(c, d2u, j, h, g1)
+    steps = 1
+    if ds > 0.0:
+        tm = _quintic_u(0.5, h, ds, g0, g1, k0, k1)
+        if abs(_newton_u(c, d2u, j, h, tm, 0.5 * ds) - tm) <= QUINTIC_TOL * h:
+            steps = 0
+    return c, (g0, g1, k0, k1), steps
+
+
+@nb.njit(cache=True, inline="always")
+def _on_segment(points, u, s, d2u, j, c, gk, steps, sq, out_p, out_d1, out_d2):
     """Point, dp/ds and d2p/ds2 at arc length sq on segment j (its _segment_data)."""
     h = u[j + 1] - u[j]
     ds = s[j + 1] - s[j]
     target = min(max(sq - s[j], 0.0), ds)
     t = target * h / ds if ds > 0.0 else 0.0
     if ds > 0.0 and 0.0 < target < ds:
-        # first guess: the cubic Hermite u(s) with the end slopes du/ds = 1/|p_u|, then
-        # one step of Newton's method (|p_u| varies by about 1 % within a segment, so the
-        # guess is already close and the step squares its error)
         x = target / ds
-        h10 = x ** 3 - 2 * x ** 2 + x
-        h01 = -2 * x ** 3 + 3 * x ** 2
-        h11 = x ** 3 - x ** 2
-        t = min(max(h10 * ds * g0 + h01 * h + h11 * ds * g1, 0.0), h)
-        for _ in range(steps):
-            acc = 0.0
-            for q in range(8):
-                acc += _GL_W[q] * _speed_u(c, d2u, j, t * _GL_X[q])
-            f = acc * t - target
-            sp = _speed_u(c, d2u, j, t)
-            if sp <= 0.0:
-                break
-            t = min(max(t - f / sp, 0.0), h)
+        if steps == 0:
+            t = min(max(_quintic_u(x, h, ds, gk[0], gk[1], gk[2], gk[3]), 0.0), h)
+        else:
+            # the cubic Hermite guess with the end slopes du/ds = 1/|p_u| (|p_u| varies by
+            # about 1 % within a segment, so the guess is close and the step squares its
+            # error)
+            h10 = x ** 3 - 2 * x ** 2 + x
+            h01 = -2 * x ** 3 + 3 * x ** 2
+            h11 = x ** 3 - x ** 2
+            t = min(max(h10 * ds * gk[0] + h01 * h + h11 * ds * gk[1], 0.0), h)
+            t = _newton_u(c, d2u, j, h, t, target)
     sp = 0.0
     pp = 0.0
     d1u = out_d1
@@ -256,8 +297,7 @@ def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
     j = a
     jd = -1
     c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    g0 = 0.0
-    g1 = 0.0
+    gk = (0.0, 0.0, 0.0, 0.0)
     steps = 0
     p = np.empty(3)
     d1 = np.empty(3)
@@ -266,9 +306,9 @@ def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
         x = min(max(sq[q], 0.0), s[b - 1])
         j = _segment_of(s, a, b, j, x)
         if j != jd:
-            c, g0, g1, steps = _segment_data(points, u, d2u, j)
+            c, gk, steps = _segment_data(points, u, s, d2u, j)
             jd = j
-        _on_segment(points, u, s, d2u, j, c, g0, g1, steps, x, p, d1, d2)
+        _on_segment(points, u, s, d2u, j, c, gk, steps, x, p, d1, d2)
         for k in range(3):
             out_p[q, k] = p[k]
             out_d1[q, k] = d1[k]
