@@ -105,34 +105,25 @@ def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anc
             an = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
             worst = max(worst, an / amax - 1.0 - rel_tol)
         if tau_min > -np.inf or tau_max < np.inf:
+            # tau = W^-1 (g - a), W's columns the unit vectors d_c / |d_c| to the anchors:
+            # tau_c = |d_c| (d_c+1 x d_c+2) . (g - a) / det[d_0 d_1 d_2]
             for c in range(3):
-                d0 = p[0] - anchors[c, 0]
-                d1 = p[1] - anchors[c, 1]
-                dz = p[2] - anchors[c, 2]
-                nrm = np.sqrt(d0 * d0 + d1 * d1 + dz * dz)
-                m[0, c] = d0 / nrm
-                m[1, c] = d1 / nrm
-                m[2, c] = dz / nrm
-            # tau = W^-1 (g - a): solve by Cramer's rule, no allocation per sample
+                for k in range(3):
+                    m[c, k] = p[k] - anchors[c, k]
             gx = -acc[0]
             gy = -acc[1]
             gz = gravity - acc[2]
-            det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
-                   - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-                   + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+            det = 0.0
             for c in range(3):
-                # column c of m replaced by the right-hand side
-                a00 = gx if c == 0 else m[0, 0]
-                a10 = gy if c == 0 else m[1, 0]
-                a20 = gz if c == 0 else m[2, 0]
-                a01 = gx if c == 1 else m[0, 1]
-                a11 = gy if c == 1 else m[1, 1]
-                a21 = gz if c == 1 else m[2, 1]
-                a02 = gx if c == 2 else m[0, 2]
-                a12 = gy if c == 2 else m[1, 2]
-                a22 = gz if c == 2 else m[2, 2]
-                tau = (a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20)
-                       + a02 * (a10 * a21 - a11 * a20)) / det
+                e = m[(c + 1) % 3]
+                f = m[(c + 2) % 3]
+                cx = e[1] * f[2] - e[2] * f[1]
+                cy = e[2] * f[0] - e[0] * f[2]
+                cz = e[0] * f[1] - e[1] * f[0]
+                if c == 0:
+                    det = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz
+                nrm = np.sqrt(m[c, 0] * m[c, 0] + m[c, 1] * m[c, 1] + m[c, 2] * m[c, 2])
+                tau = nrm * (cx * gx + cy * gy + cz * gz) / det
                 worst = max(worst, (tau_min - tau) / span - rel_tol)
                 if tau_max < np.inf:
                     worst = max(worst, (tau - tau_max) / span - rel_tol)
