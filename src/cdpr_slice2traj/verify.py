@@ -52,27 +52,114 @@ def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, j
     return worst, over
 
 
+# on a piece of constant speed (a cruise) every quantity the check reads is a smooth
+# function of the position alone: there it reads one sample (with the four around it the
+# jerk reading needs) per CRUISE_CHECK_DS_M of path, and every sample within
+# CRUISE_MARGIN samples of the piece's ends and of the geometry's knots (where the
+# path's third derivative jumps)
+CRUISE_CHECK_DS_M = 50e-6
+CRUISE_MARGIN = 6
+
+
+@nb.njit(cache=True)
+def _checked_runs(t_law, v_law, ss, s_knots, a, b, dt, K):
+    """Runs [start, end) of the samples 0 .. K-1 the check evaluates: all of them, but on
+    cruise pieces slow enough to take more than 5 samples for CRUISE_CHECK_DS_M (below
+    8 mm/s at 1 kHz) only a sparse subset."""
+    dense = np.ones(K, np.bool_)
+    n_p = len(t_law)
+    p = 0
+    top = 0.0
+    for q in range(n_p):
+        top = max(top, v_law[q])
+    cruise_any = False
+    for k in range(K):
+        tk = k * dt
+        while p < n_p - 2 and t_law[p + 1] <= tk:
+            p += 1
+        v = v_law[p]
+        if (v > 0.0 and abs(v_law[p + 1] - v) <= 1e-12 * top
+                and tk - t_law[p] > CRUISE_MARGIN * dt and t_law[p + 1] - tk > CRUISE_MARGIN * dt):
+            every = int(CRUISE_CHECK_DS_M / (v * dt))
+            if every > 5:
+                # a sample of the sparse subset, or a neighbour the jerk reading needs
+                off = int(np.floor((tk - t_law[p]) / dt + 1e-9)) % every
+                dense[k] = off <= 2 or off >= every - 2
+                cruise_any = True
+    if cruise_any:
+        j = a
+        for k in range(1, K):
+            while j < b - 2 and s_knots[j + 1] < ss[k]:
+                j += 1
+                for q in range(max(0, k - CRUISE_MARGIN), min(K, k + CRUISE_MARGIN + 1)):
+                    dense[q] = True
+    starts = np.empty(K, np.int64)
+    ends = np.empty(K, np.int64)
+    n_runs = 0
+    k = 0
+    while k < K:
+        if not dense[k]:
+            k += 1
+            continue
+        starts[n_runs] = k
+        while k < K and dense[k]:
+            k += 1
+        ends[n_runs] = k
+        n_runs += 1
+    return starts[:n_runs], ends[:n_runs]
+
+
 @nb.njit(cache=True)
 def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors,
                   gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
     """(s, excess, worst jerk reading, samples over jerk_limit) of the profile's samples
-    k dt, k = 0 .. n, padded with rest on both sides for the reading."""
+    k dt, k = 0 .. n (those _checked_runs gives), padded with rest on both sides for the
+    reading."""
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
-    P = np.empty((n + 1 + 2 * PAD, 3))
-    ss, ex = _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, n + 1,
-                     anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol, P, PAD)
+    K = n + 1
+    tq = np.minimum(np.arange(K) * dt, t_law[-1])
+    ss, sd, sdd, _ = eval_hermite(t_law, s_law, v_law, tq)
+    starts, ends = _checked_runs(t_law, v_law, ss, s_knots, a, b, dt, K)
+    if len(starts) == 1:
+        sel_s, sel_v, sel_a = ss, sd, sdd
+    else:
+        n_sel = 0
+        for r in range(len(starts)):
+            n_sel += ends[r] - starts[r]
+        sel_s = np.empty(n_sel)
+        sel_v = np.empty(n_sel)
+        sel_a = np.empty(n_sel)
+        w = 0
+        for r in range(len(starts)):
+            for k in range(starts[r], ends[r]):
+                sel_s[w] = ss[k]
+                sel_v[w] = sd[k]
+                sel_a[w] = sdd[k]
+                w += 1
+    m = len(sel_s)
+    # the runs one after another, with rest before the first sample and after the last
+    P = np.empty((m + 2 * PAD, 3))
+    ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors, gravity,
+                    tau_min, tau_max, amax, vmax, rel_tol, P[PAD:PAD + m])
     for q in range(PAD):
-        for c in range(3):
-            P[q, c] = P[PAD, c]
-            P[PAD + n + 1 + q, c] = P[PAD + n, c]
+        P[q] = P[PAD]
+        P[PAD + m + q] = P[PAD + m - 1]
     jt = check_reading(P, dt)
     worst = 0.0
     over = 0
-    for k in range(PAD - 1, PAD + n + 2):
-        worst = max(worst, jt[k])
-        if jt[k] > jerk_limit:
-            over += 1
-    return ss, ex, worst, over
+    row = PAD
+    for r in range(len(starts)):
+        length = ends[r] - starts[r]
+        # where the run's own samples give the reading: from the sample before the start
+        # (its resting neighbour) and to the one after the end, else inside the run
+        lo = PAD - 1 if starts[r] == 0 else row + 2
+        hi = PAD + m + 1 if ends[r] == K else row + length - 2
+        for k in range(lo, hi):
+            worst = max(worst, jt[k])
+            if jt[k] > jerk_limit:
+                over += 1
+        row += length
+    return sel_s, ex, worst, over
 
 
 @nb.njit(cache=True)
@@ -80,12 +167,21 @@ def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anc
             tau_min, tau_max, amax, vmax, rel_tol, P, pad):
     """excess at K samples k dt (clipped to the law's end); with P (K + 2 pad, 3) not
     empty, the sample positions go to its rows pad .. pad + K - 1."""
-    total = t_law[-1]
-    tq = np.minimum(np.arange(K) * dt, total)
+    tq = np.minimum(np.arange(K) * dt, t_law[-1])
     ss, sd, sdd, _ = eval_hermite(t_law, s_law, v_law, tq)
+    pos = P[pad:pad + K] if len(P) > 0 else np.empty((K, 3))
+    return ss, _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravity,
+                          tau_min, tau_max, amax, vmax, rel_tol, pos)
+
+
+@nb.njit(cache=True)
+def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravity, tau_min,
+               tau_max, amax, vmax, rel_tol, pos):
+    """The largest relative excess (K,) at the samples s, s', s'' (K,) each; their
+    positions go to ``pos`` (K, 3)."""
+    K = len(ss)
     ex = np.zeros(K)
     span = tau_max - tau_min if tau_max < np.inf else 1.0
-    pos = P[pad:pad + K] if len(P) > 0 else np.empty((K, 3))
     D1 = np.empty((K, 3))
     D2 = np.empty((K, 3))
     eval_arcs(points, u_knots, s_knots, d2u, a, b, ss, pos, D1, D2)
@@ -128,4 +224,4 @@ def _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anc
                 if tau_max < np.inf:
                     worst = max(worst, (tau - tau_max) / span - rel_tol)
         ex[q] = worst
-    return ss, ex
+    return ex
