@@ -62,82 +62,64 @@ CRUISE_MARGIN = 6
 
 
 @nb.njit(cache=True)
-def _checked_runs(t_law, v_law, ss, s_knots, a, b, dt, K):
-    """Runs [start, end) of the samples 0 .. K-1 the check evaluates: all of them, but on
-    cruise pieces slow enough to take more than 5 samples for CRUISE_CHECK_DS_M (below
+def _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K):
+    """The sample indices (sorted) the check evaluates among 0 .. K-1: all of them, but
+    on cruise pieces slow enough to take more than 5 samples for CRUISE_CHECK_DS_M (below
     8 mm/s at 1 kHz) only a sparse subset."""
     dense = np.ones(K, np.bool_)
-    n_p = len(t_law)
-    p = 0
     top = 0.0
-    for q in range(n_p):
+    for q in range(len(v_law)):
         top = max(top, v_law[q])
-    cruise_any = False
-    for k in range(K):
-        tk = k * dt
-        while p < n_p - 2 and t_law[p + 1] <= tk:
-            p += 1
+    j = a
+    for p in range(len(t_law) - 1):
         v = v_law[p]
-        if (v > 0.0 and abs(v_law[p + 1] - v) <= 1e-12 * top
-                and tk - t_law[p] > CRUISE_MARGIN * dt and t_law[p + 1] - tk > CRUISE_MARGIN * dt):
-            every = int(CRUISE_CHECK_DS_M / (v * dt))
-            if every > 5:
-                # a sample of the sparse subset, or a neighbour the jerk reading needs
-                off = int(np.floor((tk - t_law[p]) / dt + 1e-9)) % every
-                dense[k] = off <= 2 or off >= every - 2
-                cruise_any = True
-    if cruise_any:
-        j = a
-        for k in range(1, K):
-            while j < b - 2 and s_knots[j + 1] < ss[k]:
-                j += 1
-                for q in range(max(0, k - CRUISE_MARGIN), min(K, k + CRUISE_MARGIN + 1)):
-                    dense[q] = True
-    starts = np.empty(K, np.int64)
-    ends = np.empty(K, np.int64)
-    n_runs = 0
-    k = 0
-    while k < K:
-        if not dense[k]:
-            k += 1
+        if not (v > 0.0 and abs(v_law[p + 1] - v) <= 1e-12 * top):
             continue
-        starts[n_runs] = k
-        while k < K and dense[k]:
-            k += 1
-        ends[n_runs] = k
-        n_runs += 1
-    return starts[:n_runs], ends[:n_runs]
+        every = int(CRUISE_CHECK_DS_M / (v * dt))
+        # the piece's samples, but its first and last CRUISE_MARGIN
+        k0 = int(np.ceil(t_law[p] / dt - 1e-9)) + CRUISE_MARGIN
+        k1 = min(int(np.floor(t_law[p + 1] / dt + 1e-9)) - CRUISE_MARGIN, K - 1)
+        if every <= 5 or k1 - k0 < 2 * every:
+            continue
+        for k in range(k0, k1 + 1):
+            off = (k - k0) % every
+            dense[k] = off <= 2 or off >= every - 2
+        # the geometry's knots on the piece (s linear in t on a cruise)
+        while j < b - 1 and s_knots[j] <= s_law[p]:
+            j += 1
+        while j < b - 1 and s_knots[j] < s_law[p + 1]:
+            kc = int((t_law[p] + (s_knots[j] - s_law[p]) / v) / dt)
+            for k in range(max(k0, kc - CRUISE_MARGIN), min(k1, kc + CRUISE_MARGIN) + 1):
+                dense[k] = True
+            j += 1
+    return np.flatnonzero(dense)
+
+
+@nb.njit(cache=True, inline="always")
+def _sample_of(idx, c):
+    """The sample at row c of the evaluated samples idx, the rest rows before and after
+    them counted on (idx starts at sample 0)."""
+    m = len(idx)
+    if c < 0:
+        return c
+    if c >= m:
+        return idx[m - 1] + c - m + 1
+    return idx[c]
 
 
 @nb.njit(cache=True)
 def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors,
                   gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
     """(s, excess, worst jerk reading, samples over jerk_limit) of the profile's samples
-    k dt, k = 0 .. n (those _checked_runs gives), padded with rest on both sides for the
-    reading."""
+    k dt, k = 0 .. n (those _checked_samples gives), padded with rest on both sides for
+    the reading."""
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
     K = n + 1
-    tq = np.minimum(np.arange(K) * dt, t_law[-1])
-    ss, sd, sdd, _ = eval_hermite(t_law, s_law, v_law, tq)
-    starts, ends = _checked_runs(t_law, v_law, ss, s_knots, a, b, dt, K)
-    if len(starts) == 1:
-        sel_s, sel_v, sel_a = ss, sd, sdd
-    else:
-        n_sel = 0
-        for r in range(len(starts)):
-            n_sel += ends[r] - starts[r]
-        sel_s = np.empty(n_sel)
-        sel_v = np.empty(n_sel)
-        sel_a = np.empty(n_sel)
-        w = 0
-        for r in range(len(starts)):
-            for k in range(starts[r], ends[r]):
-                sel_s[w] = ss[k]
-                sel_v[w] = sd[k]
-                sel_a[w] = sdd[k]
-                w += 1
+    idx = _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K)
+    tq = np.minimum(idx * dt, t_law[-1])
+    sel_s, sel_v, sel_a, _ = eval_hermite(t_law, s_law, v_law, tq)
     m = len(sel_s)
-    # the runs one after another, with rest before the first sample and after the last
+    # the evaluated samples one after another, with rest before the first and after the last
     P = np.empty((m + 2 * PAD, 3))
     ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors, gravity,
                     tau_min, tau_max, amax, vmax, rel_tol, P[PAD:PAD + m])
@@ -147,18 +129,15 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
     jt = check_reading(P, dt)
     worst = 0.0
     over = 0
-    row = PAD
-    for r in range(len(starts)):
-        length = ends[r] - starts[r]
-        # where the run's own samples give the reading: from the sample before the start
-        # (its resting neighbour) and to the one after the end, else inside the run
-        lo = PAD - 1 if starts[r] == 0 else row + 2
-        hi = PAD + m + 1 if ends[r] == K else row + length - 2
-        for k in range(lo, hi):
-            worst = max(worst, jt[k])
-            if jt[k] > jerk_limit:
-                over += 1
-        row += length
+    for q in range(-1, m + 1):
+        # the reading at a sample needs two neighbours on each side: read where they are
+        # its neighbours among the samples (from the sample before the start to the one
+        # after the end: the resting rows around them)
+        if _sample_of(idx, q + 2) - _sample_of(idx, q - 2) != 4:
+            continue
+        worst = max(worst, jt[PAD + q])
+        if jt[PAD + q] > jerk_limit:
+            over += 1
     return sel_s, ex, worst, over
 
 
