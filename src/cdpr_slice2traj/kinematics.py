@@ -59,30 +59,29 @@ def tensions_npkg(points_m: np.ndarray, accel_mps2: np.ndarray, anchors_m: np.nd
 
 @nb.njit(cache=True)
 def _tensions3(p, acc, an, g):
-    """M tau = g - a by Cramer's rule with cross products: tau_1 = r . (e_2 x e_3) / det
-    and cyclically, det = e_1 . (e_2 x e_3)."""
+    """W tau = g - a, W's columns the unit vectors e_c = d_c / |d_c| from the anchors, by
+    cross products of the d_c themselves: tau_c = |d_c| (d_c+1 x d_c+2) . (g - a) / det,
+    det = d_0 . (d_1 x d_2)."""
     out = np.empty((len(p), 3))
-    e = np.empty((3, 3))
+    d = np.empty((3, 3))
     for k in range(len(p)):
         for c in range(3):
-            dx = p[k, 0] - an[c, 0]
-            dy = p[k, 1] - an[c, 1]
-            dz = p[k, 2] - an[c, 2]
-            n = np.sqrt(dx * dx + dy * dy + dz * dz)
-            e[c, 0] = dx / n
-            e[c, 1] = dy / n
-            e[c, 2] = dz / n
+            for i in range(3):
+                d[c, i] = p[k, i] - an[c, i]
         rx = -acc[k, 0]
         ry = -acc[k, 1]
         rz = g - acc[k, 2]
+        det = 0.0
         for c in range(3):
-            u = e[(c + 1) % 3]
-            w = e[(c + 2) % 3]
+            u = d[(c + 1) % 3]
+            w = d[(c + 2) % 3]
             cx = u[1] * w[2] - u[2] * w[1]
             cy = u[2] * w[0] - u[0] * w[2]
             cz = u[0] * w[1] - u[1] * w[0]
-            det = e[c, 0] * cx + e[c, 1] * cy + e[c, 2] * cz
-            out[k, c] = (rx * cx + ry * cy + rz * cz) / det
+            if c == 0:
+                det = d[0, 0] * cx + d[0, 1] * cy + d[0, 2] * cz
+            n = np.sqrt(d[c, 0] * d[c, 0] + d[c, 1] * d[c, 1] + d[c, 2] * d[c, 2])
+            out[k, c] = n * (rx * cx + ry * cy + rz * cz) / det
     return out
 
 

@@ -13,6 +13,7 @@ import numba as nb
 import numpy as np
 
 from .geometry import eval_arcs
+from .kinematics import _tensions3
 from .sampled_jerk import PAD, check_reading
 from .timelaw import eval_hermite
 
@@ -164,43 +165,24 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
     D1 = np.empty((K, 3))
     D2 = np.empty((K, 3))
     eval_arcs(points, u_knots, s_knots, d2u, a, b, ss, pos, D1, D2)
-    acc = np.empty(3)
-    m = np.empty((3, 3))
+    acc = np.empty((K, 3))
     for q in range(K):
-        p = pos[q]
-        p1 = D1[q]
-        p2 = D2[q]
         for k in range(3):
-            acc[k] = p1[k] * sdd[q] + p2[k] * sd[q] * sd[q]
+            acc[q, k] = D1[q, k] * sdd[q] + D2[q, k] * sd[q] * sd[q]
+    tension_limited = tau_min > -np.inf or tau_max < np.inf
+    tau = _tensions3(pos, acc, anchors, gravity) if tension_limited else np.empty((0, 3))
+    for q in range(K):
         worst = -1.0
         if vmax < np.inf:
-            v = np.sqrt(p1[0] * p1[0] + p1[1] * p1[1] + p1[2] * p1[2]) * abs(sd[q])
+            v = np.sqrt(D1[q, 0] ** 2 + D1[q, 1] ** 2 + D1[q, 2] ** 2) * abs(sd[q])
             worst = max(worst, v / vmax - 1.0 - rel_tol)
         if amax < np.inf:
-            an = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2])
+            an = np.sqrt(acc[q, 0] ** 2 + acc[q, 1] ** 2 + acc[q, 2] ** 2)
             worst = max(worst, an / amax - 1.0 - rel_tol)
-        if tau_min > -np.inf or tau_max < np.inf:
-            # tau = W^-1 (g - a), W's columns the unit vectors d_c / |d_c| to the anchors:
-            # tau_c = |d_c| (d_c+1 x d_c+2) . (g - a) / det[d_0 d_1 d_2]
+        if tension_limited:
             for c in range(3):
-                for k in range(3):
-                    m[c, k] = p[k] - anchors[c, k]
-            gx = -acc[0]
-            gy = -acc[1]
-            gz = gravity - acc[2]
-            det = 0.0
-            for c in range(3):
-                e = m[(c + 1) % 3]
-                f = m[(c + 2) % 3]
-                cx = e[1] * f[2] - e[2] * f[1]
-                cy = e[2] * f[0] - e[0] * f[2]
-                cz = e[0] * f[1] - e[1] * f[0]
-                if c == 0:
-                    det = m[0, 0] * cx + m[0, 1] * cy + m[0, 2] * cz
-                nrm = np.sqrt(m[c, 0] * m[c, 0] + m[c, 1] * m[c, 1] + m[c, 2] * m[c, 2])
-                tau = nrm * (cx * gx + cy * gy + cz * gz) / det
-                worst = max(worst, (tau_min - tau) / span - rel_tol)
+                worst = max(worst, (tau_min - tau[q, c]) / span - rel_tol)
                 if tau_max < np.inf:
-                    worst = max(worst, (tau - tau_max) / span - rel_tol)
+                    worst = max(worst, (tau[q, c] - tau_max) / span - rel_tol)
         ex[q] = worst
     return ex
