@@ -4,8 +4,9 @@ The law is the piecewise cubic Hermite spline through the profile's knots: value
 their exact times t_i, slopes the knot speeds v_i. On each piece of a sweep's or JCON's
 profile the acceleration is constant, and the Hermite cubic through those end values and
 slopes is then exactly the planned quadratic (on a piece of the secondary technique's
-S-curve the jerk is constant, and the cubic is that piece exactly, given its times), so resampling at any rate (k / rate) reproduces the
-planned speed and acceleration with no overshoot. (An interpolating C2 spline through
+S-curve the jerk is constant, and the cubic is that piece exactly, given its times), so
+resampling at any rate (k / rate) reproduces the planned speed and acceleration with no
+overshoot. (An interpolating C2 spline through
 the same knots, ``clamped_spline`` below, rings by several percent in acceleration
 wherever the planned acceleration changes quickly, which is exactly where the limits
 bind; the tests compare the two.) The sweeps place knots one planner step apart, so a
@@ -57,6 +58,14 @@ def clamped_spline(t, y, d0, dn):
     return M
 
 
+@nb.njit(cache=True, inline="always")
+def _hermite_coefs(t, y, dy, k):
+    """(c2, c3) of piece k: y_k + tau (dy_k + tau (c2 + tau c3)), tau = t - t_k (h > 0)."""
+    h = t[k + 1] - t[k]
+    d = (y[k + 1] - y[k]) / h
+    return (3.0 * d - 2.0 * dy[k] - dy[k + 1]) / h, (dy[k] + dy[k + 1] - 2.0 * d) / (h * h)
+
+
 @nb.njit(cache=True)
 def eval_hermite(t, y, dy, tq):
     """s, s', s'' and the jerk of the piecewise cubic Hermite (t, y, dy) at sorted tq."""
@@ -78,9 +87,7 @@ def eval_hermite(t, y, dy, tq):
             a[i] = 0.0
             j[i] = 0.0
             continue
-        d = (y[k + 1] - y[k]) / h
-        c2 = (3.0 * d - 2.0 * dy[k] - dy[k + 1]) / h
-        c3 = (dy[k] + dy[k + 1] - 2.0 * d) / (h * h)
+        c2, c3 = _hermite_coefs(t, y, dy, k)
         tau = min(max(x - t[k], 0.0), h)
         s[i] = y[k] + tau * (dy[k] + tau * (c2 + tau * c3))
         v[i] = dy[k] + tau * (2.0 * c2 + 3.0 * tau * c3)
@@ -140,9 +147,7 @@ def law_on_grid(prof_t, prof_s, prof_v, prof_off, s_grid, offsets):
                 continue
             y0 = prof_s[k]
             d0 = prof_v[k]
-            d = (prof_s[k + 1] - y0) / h
-            c2 = (3.0 * d - 2.0 * d0 - prof_v[k + 1]) / h
-            c3 = (d0 + prof_v[k + 1] - 2.0 * d) / (h * h)
+            c2, c3 = _hermite_coefs(prof_t, prof_s, prof_v, k)
             lo = 0.0
             hi = h
             for _ in range(32):     # to 2^-32 of the piece's time: ample for a report
