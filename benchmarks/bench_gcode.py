@@ -27,7 +27,7 @@ TARGET = 1_000_000
 _FIRST_RUN = """
 import sys, time
 t0 = time.perf_counter()
-from cdpr_slice2traj.gcode import parse_gcode_file
+from cdpr_slice2traj.frontend.gcode import parse_gcode_file
 t1 = time.perf_counter()
 m = parse_gcode_file(sys.argv[1])
 t2 = time.perf_counter()
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
             print(f"first run, empty JIT cache (compiles): {first_run(big, tmp)}")
         print(f"first run, JIT cache present:          {first_run(big, None)}")
 
-    from cdpr_slice2traj.gcode import parse_gcode
+    from cdpr_slice2traj.frontend.gcode import parse_gcode
     parse_gcode(b"G28\nG1 X1\nG2 X2 I0.5\n")           # compile / load the kernels
     print(f"{'file':<32}{'bytes':>10}{'lines':>8}{'records':>9}{'first ms':>10}"
           f"{'best ms':>9}{'lines/s':>13}")

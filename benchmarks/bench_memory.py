@@ -51,7 +51,10 @@ def vm(key):
                 return int(line.split()[1]) / 1024
 t0 = time.perf_counter()
 import numpy, numba
-from cdpr_slice2traj import cli, pipeline, output_csv, output_mcap
+from cdpr_slice2traj import cli
+from cdpr_slice2traj import pipeline
+from cdpr_slice2traj.output import csvfile as output_csv
+from cdpr_slice2traj.output import mcapfile as output_mcap
 base = vm("VmRSS:")
 t1 = time.perf_counter()
 code = 0
@@ -73,7 +76,7 @@ import json, sys
 sys.path.insert(0, sys.argv[3])
 import bench_print as bp
 from cdpr_slice2traj.config import load_config
-from cdpr_slice2traj.gcode import parse_gcode
+from cdpr_slice2traj.frontend.gcode import parse_gcode
 cfg = load_config(sys.argv[2])
 data = open(sys.argv[1], "rb").read()
 c, lo, hi = bp.centred_config(cfg, parse_gcode(data, sys.argv[1]), 5.0)

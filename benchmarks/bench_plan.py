@@ -228,8 +228,8 @@ def main(argv=None) -> int:
 
     from cdpr_slice2traj import pipeline
     from cdpr_slice2traj.config import load_config
-    from cdpr_slice2traj.pathsplit import pathsplit
-    from cdpr_slice2traj.workspace import static_workspace_violations
+    from cdpr_slice2traj.mtts.pathsplit import pathsplit
+    from cdpr_slice2traj.frontend.workspace import static_workspace_violations
 
     cfg = load_config(CONFIG)
     lim = cfg.limits

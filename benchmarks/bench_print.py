@@ -50,8 +50,8 @@ def largest_print() -> Path:
 def centred_config(cfg, moves, z_m):
     """cfg with gcode.bed.origin_m putting the centre of the extruding moves at (0, 0, z_m)."""
     import numpy as np
-    from cdpr_slice2traj.gcode import MOTION
-    from cdpr_slice2traj.segment import bed_matrix
+    from cdpr_slice2traj.frontend.gcode import MOTION
+    from cdpr_slice2traj.frontend.segment import bed_matrix
     de = np.diff(np.concatenate([[moves.start_e_mm], moves.e_mm]))
     ext = (moves.kind == MOTION) & (de > 0)
     p = moves.pos_mm[ext] if ext.any() else moves.pos_mm
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     import numpy as np
     from cdpr_slice2traj import pipeline
     from cdpr_slice2traj.config import load_config
-    from cdpr_slice2traj.gcode import parse_gcode
+    from cdpr_slice2traj.frontend.gcode import parse_gcode
 
     path = args.gcode or largest_print()
     data = path.read_bytes()

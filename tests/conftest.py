@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.bounds import build_bounds
+from cdpr_slice2traj.mtts.bounds import build_bounds
 from cdpr_slice2traj.config import load_config_text
-from cdpr_slice2traj.geometry import fit_geometry
-from cdpr_slice2traj.pathsplit import pathsplit
-from cdpr_slice2traj.planner import plan_subpaths
+from cdpr_slice2traj.mtts.geometry import fit_geometry
+from cdpr_slice2traj.mtts.pathsplit import pathsplit
+from cdpr_slice2traj.mtts.planner import plan_subpaths
 from cdpr_slice2traj.types import Toolpaths
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cdpr_slice2traj.check import check_trajectory
+from cdpr_slice2traj.check.checker import check_trajectory
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
 

@@ -19,7 +19,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from cdpr_slice2traj import __version__, cli as cli_mod, pipeline
+from cdpr_slice2traj import __version__
+from cdpr_slice2traj import cli as cli_mod
+from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.errors import PlanningError
 
@@ -199,7 +201,9 @@ def test_planning_error_exits_5(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize("cmd", ["check", "check-config", "plot"])
 def test_other_commands_never_show_a_traceback(cmd, monkeypatch, tmp_path):
-    from cdpr_slice2traj import check, plots, preflight
+    from cdpr_slice2traj.check import checker as check
+    from cdpr_slice2traj.plots import figures as plots
+    from cdpr_slice2traj import preflight
     def boom(*a, **k):
         raise RuntimeError("kaput")
     monkeypatch.setattr(check, "check_main", boom)

@@ -11,10 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.bounds import build_bounds
+from cdpr_slice2traj.mtts.bounds import build_bounds
 from cdpr_slice2traj.config import Limits, load_config, load_config_text
 from cdpr_slice2traj.errors import ConfigError
-from cdpr_slice2traj.geometry import fit_geometry
+from cdpr_slice2traj.mtts.geometry import fit_geometry
 
 MINIMAL = """\
 robot:

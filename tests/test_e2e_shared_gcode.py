@@ -36,14 +36,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cdpr_slice2traj.check import check_trajectory, format_report
+from cdpr_slice2traj.check.checker import check_trajectory, format_report
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config, load_config_text
 from cdpr_slice2traj.errors import InputError
-from cdpr_slice2traj.gcode import E_ONLY, MOTION, parse_gcode
-from cdpr_slice2traj.segment import segment
+from cdpr_slice2traj.frontend.gcode import E_ONLY, MOTION, parse_gcode
+from cdpr_slice2traj.frontend.segment import segment
 from cdpr_slice2traj.types import TRAVEL
-from cdpr_slice2traj.workspace import (fitting_translation, static_workspace_violations,
+from cdpr_slice2traj.frontend.workspace import (fitting_translation, static_workspace_violations,
                                        workspace_extent)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,8 +14,8 @@ from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj.errors import WorkspaceError
 from cdpr_slice2traj.preflight import format_report, preflight_main, preflight_report
-from cdpr_slice2traj.segment import robot_to_bed_vector
-from cdpr_slice2traj.workspace import static_workspace_violations
+from cdpr_slice2traj.frontend.segment import robot_to_bed_vector
+from cdpr_slice2traj.frontend.workspace import static_workspace_violations
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG_PATH = ROOT / "configs" / "laval-3dof.yaml"
@@ -224,7 +224,7 @@ def test_cli_check_config_bad_gcode(tmp_path):
 def test_a_part_that_fits_says_how_much_room_it_has(cfg, fit_report):
     """The room along each G-code axis is how far the whole part can move and still fit:
     a little less still fits, a little more does not."""
-    from cdpr_slice2traj.segment import bed_matrix
+    from cdpr_slice2traj.frontend.segment import bed_matrix
 
     room = fit_report["part"]["room_mm"]
     assert list(room) == ["+x", "-x", "+y", "-y", "+z"]

@@ -83,7 +83,7 @@ def _interrupt(signum, frame):
     run compiling its kernels) is swallowed by ctypes and breaks the compile, and one
     landing inside the pool's result handling can deadlock the pool's shutdown."""
     import multiprocessing as mp
-    from .atomic import remove_pending
+    from .output.atomic import remove_pending
     remove_pending()
     for child in mp.active_children():
         child.terminate()
@@ -130,7 +130,7 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
 def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
           quiet, verbose):
     from . import pipeline
-    from .atomic import atomic_output
+    from .output.atomic import atomic_output
     try:
         cfg = load_config(config_path)
         if rate_hz is not None and not rate_hz > 0:
@@ -153,10 +153,10 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         blocks = bar.writing(pipeline.iter_samples(job), job)
         with atomic_output(output, overwrite=overwrite, binary=True) as fh:
             if fmt == "csv":
-                from .output_csv import write_csv
+                from .output.csvfile import write_csv
                 write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
             else:
-                from .output_mcap import write_mcap
+                from .output.mcapfile import write_mcap
                 write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
                            rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
         summ = pipeline.summary(job)
@@ -308,7 +308,7 @@ def _where(at, pos_index: int) -> str:
 @click.option("--json", "json_out", default=None, help="Also write the report as JSON ('-' = stdout).")
 @click.option("-v", "--verbose", is_flag=True)
 def check_cmd(trajectory, config_path, json_out, verbose):
-    from .check import check_main
+    from .check.checker import check_main
     try:
         cfg = load_config(config_path)
         sys.exit(check_main(trajectory, cfg, json_out=json_out))
@@ -347,7 +347,7 @@ def check_config_cmd(config_path, gcode, verbose):
 @click.option("-v", "--verbose", is_flag=True)
 def plot_cmd(input, config_path, outdir, window, subpaths, verbose):
     try:
-        from .plots import plot_main
+        from .plots.figures import plot_main
         cfg = load_config(config_path)
         idx = [int(x) for x in subpaths.split(",") if x.strip()]
         for path in plot_main(input, cfg, outdir, window=window, subpaths=idx):

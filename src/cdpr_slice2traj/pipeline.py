@@ -20,11 +20,11 @@ from typing import Iterator
 import numpy as np
 
 from . import __version__
-from .assemble import Totals, samples as _samples
+from .output.assemble import Totals, samples as _samples
 from .config import Config
 from .errors import InputError
-from .pathsplit import Subpaths, pathsplit
-from .planner import Plan, plan_subpaths
+from .mtts.pathsplit import Subpaths, pathsplit
+from .mtts.planner import Plan, plan_subpaths
 from .types import FEATURE_NAMES, SampleBlock, Toolpaths
 
 
@@ -272,7 +272,7 @@ def metadata(job: Job) -> dict[str, str]:
 
 def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
     """Path length (m) over which each limit binds the final profile (within ``rel``)."""
-    from .bounds import CAP_NAMES
+    from .mtts.bounds import CAP_NAMES
     g, bd, sub = plan.geom, plan.bounds, plan.sub
     out: dict[str, float] = {}
     if sub.n == 0:
@@ -302,7 +302,7 @@ def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
 
 def _profile_on_grid(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
     """x = v^2 and u = s'' (M,) of each subpath's final time law at its grid points."""
-    from .timelaw import law_on_grid
+    from .mtts.timelaw import law_on_grid
     return law_on_grid(plan.prof_t, plan.prof_s, plan.prof_v, np.asarray(plan.prof_off, np.int64),
                        plan.geom.s_m, np.asarray(plan.sub.offsets, np.int64))
 
@@ -350,10 +350,10 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
 
     Returns the toolpaths (robot frame, SI) and a few figures for the summary.
     """
-    from .gcode import parse_gcode
-    from .segment import segment
-    from .smooth import smooth_fill
-    from .workspace import check_toolpaths_workspace
+    from .frontend.gcode import parse_gcode
+    from .frontend.segment import segment
+    from .smooth.fill import smooth_fill
+    from .frontend.workspace import check_toolpaths_workspace
 
     moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                         arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
@@ -370,7 +370,7 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
 
 def _no_motion_text(moves) -> str:
     """Why a G-code file gives nothing to plan (a firmware macro, a config file ...)."""
-    from .gcode import DWELL, E_ONLY
+    from .frontend.gcode import DWELL, E_ONLY
 
     kinds = np.asarray(moves.kind)
     what = [f"{moves.n_lines} lines", f"{len(moves.event_text)} commands kept as events"]

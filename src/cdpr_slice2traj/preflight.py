@@ -36,7 +36,7 @@ _CHUNK = 1 << 19                              # points per batch of static tensi
 
 
 def _bed_point_robot(cfg: Config, height_mm: float) -> np.ndarray:
-    from .segment import bed_to_robot
+    from .frontend.segment import bed_to_robot
 
     return bed_to_robot(np.array([[0.0, 0.0, float(height_mm)]]), cfg.gcode.bed)[0]
 
@@ -44,7 +44,7 @@ def _bed_point_robot(cfg: Config, height_mm: float) -> np.ndarray:
 def _margins(points_m: np.ndarray, cfg: Config):
     """Least static tension margin per point (N/kg, > 0 inside; -inf where undefined),
     and the cable it belongs to (0-based)."""
-    from .workspace import static_workspace_violations
+    from .frontend.workspace import static_workspace_violations
 
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
@@ -61,7 +61,7 @@ def _margins(points_m: np.ndarray, cfg: Config):
 
 
 def _section(cfg: Config, z_m: float, height_m: float, resolution_m: float) -> dict:
-    from .workspace import workspace_extent
+    from .frontend.workspace import workspace_extent
 
     ext = workspace_extent(cfg, z_m, resolution_m)
     ext = dict(ext)
@@ -76,7 +76,7 @@ def _section(cfg: Config, z_m: float, height_m: float, resolution_m: float) -> d
 
 def _vertical_scan(cfg: Config) -> dict:
     """Where (in robot z) the static workspace exists, on a coarse grid below the anchors."""
-    from .workspace import workspace_extent
+    from .frontend.workspace import workspace_extent
 
     an = cfg.anchors()
     span = float(np.ptp(an[:, :2], axis=0).max())
@@ -94,11 +94,11 @@ def _vertical_scan(cfg: Config) -> dict:
 
 def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     """Parse and segment the G-code; where the part is and whether it fits."""
-    from .gcode import parse_gcode
-    from .segment import robot_to_bed, robot_to_bed_vector, segment
-    from .smooth import smooth_fill
+    from .frontend.gcode import parse_gcode
+    from .frontend.segment import robot_to_bed, robot_to_bed_vector, segment
+    from .smooth.fill import smooth_fill
     from .types import TRAVEL
-    from .workspace import fitting_translation
+    from .frontend.workspace import fitting_translation
 
     name = str(gcode_path)
     if name == "-":
@@ -141,7 +141,7 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     if not bad.any():
         out["room_mm"] = _room(pts, m, cfg)
     if bad.any():
-        from .workspace import _line_runs
+        from .frontend.workspace import _line_runs
 
         runs = _line_runs(bad, np.asarray(tp.line))
         out["outside_line_ranges"] = [list(r) for r in runs[:_LISTED_RUNS]]
@@ -180,8 +180,8 @@ def _room(pts: np.ndarray, margin_npkg: np.ndarray, cfg: Config) -> dict:
     search runs on the part's extreme points (many directions) and the points of least
     margin; the distance found is then checked on every point (and searched again on all
     of them if that fails). ``inf`` = more than 10 m."""
-    from .segment import bed_matrix
-    from .workspace import _fibonacci_dirs, _min_margin
+    from .frontend.segment import bed_matrix
+    from .frontend.workspace import _fibonacci_dirs, _min_margin
 
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()

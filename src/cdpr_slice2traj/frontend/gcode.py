@@ -1,0 +1,305 @@
+"""G-code parser: slicer G-code bytes -> :class:`Moves`, one row per motion record.
+
+The work is done by one numba pass over the byte buffer (:mod:`._gcode_kernels`); Python
+only decodes the rare lines that matter as text (events, feature tags, warnings, errors).
+
+What is understood
+    G0/G1 (any axis subset, E, F), G2/G3 in I/J and R form (R < 0 = the long way), full
+    circles, helical Z, E along arcs by angle; G4 (P ms, S s); G17 (G18/G19 are errors);
+    G20/G21; G28 (all axes or the named ones, to ``home_mm``); G90/G91 (which also set the
+    E mode, as in Marlin); M82/M83; G92 (XYZ and E). ``N`` line numbers and ``*``
+    checksums (a wrong one is a warning), ``;`` and ``( )`` comments, any letter case,
+    words without spaces, ``.5``, ``+1``, ``-0.000``.
+
+Everything else (M104, T0, M117 text, Klipper macros, RRF M669, Hangprinter G8/G95 ...) is
+kept as an event, in file order; G codes that are not understood also give a warning.
+
+Positions are machine-consistent: G92 shifts the coordinate system, it does not move the
+head, so ``pos_mm`` stays in the frame of the first coordinate system (the G-code's own).
+Likewise ``e_mm`` is continuous filament position across ``G92 E0``. G28 puts the homed
+axes at ``home_mm`` and cancels their G92 offset, as Marlin does.
+
+Position at file start is unknown per axis. G28, G92 or an absolute move naming the axis
+makes it known; a relative move or an arc on an unknown axis is an error. At the first
+MOTION record every axis still unknown is taken from ``home_mm`` with a warning, and
+``start_mm`` (and the position of any E-only or dwell record before it) is the position
+so learned, with home for whatever was never given.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import _gcode_kernels as _k
+from ..errors import GcodeError, InputError
+
+MOTION, E_ONLY, DWELL = 0, 1, 2          # record kinds
+FLAG_VERTEX = 1    # record ends a G-code command (an original G-code vertex)
+FLAG_ARC = 2       # record is a point on a G2/G3 arc
+FLAG_G0 = 4        # came from G0 (or G28)
+
+__all__ = ["MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX", "FLAG_ARC", "FLAG_G0", "Moves",
+           "parse_gcode", "parse_gcode_file"]
+
+_AXES = "XYZ"
+_MAX_LISTED_LINES = 5
+
+
+@dataclass(frozen=True)
+class Moves:
+    """Parsed G-code: bed frame, millimetres, absolute, z up, as the G-code means them.
+
+    pos_mm: (M, 3) position at the end of each record. e_mm: (M,) absolute, continuous
+    extruder position at the end. feed_mmps: (M,) feedrate in effect in mm/s (nan before
+    any F, and for G28 moves). line: (M,) int64 1-based source line. kind: (M,) int8
+    MOTION / E_ONLY / DWELL. flags: (M,) uint8 FLAG_* bits. dwell_s: (M,) seconds of DWELL
+    records, else 0. feature: (M,) int32 index into feature_names, -1 if none.
+    feature_names: lower-cased slicer feature tags in order of first appearance.
+    start_mm / start_e_mm: state before the first record. event_before: (K,) index of the
+    first record after each event; event_line: (K,); event_text: command text without
+    comment, line number or checksum. n_lines: lines in the file. warnings: one
+    human-readable line per kind of problem, naming file:line and how often it occurred.
+    """
+
+    pos_mm: np.ndarray
+    e_mm: np.ndarray
+    feed_mmps: np.ndarray
+    line: np.ndarray
+    kind: np.ndarray
+    flags: np.ndarray
+    dwell_s: np.ndarray
+    feature: np.ndarray
+    feature_names: tuple[str, ...]
+    start_mm: np.ndarray
+    start_e_mm: float
+    event_before: np.ndarray
+    event_line: np.ndarray
+    event_text: tuple[str, ...]
+    n_lines: int
+    warnings: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.pos_mm.shape[0])
+
+
+def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 0.0),
+                arc_segment_mm: float = 1.0, arc_max_angle_deg: float = 5.0) -> Moves:
+    """Parse G-code text or bytes. Raises :class:`GcodeError` on input it cannot understand."""
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    elif not isinstance(data, bytes):
+        data = bytes(data)
+    home = np.array(home_mm, dtype=np.float64).reshape(-1)
+    if home.shape != (3,) or not np.all(np.isfinite(home)):
+        raise ValueError(f"home_mm must be three finite numbers, got {home_mm!r}")
+    if not (arc_segment_mm > 0 and math.isfinite(arc_segment_mm)):
+        raise ValueError(f"arc_segment_mm must be > 0, got {arc_segment_mm!r}")
+    if not 0 < arc_max_angle_deg <= 180:
+        raise ValueError(f"arc_max_angle_deg must be in (0, 180], got {arc_max_angle_deg!r}")
+
+    buf = np.frombuffer(data, dtype=np.uint8)
+    nl = data.count(b"\n")
+    cap = nl + min(2 * nl, 1 << 22) + 1024   # room for arc points; untouched pages are free
+    P, S, L, K, nrec, notes, nn, start, n_lines, err, errf = _k.parse_kernel(
+        buf, home, float(arc_segment_mm), math.radians(arc_max_angle_deg), cap)
+    if err[0]:
+        raise _error(data, name, err, errf)
+    notes = notes[:nn]
+    ntype = notes[:, 0]
+    line = L[:nrec]           # views: the unused capacity behind them was never touched
+
+    ev = notes[ntype == _k.N_EVENT]
+    event_text = tuple(data[s:e].decode("utf-8", "replace") for s, e in zip(ev[:, 3], ev[:, 4]))
+    feature, feature_names = _features(data, notes, ntype, line, nrec)
+
+    return Moves(
+        pos_mm=P[:nrec],
+        e_mm=S[0, :nrec],
+        feed_mmps=S[1, :nrec],
+        line=line,
+        kind=K[0, :nrec].view(np.int8),
+        flags=K[1, :nrec],
+        dwell_s=S[2, :nrec],
+        feature=feature,
+        feature_names=feature_names,
+        start_mm=start.copy(),
+        start_e_mm=0.0,
+        event_before=np.ascontiguousarray(ev[:, 2]),
+        event_line=np.ascontiguousarray(ev[:, 1]),
+        event_text=event_text,
+        n_lines=int(n_lines),
+        warnings=_warnings(data, name, notes[ntype >= _k.W_UNKNOWN_G], home),
+    )
+
+
+def parse_gcode_file(path, **kw) -> Moves:
+    """Read a G-code file (``"-"`` = standard input) and parse it."""
+    if str(path) == "-":
+        data = sys.stdin.buffer.read()
+        name = "<stdin>"
+    else:
+        name = str(path)
+        try:
+            data = Path(path).read_bytes()
+        except OSError as exc:
+            raise InputError(f"cannot read G-code: {exc.strerror or exc}", file=name) from None
+    kw.setdefault("name", name)
+    return parse_gcode(data, **kw)
+
+
+# ---------------------------------------------------------------------------------------
+
+def _features(data, notes, ntype, line, nrec):
+    """Feature index per record, from ;TYPE:/; feature lines, else trailing comments."""
+    tags = notes[ntype == _k.N_TAG]
+    modal = len(tags) > 0
+    if not modal:
+        tags = notes[ntype == _k.N_TRAIL]
+    feature = np.full(nrec, -1, np.int32)
+    if len(tags) == 0:
+        return feature, ()
+    hashes = tags[:, 5]
+    uniq, first, inverse = np.unique(hashes, return_index=True, return_inverse=True)
+    names: list[str] = []
+    index: dict[str, int] = {}
+    hash_id = np.empty(len(uniq), np.int64)
+    for u in np.argsort(first, kind="stable"):       # in order of first appearance
+        t = tags[first[u]]
+        text = data[t[3]:t[4]].decode("utf-8", "replace").strip().lower()
+        if not text:
+            hash_id[u] = -1
+            continue
+        if text not in index:
+            index[text] = len(names)
+            names.append(text)
+        hash_id[u] = index[text]
+    tag_id = hash_id[inverse.reshape(-1)]
+    if nrec:
+        if modal:
+            # tag k applies from record tags[k, 2] on, until the next tag
+            k = np.searchsorted(tags[:, 2], np.arange(nrec), side="right") - 1
+            feature = np.where(k >= 0, tag_id[np.maximum(k, 0)], -1).astype(np.int32)
+        else:
+            # trailing comments tag only the records of their own line
+            tl = tags[:, 1]
+            k = np.minimum(np.searchsorted(tl, line), len(tl) - 1)
+            feature = np.where(tl[k] == line, tag_id[k], -1).astype(np.int32)
+    return feature, tuple(names)
+
+
+def _line_span(data: bytes, lineno: int) -> tuple[int, int]:
+    nl = np.flatnonzero(np.frombuffer(data, np.uint8) == 10)
+    s = 0 if lineno <= 1 else int(nl[lineno - 2]) + 1
+    e = int(nl[lineno - 1]) if lineno - 1 < len(nl) else len(data)
+    if e > s and data[e - 1:e] == b"\r":
+        e -= 1
+    return s, e
+
+
+def _line_text(data: bytes, lineno: int) -> str:
+    s, e = _line_span(data, lineno)
+    return data[s:e].decode("utf-8", "replace")
+
+
+_STOP = b" \t\r\n\v\f;("
+
+
+def _word_at(data: bytes, pos: int) -> str:
+    """The word starting at byte ``pos`` (letter and what follows it), for messages."""
+    e = pos + 1
+    n = len(data)
+    alpha_tail = e < n and chr(data[e]).isalpha()
+    while e < n and data[e] not in _STOP and (alpha_tail or not chr(data[e]).isalpha()):
+        e += 1
+    return data[pos:e].decode("utf-8", "replace")
+
+
+def _error(data: bytes, name: str, err, errf) -> GcodeError:
+    code, lineno, pos, aux = (int(v) for v in err)
+    text = _line_text(data, lineno)
+    if code == _k.E_NUMBER:
+        msg = f"malformed number in word '{_word_at(data, pos)}'"
+    elif code == _k.E_CHAR:
+        msg = f"unexpected character {data[pos:pos + 1].decode('utf-8', 'replace')!r}"
+    elif code == _k.E_PLANE:
+        msg = f"only the XY plane (G17) is supported, got G{aux}"
+    elif code == _k.E_UNKNOWN_POS:
+        msg = (f"move before any position is known: relative move or arc on {_AXES[aux]} "
+               "before a G28, G92 or absolute move sets it")
+    elif code == _k.E_R_SMALL:
+        msg = (f"arc radius {errf[0]:.6g} mm is too small for the chord "
+               f"(half chord {errf[1]:.6g} mm)")
+    elif code == _k.E_IJ_RADIUS:
+        msg = (f"arc centre is not equidistant from start and end "
+               f"(radius {errf[0]:.6g} mm at the start, {errf[1]:.6g} mm at the end)")
+    elif code == _k.E_ARC_NO_CENTRE:
+        msg = "arc needs a centre (I/J) or a radius (R)"
+    elif code == _k.E_ARC_BOTH:
+        msg = "arc gives both a radius (R) and a centre (I/J)"
+    elif code == _k.E_ARC_R_FULL:
+        msg = "an R-form arc cannot be a full circle (end equals start); use I/J"
+    elif code == _k.E_MULTI_CMD:
+        msg = f"more than one command on a line ('{_word_at(data, pos)}')"
+    elif code == _k.E_DWELL_NEG:
+        msg = f"negative dwell time ({errf[0]:g} s)"
+    elif code == _k.E_ARC_ZERO_R:
+        msg = "arc radius is zero"
+    elif code == _k.E_ARC_TOO_LONG:
+        msg = f"arc would need {errf[0]:.0f} segments (more than {_k.MAX_ARC_SEGMENTS})"
+    else:  # pragma: no cover
+        msg = f"parse error {code}"
+    return GcodeError(msg, file=name, line=lineno, text=text)
+
+
+def _warnings(data: bytes, name: str, notes, home) -> tuple[str, ...]:
+    """One message per kind of warning (vectorised: there may be one per line), naming
+    the first line, how often it happened and a few more lines."""
+    if len(notes) == 0:
+        return ()
+    t, lines, start, arg = notes[:, 0], notes[:, 1], notes[:, 3], notes[:, 5]
+    buf = np.frombuffer(data, np.uint8)
+    letter = np.where(t == _k.W_WORD, buf[np.minimum(start, len(buf) - 1)] & 0xDF, 0)
+    k1 = np.where((t == _k.W_UNKNOWN_G) | (t == _k.W_WORD), arg,
+                  np.where(t == _k.W_POSITION, lines, 0))
+    keys = np.stack([t, k1, letter.astype(np.int64)], axis=1)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    out = []
+    for g in np.argsort(lines[first], kind="stable"):
+        f = int(first[g])
+        kind, lineno, s, e, a = int(t[f]), int(lines[f]), int(start[f]), int(notes[f, 4]), \
+            int(arg[f])
+        rows = np.flatnonzero(inverse == g)
+        if kind == _k.W_POSITION:
+            axes = sorted(int(x) for x in arg[rows])
+            what = " and ".join(_AXES[x] for x in axes)
+            vals = ", ".join(f"{_AXES[x]}={home[x]:g}" for x in axes)
+            out.append(f"{name}:{lineno}: position of {what} unknown before line {lineno}, "
+                       f"assuming home ({vals})")
+            continue
+        if kind == _k.W_UNKNOWN_G:
+            word = data[s:e].decode("utf-8", "replace").upper()
+            msg = f"unknown G-code {word} passed through as an event"
+        elif kind == _k.W_CHECKSUM:
+            msg = f"checksum mismatch (computed {a // 1000}, line says {a % 1000})"
+        elif kind == _k.W_BAD_CHECKSUM:
+            msg = "'*' not followed by a checksum number"
+        elif kind == _k.W_WORD:
+            msg = f"word '{_word_at(data, s)}' not used by G{a}, ignored"
+        elif kind == _k.W_FEED:
+            msg = f"feedrate '{_word_at(data, s)}' is not positive, ignored"
+        else:  # pragma: no cover
+            msg = f"warning {kind}"
+        if len(rows) > 1:
+            distinct = np.unique(lines[rows])
+            more = [int(x) for x in distinct[1:1 + _MAX_LISTED_LINES]]
+            tail = ", ..." if len(distinct) > 1 + _MAX_LISTED_LINES else ""
+            also = (f"; also line{'s' if len(more) > 1 else ''} "
+                    f"{', '.join(map(str, more))}{tail}") if more else ""
+            msg = f"{msg} ({len(rows)} times{also})"
+        out.append(f"{name}:{lineno}: {msg}")
+    return tuple(out)

@@ -1,0 +1,233 @@
+"""Parsed G-code moves -> tagged polylines in the robot frame (design.md section 1).
+
+Every motion record is tagged boundary, fill or travel. A record that moves without
+extruding (dE <= 0, or a G0) is travel; an extruding record takes its kind from
+``cfg.gcode.features[tag]``; an unknown or missing tag is boundary (followed exactly),
+with one warning per distinct tag. Consecutive records of one kind form a path. A path also
+ends at an E-only record or a dwell (both become :class:`Dwells` at rest: |dE| / feed,
+25 mm/s with a warning when there is no feed; G4 for its dwell_s). Events (M-codes,
+macros) do not end paths; their ``after_path`` is the number of paths completed before
+them, so an event in the middle of a path runs before that path starts.
+
+Motion records shorter than 1 nm are dropped (no zero-length segments); if such a record
+changes E it counts as an E-only move. E-only records that do not change E are no-ops.
+
+Each path starts at the end point of the record before its first move, so consecutive paths
+share their junction point. Paths are not split at corners here (PATHSPLIT does that).
+Millimetres become metres once, in :func:`bed_to_robot`.
+
+Bed frame -> robot frame (right-handed to right-handed)::
+
+    p_robot = bed.origin_m + F @ Rz(rotation_deg) @ p_mm / 1000
+
+``Rz(theta)`` turns the G-code x axis towards the G-code y axis, i.e. counter-clockwise
+seen from above in the G-code's z-up frame: a positive ``rotation_deg`` turns the part on
+the bed the way a slicer's "rotate" does. ``F = diag(1, -1, -1)`` when ``flip_z`` (the
+z-up bed frame turned upside down about its x axis: (x, y, z) -> (x, -y, -z), so robot
+z = origin_z - z_mm / 1000), else the identity. det(F Rz) = +1. In robot-frame terms,
+with ``flip_z`` the rotation is ``Rz(-theta)`` about the robot's (downward) z axis, which
+is counter-clockwise when looked at from above.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..config import Bed, Config
+from ..types import BOUNDARY, FEATURE_CODES, TRAVEL, Dwells, Events, Toolpaths
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .gcode import Moves
+
+# Record kinds and flags of gcode.Moves (kept equal to gcode.py; a test checks it).
+MOTION, E_ONLY, DWELL = 0, 1, 2
+FLAG_VERTEX, FLAG_ARC, FLAG_G0 = 1, 2, 4
+
+MIN_SEGMENT_MM = 1e-6        # shorter motion records are zero-length (1 nm)
+MIN_DE_MM = 1e-9             # smaller extruder changes are no extrusion
+DEFAULT_E_FEED_MMPS = 25.0   # E-only move without a usable feedrate
+
+
+def bed_matrix(bed: Bed) -> np.ndarray:
+    """(3, 3) rotation A with ``p_robot = origin_m + A @ p_mm / 1000`` (see module doc)."""
+    th = math.radians(bed.rotation_deg)
+    c, s = math.cos(th), math.sin(th)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    if bed.flip_z:
+        return np.diag([1.0, -1.0, -1.0]) @ rz
+    return rz
+
+
+def bed_to_robot(points_mm, bed: Bed) -> np.ndarray:
+    """G-code bed-frame points (N, 3) mm -> robot-frame points (N, 3) m."""
+    p = np.asarray(points_mm, dtype=float).reshape(-1, 3)
+    a = bed_matrix(bed) / 1000.0
+    out = np.empty(p.shape)
+    for r in range(3):          # explicit columns: BLAS on (N, 3) x (3, 3) is slower
+        out[:, r] = bed.origin_m[r] + a[r, 0] * p[:, 0] + a[r, 1] * p[:, 1] + a[r, 2] * p[:, 2]
+    return out
+
+
+def robot_to_bed(points_m, bed: Bed) -> np.ndarray:
+    """Inverse of :func:`bed_to_robot`: robot-frame m -> G-code bed-frame mm."""
+    p = np.asarray(points_m, dtype=float)
+    return ((p - np.asarray(bed.origin_m, float)) @ bed_matrix(bed)) * 1000.0
+
+
+def robot_to_bed_vector(vec_m, bed: Bed) -> np.ndarray:
+    """A robot-frame displacement (m) as a G-code-frame displacement (mm)."""
+    return (np.asarray(vec_m, float) @ bed_matrix(bed)) * 1000.0
+
+
+def normalise_tag(tag: str) -> str:
+    """Feature tag as looked up in ``gcode.features``: lower case, single spaces."""
+    return " ".join(str(tag).lower().split())
+
+
+def speed_caps_mps(feed_mmps: np.ndarray, mode: str, scale: float = 1.0) -> np.ndarray:
+    """Per-record speed cap from the feedrate in effect (nan or <= 0 feed: no cap)."""
+    f = np.asarray(feed_mmps, dtype=float)
+    if mode == "ignore":
+        return np.full(f.shape, np.inf)
+    k = scale if mode == "scale" else 1.0
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(f) & (f > 0)
+    return np.where(ok, f * k / 1000.0, np.inf)
+
+
+def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
+    """Cut parsed moves into boundary / fill / travel paths in the robot frame (m, z down).
+
+    Fills every field of :class:`Toolpaths`: points, offsets, kind, e_mm, line (the
+    record's line; a path's first point takes the line of its first move), speed_cap_mps
+    (from the feedrate and ``gcode.feedrate``: honour F/1000, scale F*scale/1000, ignore
+    inf; no feed -> inf), exact (G-code vertices and arc points of boundary paths, and
+    every path's end points), dwells, events and warnings (the parser's first).
+    """
+    gc = cfg.gcode
+    pos = np.asarray(moves.pos_mm, dtype=float).reshape(-1, 3)
+    m = len(pos)
+    e = np.asarray(moves.e_mm, dtype=float).reshape(m)
+    rkind = np.asarray(moves.kind).reshape(m)
+    flags = np.asarray(moves.flags).astype(np.int64).reshape(m)
+    feed = np.asarray(moves.feed_mmps, dtype=float).reshape(m)
+    line = np.asarray(moves.line, dtype=np.int64).reshape(m)
+    feature = np.asarray(moves.feature, dtype=np.int64).reshape(m)
+    dwell_s = np.asarray(moves.dwell_s, dtype=float).reshape(m)
+    start = np.asarray(moves.start_mm, dtype=float).reshape(3)
+    warnings = list(moves.warnings)
+
+    prev_pos = np.empty_like(pos)
+    prev_e = np.empty_like(e)
+    if m:
+        prev_pos[0], prev_pos[1:] = start, pos[:-1]
+        prev_e[0], prev_e[1:] = float(moves.start_e_mm), e[:-1]
+    d = pos - prev_pos
+    seg2 = np.einsum("ij,ij->i", d, d)
+    de = e - prev_e
+
+    motion = rkind == MOTION
+    moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
+    # An E change without (measurable) motion is an E-only move at rest.
+    e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
+    dwell = rkind == DWELL
+    extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
+
+    # feature tag -> kind; slot n_names stands for "no tag"
+    names = tuple(moves.feature_names)
+    table = np.full(len(names) + 1, BOUNDARY, np.int8)
+    known = np.zeros(len(names) + 1, bool)
+    features = {normalise_tag(k): v for k, v in gc.features.items()}
+    for i, tag in enumerate(names):
+        kind_name = features.get(normalise_tag(tag))
+        if kind_name is not None:
+            table[i] = FEATURE_CODES[kind_name]
+            known[i] = True
+    fidx = np.where((feature >= 0) & (feature < len(names)), feature, len(names))
+    rec_kind = np.full(m, -1, np.int8)
+    rec_kind[moving] = TRAVEL
+    rec_kind[extruding] = table[fidx[extruding]]
+
+    unknown = extruding & ~known[fidx]
+    if unknown.any():
+        slots, first = np.unique(fidx[unknown], return_index=True)
+        first_rec = np.flatnonzero(unknown)[first]
+        for slot, r in sorted(zip(slots, first_rec), key=lambda t: t[1]):
+            n = int(np.count_nonzero(unknown & (fidx == slot)))
+            if slot == len(names):
+                warnings.append(f"{name}: {n} extruding moves have no feature tag (first at line "
+                                f"{line[r]}); they are treated as boundary (followed exactly)")
+            else:
+                warnings.append(f"{name}: feature tag {names[slot]!r} is not in gcode.features "
+                                f"({n} moves, first at line {line[r]}); treated as boundary "
+                                f"(followed exactly)")
+
+    cap = speed_caps_mps(feed, gc.feedrate, gc.feedrate_scale)
+
+    # Records that matter, in order: moves (code = kind) and breaks (code 3).
+    sel = np.flatnonzero(moving | e_rest | dwell)
+    code = np.where(moving[sel], rec_kind[sel], 3)
+    prev_code = np.concatenate([[3], code[:-1]]) if len(code) else code
+    is_move = code != 3
+    mv = sel[is_move]                                  # moving records, in order
+    is_start = (code != prev_code)[is_move]
+    pid = np.cumsum(is_start) - 1
+    n_paths = int(is_start.sum())
+    start_ord = np.flatnonzero(is_start)
+    first_rec = mv[start_ord]
+    last_rec = mv[np.concatenate([start_ord[1:] - 1, [len(mv) - 1]])] if n_paths else mv[:0]
+
+    n_pts = len(mv) + n_paths
+    offsets = np.empty(n_paths + 1, np.int64)
+    offsets[:-1] = start_ord + np.arange(n_paths)
+    offsets[-1] = n_pts
+    at = np.arange(len(mv)) + pid + 1                  # output row of each move's end point
+    heads = offsets[:-1]
+
+    pts_mm = np.empty((n_pts, 3))
+    pts_mm[at] = pos[mv]
+    pts_mm[heads] = prev_pos[first_rec]
+    e_out = np.empty(n_pts)
+    e_out[at] = e[mv]
+    e_out[heads] = prev_e[first_rec]
+    line_out = np.empty(n_pts, np.int64)
+    line_out[at] = line[mv]
+    line_out[heads] = line[first_rec]
+    cap_out = np.empty(n_pts)
+    cap_out[at] = cap[mv]
+    cap_out[heads] = cap[first_rec]
+    path_kind = rec_kind[first_rec].astype(np.int8)
+    exact = np.zeros(n_pts, bool)
+    exact[at] = (path_kind[pid] == BOUNDARY) & ((flags[mv] & (FLAG_VERTEX | FLAG_ARC)) != 0)
+    exact[heads] = True
+    exact[offsets[1:] - 1] = True
+
+    # Dwells: E-only moves (|dE| / feed) and G4 (dwell_s), at rest between paths.
+    br = sel[~is_move]
+    is_e = e_rest[br]
+    f_br = feed[br]
+    bad_feed = is_e & ~(np.isfinite(f_br) & (f_br > 0))
+    if bad_feed.any():
+        warnings.append(f"{name}: {int(bad_feed.sum())} E-only moves have no feedrate (first at "
+                        f"line {line[br[bad_feed][0]]}); timed at {DEFAULT_E_FEED_MMPS:g} mm/s")
+    f_use = np.where(bad_feed, DEFAULT_E_FEED_MMPS, f_br)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dur = np.where(is_e, np.abs(de[br]) / f_use, dwell_s[br])
+    dur = np.where(np.isfinite(dur) & (dur > 0), dur, 0.0)
+    dwells = Dwells(np.searchsorted(last_rec, br, side="left").astype(np.int64), dur,
+                    prev_e[br].copy(), e[br].copy(), line[br].copy())
+
+    ev_before = np.asarray(moves.event_before, dtype=np.int64)
+    events = Events(np.searchsorted(last_rec, ev_before, side="left").astype(np.int64),
+                    np.asarray(moves.event_line, dtype=np.int64).copy(), tuple(moves.event_text))
+
+    return Toolpaths(bed_to_robot(pts_mm, gc.bed), offsets, path_kind, e_out, line_out, cap_out,
+                     exact, dwells=dwells, events=events, smoothing_deviation_m=0.0,
+                     warnings=tuple(warnings))
+
+
+__all__ = ["segment", "bed_to_robot", "robot_to_bed", "robot_to_bed_vector", "bed_matrix",
+           "speed_caps_mps", "normalise_tag", "MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX",
+           "FLAG_ARC", "FLAG_G0"]

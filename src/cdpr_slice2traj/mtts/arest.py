@@ -1,0 +1,435 @@
+"""AREST (paper 2.4): acceleration from and to rest on an equal-time grid.
+
+The equal-length grid has no time resolution where the speed is low (a 1 mm segment
+takes 20 ms at 5 cm/s), so the trajectory is integrated in time with the planner's step,
+twice:
+
+1. From rest at the END, backwards in time, under the ACON backward bound (the tension
+   rows see the reversed direction of acceleration);
+2. from rest at the START, forwards in time, under the curve of step 1.
+
+Each sweep ramps the tangential acceleration at the jerk limit towards the largest value
+the bounds allow, and looks ahead: when ramping the acceleration down at the jerk limit
+to the ceiling's own slope would overshoot the ceiling, it starts ramping down now. So
+the sweeps meet their ceilings tangentially (no jerk spike where an acceleration ends
+at a speed limit, or where braking begins) and follow them where they must. Kinks that
+remain are JCON's work.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .intervals import span_interval, u_interval
+
+INF = np.inf
+# the sweeps ramp at this fraction of the jerk limit: the room left lets JCON absorb the
+# small kinks where a sweep meets its ceiling with short windows (with ramps at the full
+# limit on both sides of a kink, only a long and slow window could)
+SWEEP_JERK_MARGIN = 0.95
+
+
+@nb.njit(cache=True, inline="always")
+def _grid_index(s_grid, a, b, i, sg):
+    while i < b - 2 and s_grid[i + 1] <= sg:
+        i += 1
+    while i > a and s_grid[i] > sg:
+        i -= 1
+    return i
+
+
+@nb.njit(cache=True, inline="always")
+def _frac(s_grid, i, sg):
+    h = s_grid[i + 1] - s_grid[i]
+    return min(max((sg - s_grid[i]) / h, 0.0), 1.0) if h > 0 else 0.0
+
+
+@nb.njit(cache=True)
+def _ceil(cs, cx, k, sq):
+    """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
+    n = len(cs)
+    sq = min(max(sq, cs[0]), cs[n - 1])
+    while k < n - 2 and cs[k + 1] <= sq:
+        k += 1
+    while k > 0 and cs[k] > sq:
+        k -= 1
+    h = cs[k + 1] - cs[k]
+    slope = (cx[k + 1] - cx[k]) / h if h > 0 else 0.0
+    f = (sq - cs[k]) / h if h > 0 else 0.0
+    f = min(max(f, 0.0), 1.0)
+    return cx[k] + f * (cx[k + 1] - cx[k]), slope, k
+
+
+@nb.njit(cache=True)
+def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
+                reverse, floor_max, x_top):
+    """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
+    (``floor_max``, rows a:b, bounds the floor at any x up to ``x_top``: _floor_bounds.)
+
+    The braking ramps the acceleration down at jmax until it reaches the hardest braking
+    the bounds allow where it is (which can lie well below today's: the ceiling may be a
+    jerk-limited stop falling at the jerk limit itself). No continuation of the motion
+    stays lower, so if this one crosses the ceiling every one does.
+    """
+    v1 = v + 0.5 * (acc + a_new) * dt
+    r1 = r + v * dt + (2.0 * acc + a_new) * dt * dt / 6.0
+    h = 4.0 * dt
+    held = 0
+    aq = a_new
+    vq = v1
+    rq = r1
+    for _q in range(400):
+        sg = s_grid[a] + (L - rq if reverse else rq)
+        i = _grid_index(s_grid, a, b, i, min(max(sg, s_grid[a]), s_grid[b - 1]))
+        a2 = aq - jmax * h
+        if not (a2 > floor_max[i - a] and vq * vq <= x_top):
+            # the floor may bind on this step: evaluate it (else it lies below a2)
+            lo, hi = u_interval(A, B, C, Q, R, i, vq * vq)
+            floor = -hi if reverse else lo
+            if not (floor <= 20.0 and floor >= -20.0):
+                floor = -20.0 if floor < -20.0 else 0.0
+            if aq <= floor and held * h > 0.02:
+                # braking as hard as allowed for a while and still under: safe
+                return False
+            if aq <= floor:
+                held += 1
+            a2 = max(a2, floor)
+        v2 = vq + 0.5 * (aq + a2) * h
+        if v2 <= 0.0:
+            return False
+        rq = rq + vq * h + (2.0 * aq + a2) * h * h / 6.0
+        vq = v2
+        aq = a2
+        if rq >= L:
+            # past the far end: the forward sweep must be at rest there; the reverse
+            # sweep only runs out of path (the start need not be reached at rest)
+            return not reverse
+        xc, _, kc = _ceil(cs, cx, kc, (L - rq) if reverse else rq)
+        if vq * vq > xc:
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse):
+    """Per row a:b, an upper bound of the look-ahead's (clipped) floor at any x in
+    [0, x_top]: the feasible (u, x) set of a row is convex, so its lower u edge (upper,
+    in reverse) is convex in x and largest at an end of the interval (an end outside the
+    set gives no bound)."""
+    out = np.empty(b - a)
+    for i in range(a, b):
+        lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
+        lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
+        m = max(-hi0, -hi1) if reverse else max(lo0, lo1)
+        if lo0 > hi0 or lo1 > hi1 or not m <= 20.0:
+            out[i - a] = 20.0
+        else:
+            out[i - a] = max(m, -20.0)
+    return out
+
+
+# relative error allowed in a knot interval's time (see _sub_steps)
+TIME_LAW_TOL = 2e-5
+
+
+@nb.njit(cache=True, inline="always")
+def _sub_steps(a0, a1, v0, v1, dt):
+    """Knot intervals a step of linear acceleration a0 -> a1 needs so that the time law's
+    constant-acceleration reading of each is off by at most TIME_LAW_TOL (relative):
+    the error of one interval is |a1 - a0| dt / (6 (v0 + v1)), and a jump in it shows as
+    a jerk spike (v dt_error / dt^2) in the sampled output."""
+    da = abs(a1 - a0)
+    vs = v0 + v1
+    if da == 0.0:
+        return 1
+    if vs <= 0.0:
+        return 8
+    m2 = da * dt / (6.0 * vs * TIME_LAW_TOL)
+    if m2 <= 1.0:
+        return 1
+    m = int(np.sqrt(m2)) + 1
+    return 8 if m > 8 else m
+
+
+@nb.njit(cache=True)
+def _next_knot(cs, r, L, reverse):
+    """Index of the ceiling's first knot beyond distance r in the sweep's direction, or -1."""
+    if reverse:
+        q = np.searchsorted(cs, L - r - 1e-12, side="left") - 1
+        return q if q >= 0 else -1
+    q = np.searchsorted(cs, r + 1e-12, side="right")
+    return q if q < len(cs) else -1
+
+
+@nb.njit(cache=True)
+def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_r, max_steps):
+    """One time-domain sweep from rest. Returns (s, v), s increasing along the path.
+
+    Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
+    (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
+    beyond ``splice_r`` on, the ceiling's own knots are taken to the end. Also returns
+    the distance r at which the sweep first touched its ceiling (L if never).
+    """
+    jmax = jmax * SWEEP_JERK_MARGIN
+    first_touch = -1.0
+    following = False
+    L = s_grid[b - 1] - s_grid[a]
+    # grown as needed: a buffer sized for max_steps costs more to map than a short
+    # subpath takes to plan
+    out_r = np.empty(1024)
+    out_v = np.empty(1024)
+    out_r[0] = 0.0
+    out_v[0] = 0.0
+    r = 0.0
+    v = 0.0
+    acc = 0.0
+    n = 1
+    i = b - 2 if reverse else a
+    kc = len(cs) - 2 if reverse else 0
+    x_top = 0.0
+    for q in range(len(cx)):
+        x_top = max(x_top, cx[q])
+    floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
+    for _ in range(max_steps):
+        if n + 24 > len(out_r):
+            out_r = _grown(out_r, n)
+            out_v = _grown(out_v, n)
+        sg = s_grid[a] + (L - r if reverse else r)
+        i = _grid_index(s_grid, a, b, i, sg)
+        # knots this step may cross (ahead by up to 1.5 v dt plus the next knot)
+        reach = 1.5 * v * dt + 0.5 * 4.0 * dt * dt + 1e-9
+        if reverse:
+            j0 = _grid_index(s_grid, a, b, i, max(sg - reach, s_grid[a]))
+            j1 = min(i + 1, b - 1)
+        else:
+            j0 = i
+            j1 = min(_grid_index(s_grid, a, b, i, min(sg + reach, s_grid[b - 1])) + 1, b - 1)
+        lo, hi = span_interval(A, B, C, Q, R, j0, j1, v * v)
+        amax = -lo if reverse else hi
+        amin = -hi if reverse else lo
+        a_new = min(acc + jmax * dt, amax) if jmax < INF else amax
+        if following:
+            # having just followed the ceiling, never brake harder than it does: where it
+            # flattens, the jerk ramp alone would carry the braking on to a standstill
+            _, sl_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            a_ceil = 0.5 * sl_here * (-1.0 if reverse else 1.0)
+            if a_new < a_ceil:
+                a_new = min(a_ceil, amax)
+        # the bounds depend on the speed too (centripetal terms): hold the step's
+        # acceleration to what is allowed at its predicted end speed as well
+        v_end = max(v + 0.5 * (acc + a_new) * dt, 0.0)
+        lo2, hi2 = span_interval(A, B, C, Q, R, j0, j1, v_end * v_end)
+        amax2 = -lo2 if reverse else hi2
+        amin2 = -hi2 if reverse else lo2
+        if amin2 <= amax2:
+            amax = min(amax, amax2)
+            amin = max(amin, amin2)
+            if amin > amax:
+                amin = amax
+            if a_new > amax:
+                a_new = amax
+        if a_new < amin:
+            # acceleration and tension come before jerk: leave a braking the bounds
+            # no longer allow faster than the jerk ramp would
+            a_new = amin
+        if r >= splice_r and v > 0.0:
+            x_here, slope_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            a_here = 0.5 * slope_here * (-1.0 if reverse else 1.0)
+            close = v * v >= (1.0 - 1e-3) * x_here
+            matched = jmax == INF or abs(acc - a_here) <= 0.25 * jmax * dt
+            if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
+                # at the end curve's pure stop: take it from here
+                first_touch = r if first_touch < 0.0 else first_touch
+                break
+        if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
+                                                       v, acc, a_new, r, dt, jmax, L, reverse,
+                                                       floor_max, x_top):
+            a_new = max(acc - jmax * dt, amin)
+        if jmax == INF:
+            acc = a_new     # no jerk limit: the acceleration jumps at the knot
+        v_new = v + 0.5 * (acc + a_new) * dt
+        if v_new < 0.0:
+            v_new = 0.0
+        r_new = r + 0.5 * (v + v_new) * dt + (acc - a_new) * dt * dt / 12.0
+        xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
+        touched = False
+        following = False
+        if v_new * v_new > xc:
+            following = True
+            if first_touch < 0.0:
+                first_touch = r
+            touched = True
+            x_here, _, _ = _ceil(cs, cx, kc, (L - r) if reverse else r)
+            if snap and v * v >= x_here * (1.0 - 1e-9) - 1e-12:
+                # on the ceiling: step onto its own next knot (its equal-time samples)
+                q = _next_knot(cs, r, L, reverse)
+                if q >= 0:
+                    r_new = (L - cs[q]) if reverse else cs[q]
+                    v_new = np.sqrt(max(cx[q], 0.0))
+                    dtq = 2.0 * (r_new - r) / (v + v_new) if v + v_new > 0 else dt
+                    a_new = (v_new - v) / dtq if dtq > 0 else 0.0
+                    # a cliff in the ceiling (a slope no motion could have) carries no
+                    # acceleration forward: the ramp restarts from zero after it
+                    if a_new < amin:
+                        a_new = 0.0
+                    elif a_new > amax:
+                        a_new = amax
+                else:
+                    r_new = L
+                    v_new = 0.0
+            elif snap:
+                # below it: end the step where the free motion meets the ceiling
+                t_lo = 0.0
+                t_hi = dt
+                for _it in range(40):
+                    tm = 0.5 * (t_lo + t_hi)
+                    jr = (a_new - acc) / dt
+                    vm = v + acc * tm + 0.5 * jr * tm * tm
+                    rm = r + v * tm + 0.5 * acc * tm * tm + jr * tm ** 3 / 6.0
+                    xm, _, kc = _ceil(cs, cx, kc, (L - rm) if reverse else rm)
+                    if vm * vm > xm:
+                        t_hi = tm
+                    else:
+                        t_lo = tm
+                jr = (a_new - acc) / dt
+                v_new = max(v + acc * t_lo + 0.5 * jr * t_lo * t_lo, 0.0)
+                r_new = r + v * t_lo + 0.5 * acc * t_lo * t_lo + jr * t_lo ** 3 / 6.0
+                a_new = acc + jr * t_lo
+                if t_lo <= 1e-9:
+                    # already touching: next step follows the ceiling
+                    q = _next_knot(cs, r, L, reverse)
+                    if q < 0:
+                        r_new = L
+                        v_new = 0.0
+                    else:
+                        r_new = (L - cs[q]) if reverse else cs[q]
+                        v_new = min(np.sqrt(max(cx[q], 0.0)), v + max(a_new, 0.0) * dt)
+            else:
+                for _it in range(3):   # follow the ceiling
+                    v_new = np.sqrt(max(xc, 0.0))
+                    r_new = r + 0.5 * (v + v_new) * dt
+                    xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
+                v_new = min(v_new, np.sqrt(max(xc, 0.0)))
+                a_new = (v_new - v) / dt
+        if touched and r_new >= splice_r and r_new < L - 1e-12:
+            out_r[n] = r_new
+            out_v[n] = v_new
+            n += 1
+            r, v, acc = r_new, v_new, a_new
+            break
+        if r_new >= L - 1e-12:
+            out_r[n] = L
+            out_v[n] = 0.0 if not reverse else v_new
+            n += 1
+            break
+        if v_new <= 1e-9:
+            if not reverse and r >= splice_r:
+                first_touch = r if first_touch < 0.0 else first_touch
+                break   # at the end curve's stop: the splice below takes it from here
+            # stalled short of the end: come to rest here and start again from rest
+            v_new = 0.0
+            a_new = 0.0
+            if r_new <= r:
+                r_new = r + 1e-9
+        m = _sub_steps(acc, a_new, v, v_new, dt) if not touched and v_new > 1e-9 else 1
+        jr = (a_new - acc) / dt
+        if m > 1 and jr != 0.0:
+            # no sub-knot where the step's motion would turn back (a stalling step)
+            tau_ext = -acc / jr
+            if 0.0 < tau_ext < dt and v + acc * tau_ext + 0.5 * jr * tau_ext * tau_ext <= 0.0:
+                m = 1
+        if m > 1 and n + m < len(out_r) - 8:
+            # the time law takes constant acceleration between knots; on a jerk step at
+            # low speed that misplaces its time by |da| dt / (12 v), so the step gets
+            # sub-knots (see _sub_steps)
+            for q in range(1, m):
+                tau = dt * q / m
+                out_r[n] = r + v * tau + 0.5 * acc * tau * tau + jr * tau ** 3 / 6.0
+                out_v[n] = v + acc * tau + 0.5 * jr * tau * tau
+                n += 1
+        out_r[n] = r_new
+        out_v[n] = v_new
+        n += 1
+        r, v, acc = r_new, v_new, a_new
+    if n + len(cs) + 2 > len(out_r):
+        out_r = _grown(out_r, n, n + len(cs) + 2)
+        out_v = _grown(out_v, n, n + len(cs) + 2)
+    if first_touch >= 0.0 and r >= splice_r and out_r[n - 1] < L:
+        # take the ceiling's own knots from here to the end (forward sweeps only),
+        # scaled to the speed reached so there is no jump (a uniformly slower stop
+        # stays within every limit: the feasible set is convex and contains rest)
+        x_here, _, kc = _ceil(cs, cx, kc, r)
+        ratio = min(v / np.sqrt(x_here), 1.0) if x_here > 0.0 else 1.0
+        for q in range(len(cs)):
+            if cs[q] > r + 1e-12:
+                out_r[n] = cs[q]
+                out_v[n] = ratio * np.sqrt(max(cx[q], 0.0))
+                n += 1
+    if out_r[n - 1] < L:
+        out_r[n] = L
+        out_v[n] = 0.0 if not reverse else out_v[n - 1]
+        n += 1
+    if first_touch < 0.0:
+        first_touch = L
+    rs = np.empty(n)
+    rv = np.empty(n)
+    for q in range(n):
+        if reverse:
+            rs[q] = L - out_r[n - 1 - q]
+            rv[q] = out_v[n - 1 - q]
+        else:
+            rs[q] = out_r[q]
+            rv[q] = out_v[q]
+    rs, rv = _drop_rest_runs(rs, rv)
+    return rs, rv, first_touch
+
+
+@nb.njit(cache=True)
+def _grown(buf, n, at_least=0):
+    """A copy of buf[:n] in a buffer twice as long (or at_least)."""
+    out = np.empty(max(2 * len(buf), at_least))
+    out[:n] = buf[:n]
+    return out
+
+
+@nb.njit(cache=True)
+def _drop_rest_runs(s, v):
+    """Knots at rest next to each other span distance in no time: keep one of each run
+    (the ends stay: the first and last knot are always kept)."""
+    n = len(s)
+    keep = np.ones(n, np.bool_)
+    for q in range(1, n - 1):
+        if v[q] <= 0.0 and v[q - 1] <= 0.0:
+            keep[q] = False
+    last = n - 2
+    while last > 0 and not keep[last]:
+        last -= 1
+    if last > 0 and v[last] <= 0.0 and v[n - 1] <= 0.0:
+        keep[last] = False
+    return s[keep], v[keep]
+
+
+def _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, reverse, splice_r, max_steps):
+    j = np.inf if jerk is None else float(jerk)
+    return _sweep(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, s_grid, a, b,
+                  np.ascontiguousarray(ceil_s, float), np.ascontiguousarray(ceil_v, float) ** 2,
+                  float(dt_s), j, reverse, True, float(splice_r), max_steps)
+
+
+def end_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, max_steps=20_000_000):
+    """(s, v, tail_start_s) of the reverse sweep from rest at the end of rows a:b.
+
+    tail_start_s: where the sweep first met its ceiling; beyond it (to the end) the curve
+    is a pure jerk-limited stop.
+    """
+    s, v, touch = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, True, np.inf, max_steps)
+    L = s_grid[b - 1] - s_grid[a]
+    return s, v, L - touch
+
+
+def forward_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, splice_from_s=np.inf,
+                  max_steps=20_000_000):
+    """(s, v) of the forward sweep from rest under (ceil_s, ceil_v); from its first touch
+    of the ceiling beyond ``splice_from_s`` it takes the ceiling's knots to the end."""
+    s, v, _ = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, False, splice_from_s, max_steps)
+    return s, v

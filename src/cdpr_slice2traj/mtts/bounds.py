@@ -1,0 +1,160 @@
+"""Every limit as per-point bounds in one form, so the sweeps never see the physics.
+
+At path point i, with x = s'^2 and u = s'' (the acceleration on the segment that leaves
+the point), the end-effector acceleration is a = p' u + p'' x. Each limit contributes:
+
+* linear rows ``A[i, j] u + B[i, j] x <= C[i, j]`` (tension, cable acceleration);
+* a velocity-level cap ``x <= xcap[i]`` (speed, feedrate, cable speed, geometric jerk);
+* the acceleration norm ``|p' u + p'' x|^2 <= amax^2`` as the quadratic
+  ``Q[i,0] u^2 + Q[i,1] u x + Q[i,2] x^2 <= R[i]`` (R = inf: not limited).
+
+A new limit is one new function returning rows or a cap. Rows padded with (0, 0, inf).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..config import Config
+from .geometry import Geometry
+from .kinematics import cable_vectors
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Canonical per-point bounds, ragged like the geometry. See the module docstring.
+
+    A, B, C: (M, m); xcap: (M,); Q: (M, 3); R: (M,); static_npkg: (M, N) static tensions;
+    labels: (m,) names of the linear rows (for reports); cap_labels for xcap sources.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    xcap: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    static_npkg: np.ndarray
+    labels: tuple[str, ...]
+    cap_source: np.ndarray   # (M,) int index into CAP_NAMES of the binding cap
+
+
+CAP_NAMES = ("none", "speed", "feedrate", "cable speed", "total jerk", "cable jerk")
+
+
+def _speed_cap(g: Geometry, vmax):
+    return vmax ** 2 / np.maximum(np.einsum("ij,ij->i", g.d1, g.d1), 1e-12)
+
+
+def _geometric_jerk_cap(d3_norm, jmax):
+    with np.errstate(divide="ignore"):
+        return np.where(d3_norm > 1e-12, (jmax / np.maximum(d3_norm, 1e-300)) ** (2.0 / 3.0), np.inf)
+
+
+def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
+    """tau = f - W a with a = d1 u + d2 x; tau_min <= tau <= tau_max -> 2N rows.
+
+    Returns (A, B, C, f) with shapes (M, 2N) and f (M, N) the static tensions.
+    """
+    d = cable_vectors(g.points_m, anchors_m)
+    e = d / np.linalg.norm(d, axis=2, keepdims=True)              # (M, N, 3)
+    W = _inverse_of_columns(e)                                    # (M, 3, 3)
+    f = W[:, :, 2] * gravity
+    wd1 = np.einsum("mij,mj->mi", W, g.d1)
+    wd2 = np.einsum("mij,mj->mi", W, g.d2)
+    # lower: f - wd1 u - wd2 x >= tau_min  ->  wd1 u + wd2 x <= f - tau_min
+    # upper: f - wd1 u - wd2 x <= tau_max  -> -wd1 u - wd2 x <= tau_max - f
+    A = np.concatenate([wd1, -wd1], axis=1)
+    B = np.concatenate([wd2, -wd2], axis=1)
+    C = np.concatenate([f - tau_min, tau_max - f], axis=1)
+    return A, B, C, f
+
+
+@nb.njit(cache=True)
+def _inverse_of_columns(e):
+    """inv(M) (M, 3, 3) of each matrix M whose columns are e[m, 0], e[m, 1], e[m, 2]: its
+    rows are the cross products e1 x e2, e2 x e0, e0 x e1 over det M."""
+    W = np.empty((e.shape[0], 3, 3))
+    for m in range(e.shape[0]):
+        for r in range(3):
+            p = e[m, (r + 1) % 3]
+            q = e[m, (r + 2) % 3]
+            W[m, r, 0] = p[1] * q[2] - p[2] * q[1]
+            W[m, r, 1] = p[2] * q[0] - p[0] * q[2]
+            W[m, r, 2] = p[0] * q[1] - p[1] * q[0]
+        det = e[m, 0, 0] * W[m, 0, 0] + e[m, 0, 1] * W[m, 0, 1] + e[m, 0, 2] * W[m, 0, 2]
+        for r in range(3):
+            for k in range(3):
+                W[m, r, k] /= det
+    return W
+
+
+def cable_derivatives(g: Geometry, anchors_m):
+    """rho' and rho'' of every cable w.r.t. s at the knots, (M, N) each, and rho (M, N)."""
+    d = cable_vectors(g.points_m, anchors_m)
+    rho = np.linalg.norm(d, axis=2)
+    e = d / rho[:, :, None]
+    r1 = np.einsum("mnk,mk->mn", e, g.d1)
+    d1sq = np.einsum("mk,mk->m", g.d1, g.d1)
+    r2 = np.einsum("mnk,mk->mn", e, g.d2) + (d1sq[:, None] - r1 ** 2) / rho
+    return rho, r1, r2
+
+
+def cable_accel_rows(r1, r2, amax):
+    """|rho' u + rho'' x| <= amax -> 2N rows."""
+    A = np.concatenate([r1, -r1], axis=1)
+    B = np.concatenate([r2, -r2], axis=1)
+    C = np.full(A.shape, float(amax))
+    return A, B, C
+
+
+def build_bounds(g: Geometry, speed_cap_mps: np.ndarray, cfg: Config) -> Bounds:
+    """All limits of ``cfg`` at every knot of ``g``; ``speed_cap_mps`` (M,) from feedrates."""
+    lim = cfg.limits
+    anchors = cfg.anchors()
+    n_pts = len(g.s_m)
+    caps = [np.full(n_pts, np.inf)]
+    if lim.speed_mps is not None:
+        caps.append(_speed_cap(g, lim.speed_mps))
+    else:
+        caps.append(np.full(n_pts, np.inf))
+    caps.append(np.where(np.isfinite(speed_cap_mps), _speed_cap(g, np.minimum(speed_cap_mps, 1e6)), np.inf))
+    rho, r1, r2 = cable_derivatives(g, anchors)
+    if lim.cable_speed_mps is not None:
+        caps.append(np.min(lim.cable_speed_mps ** 2 / np.maximum(r1 ** 2, 1e-300), axis=1))
+    else:
+        caps.append(np.full(n_pts, np.inf))
+    d3 = g.d3()
+    d3n = np.linalg.norm(np.maximum(np.abs(d3), np.abs(np.roll(d3, 1, axis=0))), axis=1)
+    caps.append(_geometric_jerk_cap(d3n, lim.total_jerk_mps3) if lim.total_jerk_mps3 is not None
+                else np.full(n_pts, np.inf))
+    if lim.cable_jerk_mps3 is not None:
+        # rho''' ~ d(rho'')/ds (the u-free part of the cable jerk), per interval
+        r3 = np.abs(np.diff(r2, axis=0, append=r2[-1:])) / np.maximum(
+            np.diff(g.s_m, append=g.s_m[-1:])[:, None], 1e-9)
+        caps.append(np.min(_geometric_jerk_cap(r3, lim.cable_jerk_mps3), axis=1))
+    else:
+        caps.append(np.full(n_pts, np.inf))
+    cap_stack = np.vstack(caps)
+    xcap = cap_stack.min(axis=0)
+    cap_source = np.argmin(cap_stack, axis=0)
+
+    tau_min, tau_max = cfg.tension_bounds_npkg()
+    A, B, C, f = tension_rows(g, anchors, cfg.robot.gravity_mps2, tau_min, tau_max)
+    nc = anchors.shape[0]
+    labels = [f"tension {k + 1} min" for k in range(nc)] + [f"tension {k + 1} max" for k in range(nc)]
+    if lim.cable_accel_mps2 is not None:
+        A2, B2, C2 = cable_accel_rows(r1, r2, lim.cable_accel_mps2)
+        A, B, C = (np.concatenate([A, A2], 1), np.concatenate([B, B2], 1), np.concatenate([C, C2], 1))
+        labels += [f"cable {k + 1} accel" for k in range(nc)] * 2
+    if lim.accel_mps2 is not None:
+        Q = np.stack([np.einsum("ij,ij->i", g.d1, g.d1), 2 * np.einsum("ij,ij->i", g.d1, g.d2),
+                      np.einsum("ij,ij->i", g.d2, g.d2)], axis=1)
+        R = np.full(n_pts, lim.accel_mps2 ** 2)
+    else:
+        Q = np.zeros((n_pts, 3))
+        R = np.full(n_pts, np.inf)
+    return Bounds(np.ascontiguousarray(A), np.ascontiguousarray(B), np.ascontiguousarray(C),
+                  xcap, Q, R, f, tuple(labels), cap_source)

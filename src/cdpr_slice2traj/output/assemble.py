@@ -1,0 +1,258 @@
+"""Assembly and controller-rate sampling: planned subpaths, dwells and events in order.
+
+Subtrajectories are joined at rest (each starts where the previous one ended, at a whole
+sample), dwells hold the position while the extruder moves, and events get the time of
+the gap they sit in. Sample k is at exactly k / rate seconds. Each subpath's time law is
+the cubic spline s(t) of its profile (timelaw.py), evaluated at the sample times and
+mapped through the path's geometry: positions lie exactly on the planned curve.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator
+
+import numba as nb
+import numpy as np
+
+from ..mtts import timelaw
+from ..mtts.geometry import eval_arcs, evaluate
+from ..mtts.kinematics import cable_lengths, tensions_npkg
+from ..mtts.planner import Plan
+from ..mtts.timelaw import eval_hermite
+from ..types import EventMarker, PathMarker, SampleBlock, Toolpaths
+
+
+@dataclass
+class Totals:
+    """Running figures the summary reports.
+
+    ``peak_speed_at`` = (t, position, gcode_line); ``peak_tension_at`` / ``min_tension_at`` =
+    (t, cable (1-based), position, gcode_line); positions in the robot frame (m)."""
+
+    samples: int = 0
+    peak_speed_mps: float = 0.0
+    peak_speed_at: tuple = ()
+    peak_tension_n: float = 0.0
+    peak_tension_at: tuple = ()
+    min_tension_n: float = np.inf
+    min_tension_at: tuple = ()
+    dwell_s: float = 0.0
+    events: int = 0
+
+
+@dataclass
+class _Columns:
+    k: list = field(default_factory=list)
+    pos: list = field(default_factory=list)
+    e: list = field(default_factory=list)
+    feat: list = field(default_factory=list)
+    line: list = field(default_factory=list)
+    speed: list = field(default_factory=list)
+    acc: list = field(default_factory=list)
+    n: int = 0
+
+    def add(self, k, pos, e, feat, line, speed, acc):
+        self.k.append(k)
+        self.pos.append(pos)
+        self.e.append(e)
+        self.feat.append(feat)
+        self.line.append(line)
+        self.speed.append(speed)
+        self.acc.append(acc)
+        self.n += len(k)
+
+
+def subpath_samples(plan: Plan, j: int, rate_hz: float):
+    """Local samples of subpath j at i / rate, i = 0 .. n-1 (its end is the next start).
+
+    Returns (n, pos (n, 3), speed (n,), acc (n, 3), e (n,), line (n,)).
+    """
+    t_prof, s_prof, v_prof = plan.law(j)
+    n = int(round(plan.duration_s[j] * rate_hz))
+    law = timelaw.time_law(s_prof, v_prof, t_prof)
+    t = np.arange(n) / rate_hz
+    s, sd, sdd, _ = timelaw.sample(law, t)
+    pos, d1, d2 = evaluate(plan.geom, j, s, with_derivatives=True)
+    speed = np.linalg.norm(d1, axis=1) * np.abs(sd)
+    acc = d1 * sdd[:, None] + d2 * (sd * sd)[:, None]
+    a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
+    knots = plan.geom.s_m[a:b]
+    e = np.interp(s, knots, plan.sub.e_mm[a:b])
+    seg = np.clip(np.searchsorted(knots, s, side="right"), 1, b - a - 1)
+    line = plan.sub.line[a:b][seg]
+    return n, pos, speed, acc, e, line
+
+
+def chunk_samples(plan: Plan, rate_hz: float):
+    """subpath_samples of every subpath of the plan in one compiled pass: (start (S + 1,)
+    sample offsets, pos (N, 3), speed (N,), acc (N, 3), e (N,), line (N,))."""
+    g, sub = plan.geom, plan.sub
+    return _chunk_samples(plan.prof_s, plan.prof_v, plan.prof_t,
+                          np.asarray(plan.prof_off, np.int64),
+                          np.asarray(plan.duration_s, float), float(rate_hz), g.points_m, g.u_m,
+                          g.s_m, g.d2u, np.asarray(sub.offsets, np.int64),
+                          np.ascontiguousarray(sub.e_mm, float),
+                          np.ascontiguousarray(sub.line, np.int64))
+
+
+@nb.njit(cache=True)
+def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u, s_knots, d2u,
+                   offsets, e_mm, line):
+    n_sub = len(offsets) - 1
+    start = np.zeros(n_sub + 1, np.int64)
+    for j in range(n_sub):
+        start[j + 1] = start[j] + int(round(durations[j] * rate))
+    N = start[n_sub]
+    pos = np.empty((N, 3))
+    speed = np.empty(N)
+    acc = np.empty((N, 3))
+    e = np.empty(N)
+    ln = np.empty(N, np.int64)
+    for j in range(n_sub):
+        k0, k1 = prof_off[j], prof_off[j + 1]
+        a, b = offsets[j], offsets[j + 1]
+        n = start[j + 1] - start[j]
+        tk = prof_t[k0:k1]
+        tq = np.empty(n)
+        for i in range(n):
+            tq[i] = min(max(i / rate, tk[0]), tk[-1])
+        s, sd, sdd, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
+        knots = s_knots[a:b]
+        e_sub = np.interp(s, knots, e_mm[a:b])
+        seg = np.searchsorted(knots, s, side="right")
+        r0 = start[j]
+        if b - a < 2:
+            pos[r0:r0 + n] = points[a]
+            d1 = np.zeros((n, 3))
+            d2 = np.zeros((n, 3))
+        else:
+            d1 = np.empty((n, 3))
+            d2 = np.empty((n, 3))
+            eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, d2)
+        for i in range(n):
+            r = r0 + i
+            speed[r] = np.sqrt(d1[i, 0] ** 2 + d1[i, 1] ** 2 + d1[i, 2] ** 2) * abs(sd[i])
+            for c in range(3):
+                acc[r, c] = d1[i, c] * sdd[i] + d2[i, c] * (sd[i] * sd[i])
+            e[r] = e_sub[i]
+            ln[r] = line[a + min(max(seg[i], 1), b - a - 1)]
+    return start, pos, speed, acc, e, ln
+
+
+def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.ndarray,
+            mass_kg: float, gravity_mps2: float, *, block_size: int = 65536,
+            totals: Totals | None = None, motor=None, spool_radius_m=None) -> Iterator[SampleBlock]:
+    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``."""
+    totals = totals if totals is not None else Totals()
+    cols = _Columns()
+    k = 0
+    pending_events = []
+    pending_paths = []
+    dwell_ptr = 0
+    event_ptr = 0
+    dw, ev = tp.dwells, tp.events
+    last_path = -1
+    # (pos, e, line) of the last sample emitted; dwells before the first move hold the
+    # print's first point, so the sample count always matches the planned duration
+    last = None
+    if len(tp.points_m):
+        last = (tp.points_m[0], float(tp.e_mm[0]) if len(tp.e_mm) else 0.0, int(tp.line[0]))
+
+    def flush(final=False):
+        nonlocal cols, pending_events, pending_paths
+        if cols.n == 0:
+            return None
+        kk = np.concatenate(cols.k)
+        pos = np.concatenate(cols.pos)
+        acc = np.concatenate(cols.acc)
+        speed = np.concatenate(cols.speed)
+        lengths = cable_lengths(pos, anchors_m)
+        tau = tensions_npkg(pos, acc, anchors_m, gravity_mps2) * mass_kg
+        gline = np.concatenate(cols.line)
+        _track(totals, kk, pos, speed, tau, rate_hz, gline)
+        motor_counts = None
+        if motor is not None and spool_radius_m is not None:
+            turns = lengths / (2 * np.pi * spool_radius_m) * motor.gear_ratio
+            motor_counts = turns * motor.counts_per_rev + motor.zero_offset_counts
+        blk = SampleBlock(kk, kk / rate_hz, pos, lengths, np.concatenate(cols.e),
+                          np.concatenate(cols.feat).astype(np.int8), gline,
+                          speed, tau, motor_counts, tuple(pending_events), tuple(pending_paths))
+        cols = _Columns()
+        pending_events = []
+        pending_paths = []
+        return blk
+
+    def gap(upto_path):
+        """Dwells and events that sit before path ``upto_path`` (all remaining if None)."""
+        nonlocal k, dwell_ptr, event_ptr, last
+        while True:
+            d_ok = dwell_ptr < len(dw.after_path) and (upto_path is None or dw.after_path[dwell_ptr] <= upto_path)
+            e_ok = event_ptr < len(ev.after_path) and (upto_path is None or ev.after_path[event_ptr] <= upto_path)
+            if not d_ok and not e_ok:
+                return
+            take_event = e_ok and (not d_ok or ev.line[event_ptr] <= dw.line[dwell_ptr])
+            if take_event:
+                pending_events.append(EventMarker(k, int(ev.line[event_ptr]), ev.text[event_ptr]))
+                totals.events += 1
+                event_ptr += 1
+                continue
+            n = int(np.ceil(dw.duration_s[dwell_ptr] * rate_hz - 1e-9))
+            if n > 0 and last is not None:
+                pos0, _, _ = last
+                frac = np.arange(n) / n
+                e = dw.e_start_mm[dwell_ptr] + frac * (dw.e_end_mm[dwell_ptr] - dw.e_start_mm[dwell_ptr])
+                cols.add(np.arange(k, k + n), np.repeat(pos0[None], n, 0), e,
+                         np.full(n, 2, np.int8), np.full(n, dw.line[dwell_ptr], np.int64),
+                         np.zeros(n), np.zeros((n, 3)))
+                last = (pos0, dw.e_end_mm[dwell_ptr], int(dw.line[dwell_ptr]))
+                totals.dwell_s += n / rate_hz
+                k += n
+            dwell_ptr += 1
+
+    for plan in plans:
+        sub = plan.sub
+        start, c_pos, c_speed, c_acc, c_e, c_line = chunk_samples(plan, rate_hz)
+        for j in range(sub.n):
+            p = int(sub.path_index[j])
+            if p != last_path:
+                gap(p)
+                a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
+                pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
+                last_path = p
+            i0, i1 = int(start[j]), int(start[j + 1])
+            n = i1 - i0
+            cols.add(np.arange(k, k + n), c_pos[i0:i1], c_e[i0:i1], np.full(n, sub.kind[j], np.int8),
+                     c_line[i0:i1], c_speed[i0:i1], c_acc[i0:i1])
+            k += n
+            b = int(sub.offsets[j + 1]) - 1
+            last = (sub.points_m[b], sub.e_mm[b], int(sub.line[b]))
+            if cols.n >= block_size:
+                yield flush()
+    gap(None)
+    if last is not None:
+        pos0, e0, l0 = last
+        cols.add(np.array([k]), pos0[None].copy(), np.array([e0]), np.array([2], np.int8),
+                 np.array([l0]), np.zeros(1), np.zeros((1, 3)))
+        k += 1
+    blk = flush(final=True)
+    if blk is not None:
+        yield blk
+    totals.samples = k
+
+
+def _track(totals: Totals, kk, pos, speed, tau, rate_hz, gline):
+    def where(i):
+        return tuple(float(v) for v in pos[i]), int(gline[i])
+
+    i = int(np.argmax(speed))
+    if speed[i] > totals.peak_speed_mps:
+        totals.peak_speed_mps = float(speed[i])
+        totals.peak_speed_at = (float(kk[i] / rate_hz), *where(i))
+    i, c = np.unravel_index(int(np.argmax(tau)), tau.shape)
+    if tau[i, c] > totals.peak_tension_n:
+        totals.peak_tension_n = float(tau[i, c])
+        totals.peak_tension_at = (float(kk[i] / rate_hz), int(c) + 1, *where(i))
+    i, c = np.unravel_index(int(np.argmin(tau)), tau.shape)
+    if tau[i, c] < totals.min_tension_n:
+        totals.min_tension_n = float(tau[i, c])
+        totals.min_tension_at = (float(kk[i] / rate_hz), int(c) + 1, *where(i))

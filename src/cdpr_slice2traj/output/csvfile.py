@@ -1,0 +1,249 @@
+"""CSV output: one row per controller sample, units in the column names.
+
+Columns, in this order: the defaults ``t_s, l1_m .. lN_m, x_m, y_m, z_m, e_mm``, then the
+extra columns asked for, in the order asked:
+
+=============  ==================================  ==========================================
+name           header                              content
+=============  ==================================  ==========================================
+``speed``      ``speed_mps``                       end-effector speed, m/s
+``tension``    ``tension1_n .. tensionN_n``        cable tensions, N
+``feature``    ``feature``                         integer code: 0 boundary, 1 fill, 2 travel
+``gcode_line`` ``gcode_line``                      G-code line of the move (0 = none)
+``motor``      ``motor1_counts .. motorN_counts``  motor positions (needs motor_counts)
+=============  ==================================  ==========================================
+
+Floats are written in fixed point with 9 decimals (1 nm, 1 ns), the same text as Python's
+``f"{v:.9f}"`` (correctly rounded, ties to even, ``-`` kept on negative values that round to
+zero); integers as integers; ``\\n`` line ends. The output is a pure function of the input:
+the same samples give the same bytes. NaN and infinity are refused (:class:`OutputError`),
+and so are floats of magnitude 9.2e9 or more, which the fixed-point formatter cannot hold.
+Motor counts are written as integers when ``motor_counts`` has an integer dtype, else with
+9 decimals like the other floats.
+"""
+from __future__ import annotations
+
+import math
+from typing import BinaryIO, Iterable, Sequence
+
+import numpy as np
+from numba import njit
+
+from ..errors import OutputError
+from ..types import SampleBlock
+
+CSV_DEFAULT = ("t", "l", "x", "y", "z", "e")
+CSV_EXTRA = ("speed", "tension", "feature", "gcode_line", "motor")
+
+_MAX_ABS = 9.2e9            # round(|v| * 1e9) must fit an int64
+_FLOAT_WIDTH = 22           # sign, 10 integer digits, '.', 9 decimals, separator
+_INT_WIDTH = 21             # sign, 19 digits (int64), separator
+
+
+def resolve_columns(columns: Sequence[str] = ()) -> tuple[str, ...]:
+    """The column groups written: CSV_DEFAULT, then the extra names in the order given.
+
+    Default names in ``columns`` are accepted and ignored; an unknown or repeated name is an
+    :class:`OutputError`.
+    """
+    extra = []
+    for c in columns:
+        if c in CSV_DEFAULT:
+            continue
+        if c not in CSV_EXTRA:
+            raise OutputError(f"unknown CSV column '{c}'; choose from {', '.join(CSV_EXTRA)}")
+        if c in extra:
+            raise OutputError(f"CSV column '{c}' given twice")
+        extra.append(c)
+    return CSV_DEFAULT + tuple(extra)
+
+
+def _group_names(group: str, n_cables: int) -> list[str]:
+    per_cable = {"l": ("l", "_m"), "tension": ("tension", "_n"), "motor": ("motor", "_counts")}
+    if group in per_cable:
+        head, unit = per_cable[group]
+        return [f"{head}{i}{unit}" for i in range(1, n_cables + 1)]
+    return [{"t": "t_s", "x": "x_m", "y": "y_m", "z": "z_m", "e": "e_mm",
+             "speed": "speed_mps", "feature": "feature", "gcode_line": "gcode_line"}[group]]
+
+
+def csv_header(n_cables: int, columns: Sequence[str] = ()) -> str:
+    """The header line (with its ``\\n``) for ``n_cables`` cables and the extra ``columns``."""
+    if n_cables < 1:
+        raise OutputError(f"need at least one cable, got {n_cables}")
+    names = [n for g in resolve_columns(columns) for n in _group_names(g, n_cables)]
+    return ",".join(names) + "\n"
+
+
+def write_csv(stream: BinaryIO, blocks: Iterable[SampleBlock], *, n_cables: int,
+              columns: Sequence[str] = ()) -> int:
+    """Write the header and one row per sample of ``blocks`` to the binary ``stream``.
+
+    Returns the number of rows written (the header not counted).
+    """
+    groups = resolve_columns(columns)
+    stream.write(csv_header(n_cables, columns).encode())
+    buf = np.empty(0, np.uint8)
+    rows = 0
+    for block in blocks:
+        k = len(block)
+        if k == 0:
+            continue
+        fcols, icols, order, names = _block_columns(block, groups, n_cables)
+        fvals = np.empty((k, len(fcols)), np.float64)
+        for j, col in enumerate(fcols):
+            fvals[:, j] = col
+        ivals = np.empty((k, len(icols)), np.int64)
+        for j, col in enumerate(icols):
+            ivals[:, j] = col
+        need = k * (len(fcols) * _FLOAT_WIDTH + len(icols) * _INT_WIDTH)
+        if len(buf) < need:
+            buf = np.empty(need, np.uint8)
+        n = _render(fvals, ivals, order, buf)
+        if n < 0:
+            row, col = divmod(-n - 1, len(order))
+            v = fvals[row, order[col]]
+            why = "not a finite number" if not math.isfinite(v) else "too large for the CSV writer"
+            raise OutputError(f"{names[col]} = {v!r} is {why}",
+                              where=f"sample {int(block.index[row])}")
+        stream.write(buf[:n].data)
+        rows += k
+    return rows
+
+
+def _block_columns(block: SampleBlock, groups: tuple[str, ...], n_cables: int):
+    """Split the block's columns into float and int sources, with the interleaving order
+    (code j >= 0: float column j; code -j-1: int column j) and the header names."""
+    for attr in ("length_m", "tension_n"):
+        a = getattr(block, attr)
+        if a.ndim != 2 or a.shape[1] != n_cables:
+            raise OutputError(f"SampleBlock.{attr} has shape {a.shape}, expected (K, {n_cables})")
+    fcols, icols, order, names = [], [], [], []
+
+    def put(name, col, is_int):
+        target = icols if is_int else fcols
+        order.append(-len(target) - 1 if is_int else len(target))
+        target.append(col)
+        names.append(name)
+
+    for g in groups:
+        gnames = _group_names(g, n_cables)
+        if g == "t":
+            put(gnames[0], block.t_s, False)
+        elif g in ("l", "tension"):
+            arr = block.length_m if g == "l" else block.tension_n
+            for i, name in enumerate(gnames):
+                put(name, arr[:, i], False)
+        elif g in ("x", "y", "z"):
+            put(gnames[0], block.position_m[:, "xyz".index(g)], False)
+        elif g == "e":
+            put(gnames[0], block.e_mm, False)
+        elif g == "speed":
+            put(gnames[0], block.speed_mps, False)
+        elif g == "feature":
+            put(gnames[0], block.feature, True)
+        elif g == "gcode_line":
+            put(gnames[0], block.gcode_line, True)
+        elif g == "motor":
+            mc = block.motor_counts
+            if mc is None:
+                raise OutputError("CSV column 'motor' needs motor positions, and this "
+                                  "trajectory has none")
+            if mc.ndim != 2 or mc.shape[1] != n_cables:
+                raise OutputError(f"SampleBlock.motor_counts has shape {mc.shape}, "
+                                  f"expected (K, {n_cables})")
+            is_int = np.issubdtype(mc.dtype, np.integer)
+            for i, name in enumerate(gnames):
+                put(name, mc[:, i], is_int)
+    return fcols, icols, np.array(order, np.int64), names
+
+
+# ---------------------------------------------------------------------------------------
+# The formatter. ``_scaled`` returns round-half-even(|v| * 1e9) computed exactly: the
+# product is split into its rounded value p and exact error err (Dekker's two-product; 1e9
+# has only 21 significant bits, so one split suffices), and the rounding decision looks at
+# the fraction of p and, only at a tie, at the sign of err.
+
+@njit(cache=True, inline="always")
+def _scaled(a: float) -> int:
+    p = a * 1e9
+    big = a * 134217729.0            # Veltkamp split of a into 26 + 27 bits
+    hi = big - (big - a)
+    lo = a - hi
+    err = (hi * 1e9 - p) + lo * 1e9  # a * 1e9 == p + err exactly
+    fl = math.floor(p)
+    frac = p - fl
+    n = np.int64(fl)
+    if frac == 0.0:                  # p is an integer (always so above 2**52): round err
+        ef = math.floor(err)
+        er = err - ef
+        n += np.int64(ef)
+        if er > 0.5 or (er == 0.5 and (n & 1) == 1):
+            n += 1
+    elif frac > 0.5 or (frac == 0.5 and (err > 0.0 or (err == 0.0 and (n & 1) == 1))):
+        n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _put_uint(out, pos: int, u) -> int:
+    """Write the decimal digits of the int64 u >= 0 at out[pos]; return the new pos."""
+    if u == 0:
+        out[pos] = 48
+        return pos + 1
+    m = u
+    nd = 0
+    while m > 0:
+        m //= 10
+        nd += 1
+    end = pos + nd
+    i = end - 1
+    while u > 0:
+        out[i] = 48 + u % 10
+        u //= 10
+        i -= 1
+    return end
+
+
+@njit(cache=True)
+def _render(fvals, ivals, order, out) -> int:
+    """Render rows into ``out``; return the byte count, or -1 - (row * ncols + col) at the
+    first float that is not finite or too large."""
+    k = fvals.shape[0]
+    nc = order.shape[0]
+    pos = 0
+    for r in range(k):
+        for c in range(nc):
+            code = order[c]
+            if code >= 0:
+                v = fvals[r, code]
+                if not (abs(v) < 9.2e9):            # also catches NaN
+                    return -1 - (r * nc + c)
+                if v < 0.0 or (v == 0.0 and math.copysign(1.0, v) < 0.0):
+                    out[pos] = 45                   # '-'
+                    pos += 1
+                    v = -v
+                n = _scaled(v)
+                pos = _put_uint(out, pos, n // 1000000000)
+                out[pos] = 46                       # '.'
+                f = n % 1000000000
+                for i in range(8, -1, -1):
+                    out[pos + 1 + i] = 48 + f % 10
+                    f //= 10
+                pos += 10
+            else:
+                x = ivals[r, -code - 1]
+                if x < 0:
+                    out[pos] = 45
+                    pos += 1
+                    if x == -9223372036854775808:         # -x overflows: 9223372036854775808
+                        pos = _put_uint(out, pos, np.int64(922337203685477580))
+                        out[pos] = 56
+                        pos += 1
+                    else:
+                        pos = _put_uint(out, pos, -x)
+                else:
+                    pos = _put_uint(out, pos, x)
+            out[pos] = 10 if c == nc - 1 else 44    # '\n' or ','
+            pos += 1
+    return pos

@@ -1,0 +1,116 @@
+"""AREST (arest.py, paper 2.4): the sweeps from and to rest in time, and the AREST stage of
+the planner (``plan.stages[j]["arest"]``).
+
+* every AREST curve starts at rest at s = 0 and ends at rest at s = L, s increasing, v >= 0;
+* no motion from rest is faster than the hardest acceleration the limits allow: with
+  tangential jerk <= j and |s''| <= a, after a distance d from rest
+      v_up(d) = j t^2 / 2 with d = j t^3 / 6            while t <= a / j,
+      then v1 + a tau with d = s1 + v1 tau + a tau^2 / 2 (s1 = a^3 / 6 j^2, v1 = a^2 / 2 j),
+  and (time reversal) no motion can be faster than v_up(L - s) before stopping at L;
+* on a straight line without a jerk limit, the sweeps give the trapezoid: duration
+  L / v + v / a.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cdpr_slice2traj.mtts import arest
+from cdpr_slice2traj.mtts.bounds import build_bounds
+from cdpr_slice2traj.mtts.geometry import fit_geometry
+from cdpr_slice2traj.mtts.profile import duration_s
+
+DT = 0.001
+LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
+         "tension_min_npkg": 2.0, "tension_max_npkg": 8.0}
+
+
+def v_up(d, a, j=None):
+    """Fastest speed a distance d from rest under |s''| <= a and |s'''| <= j."""
+    d = np.maximum(np.asarray(d, float), 0.0)
+    if j is None:
+        return np.sqrt(2.0 * a * d)
+    t1 = a / j
+    s1, v1 = j * t1 ** 3 / 6.0, j * t1 ** 2 / 2.0
+    early = j * np.cbrt(6.0 * np.minimum(d, s1) / j) ** 2 / 2.0
+    tau = (-v1 + np.sqrt(v1 * v1 + 2.0 * a * np.maximum(d - s1, 0.0))) / a
+    return np.where(d <= s1, early, v1 + a * tau)
+
+
+def line_bounds(helpers, limits, L=0.6):
+    cfg = helpers.make_config(limits)
+    sub = helpers.subpaths_of([(-L / 2, 0.0, 5.0), (L / 2, 0.0, 5.0)], cfg)
+    g = fit_geometry(sub.points_m, sub.offsets)
+    return build_bounds(g, sub.speed_cap_mps, cfg), g.s_m
+
+
+def assert_rest_to_rest(s, v, L):
+    assert s[0] == 0.0 and s[-1] == pytest.approx(L, abs=1e-9)
+    assert v[0] == 0.0 and v[-1] == 0.0
+    assert np.all(np.diff(s) > 0) and np.all(v >= 0.0) and np.all(np.isfinite(v))
+
+
+# ------------------------------------------------------------------------- the sweeps
+
+def test_sweeps_on_a_straight_line_give_the_trapezoid(helpers):
+    L, vmax, amax = 0.6, 0.5, 2.0
+    bd, s = line_bounds(helpers, {"speed_mps": vmax, "accel_mps2": amax}, L)
+    n = len(s)
+    es, ev, tail = arest.end_curve(bd, s, 0, n, s, np.full(n, vmax), DT, None)
+    assert ev[-1] == 0.0 and es[-1] == pytest.approx(L, abs=1e-12)
+    # the stop: v = sqrt(2 a (L - s)) up to the ceiling, never faster
+    assert np.all(ev <= np.minimum(vmax, v_up(L - es, amax)) * (1 + 1e-9) + 1e-12)
+    assert tail == pytest.approx(L - vmax ** 2 / (2 * amax), abs=2 * vmax * DT)
+    fs, fv = arest.forward_curve(bd, s, 0, n, es, ev, DT, None, splice_from_s=tail)
+    assert_rest_to_rest(fs, fv, L)
+    assert np.all(fv <= np.minimum(vmax, np.minimum(v_up(fs, amax), v_up(L - fs, amax)))
+                  * (1 + 1e-9) + 1e-12)
+    # time-optimal: L / v + v / a = 1.45 s (exactly: without a jerk limit the
+    # acceleration jumps to its limit at the first knot)
+    assert duration_s(fs, fv) == pytest.approx(L / vmax + vmax / amax, rel=1e-9)
+    assert duration_s(fs, fv) >= (L / vmax + vmax / amax) * (1 - 1e-9)
+
+
+def test_jerk_limited_sweeps_never_beat_the_jerk_limited_start(helpers):
+    L, vmax, amax, jmax = 0.6, 0.5, 2.0, 10.0
+    bd, s = line_bounds(helpers, {"speed_mps": vmax, "accel_mps2": amax,
+                                  "tangential_jerk_mps3": jmax}, L)
+    n = len(s)
+    es, ev, tail = arest.end_curve(bd, s, 0, n, s, np.full(n, vmax), DT, jmax)
+    assert ev[-1] == 0.0
+    assert np.all(ev <= v_up(L - es, amax, jmax) * (1 + 1e-6) + 1e-9)
+    fs, fv = arest.forward_curve(bd, s, 0, n, es, ev, DT, jmax, splice_from_s=tail)
+    assert_rest_to_rest(fs, fv, L)
+    bound = np.minimum(vmax, np.minimum(v_up(fs, amax, jmax), v_up(L - fs, amax, jmax)))
+    assert np.all(fv <= bound * (1 + 1e-6) + 1e-9), float(np.max(fv - bound))
+    # it does accelerate: the speed limit is reached
+    assert fv.max() >= vmax * (1 - 1e-3)
+
+
+# ------------------------------------------------------------------------- the planner's stage
+
+def stage_cases(helpers):
+    c = np.array([0.0, -0.9, 5.0])
+    return {
+        "line": ([(-0.3, 0.0, 5.0), (0.3, 0.0, 5.0)], False),
+        "vertical": ([(0.0, -1.2, 4.5), (0.0, -1.2, 5.5)], False),
+        "circle": (helpers.circle_arc(c, 0.2, 300.0), True),
+        "L-corner": ([(0.0, 0.0, 4.5), (0.1, 0.0, 4.5), (0.1, 0.1, 4.6)], False),
+    }
+
+
+@pytest.mark.parametrize("case", ["line", "vertical", "circle", "L-corner"])
+def test_arest_stage_starts_and_ends_at_rest(helpers, case):
+    pts, exact = stage_cases(helpers)[case]
+    cfg = helpers.make_config(LAVAL)
+    plan = helpers.plan_points(pts, cfg, exact=exact)
+    # the planner follows the spline through the points: its arc length, not the polyline's
+    off = plan.geom.offsets
+    lengths = plan.geom.s_m[off[1:] - 1]
+    for j in range(plan.sub.n):
+        s, v = plan.stages[j]["arest"]
+        assert_rest_to_rest(s, v, lengths[j])
+        # and no faster than the jerk- and acceleration-limited start and stop allow
+        bound = np.minimum(v_up(s, 4.0, 50.0), v_up(lengths[j] - s, 4.0, 50.0))
+        assert np.all(v <= bound * (1 + 1e-6) + 1e-9), (j, float(np.max(v - bound)))
+        assert v.max() <= 2.0 * (1 + 1e-9)

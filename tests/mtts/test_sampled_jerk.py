@@ -1,0 +1,128 @@
+"""The tangential jerk of the written samples (issue 5), judged by the output check itself.
+
+Each case is a subpath that the planner used to write with a sampled tangential jerk
+above the limit (cdpr-plan check: 55 m/s^3 allowed for 50), taken from the Cura print of
+the shared G-code (cura_slicer.gcode, placed by test_e2e_shared_gcode.placed_config):
+
+* a straight 0.56 mm move (Cura line 2496): where the forward AREST sweep meets the end
+  curve it kinks (80 m/s^3 read by JCON, 78.6 in the samples); JCON's first window did
+  not span the stencil that read it, was accepted with the kink outside it and counted
+  as a fix, so nothing was reported;
+* the start of a fill path (Cura line 9741): three 2 um steps turning 16 degrees, then
+  0.27 mm steps. The C2 spline curls there (curvature 9e4 /m), and below 1 mm/s the
+  check reads |p'''|, which holds curvature terms (3 kappa s' s'' ...): 84 m/s^3 at the
+  sixth sample while d3s/dt3 is 47.5. JCON reads s(t) only (and leaves the first 8
+  samples alone); the planner's safety net reads the samples as the check does.
+
+The samples are made as the writers make them (assemble.subpath_samples, each subpath
+from a whole sample, joined at rest) and checked by check.check_arrays.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cdpr_slice2traj.output.assemble import subpath_samples
+from cdpr_slice2traj.check.checker import check_arrays
+from cdpr_slice2traj.mtts.kinematics import cable_lengths
+from cdpr_slice2traj.mtts.pathsplit import pathsplit
+from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.verify import sampled_jerk
+from cdpr_slice2traj.types import Toolpaths
+
+LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
+         "tension_min_npkg": 2.0, "tension_max_npkg": 8.0}
+P0 = np.array([0.0, 0.05, 5.0])
+
+
+def straight_move():
+    return [P0, P0 + np.array([0.000559, 0.0, 0.0])]
+
+
+def cura_curl():
+    steps_um = [(-2.04, 0.39), (-2.07, 0.07), (-2.06, -0.25), (-258.41, -52.66),
+                (-265.61, -50.58)] + [(-266.82, -43.75)] * 9
+    pts = [P0]
+    for dx, dy in steps_um:
+        pts.append(pts[-1] + np.array([dx, dy, 0.0]) * 1e-6)
+    return pts
+
+
+CASES = {"straight 0.56 mm, 100 mm/s": (straight_move, 0.1),
+         "curl of 2 um steps, 25 mm/s": (cura_curl, 0.025),
+         "curl of 2 um steps, no feedrate": (cura_curl, None)}
+
+
+def plan(helpers, points, cap):
+    cfg = helpers.make_config(LAVAL)
+    tp = Toolpaths.single(np.asarray(points, float))
+    tp = dataclasses.replace(tp, exact=np.ones(len(tp.points_m), bool))
+    if cap is not None:
+        tp = dataclasses.replace(tp, speed_cap_mps=np.full(len(tp.points_m), cap))
+    sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
+    return cfg, plan_subpaths(sub, cfg, quantum_s=0.001)
+
+
+def written(plan, cfg):
+    """(t, cable lengths) of the plan's samples at 1 kHz, as the writers make them."""
+    pos = [subpath_samples(plan, j, 1000.0)[1] for j in range(plan.sub.n)]
+    pos.append(plan.sub.points_m[-1][None])
+    P = np.concatenate(pos)
+    return np.arange(len(P)) / 1000.0, cable_lengths(P, cfg.anchors())
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_written_samples_keep_the_tangential_jerk_limit(helpers, name):
+    make, cap = CASES[name]
+    cfg, p = plan(helpers, make(), cap)
+    t, L = written(p, cfg)
+    report = check_arrays(t, L, cfg)
+    q = report.quantity("tangential_jerk")
+    assert q.n_over == 0 and q.ok, (name, q.worst, q.n_over)
+    # nothing else given up for it
+    assert report.ok, [f.key for f in report.failures]
+    assert p.unresolved_jerk == 0
+
+
+def test_the_planners_reading_is_the_checks(helpers):
+    """sampled_jerk reads a subpath's samples as check.py does (within its 1 nm noise)."""
+    cfg, p = plan(helpers, cura_curl(), 0.025)
+    t, L = written(p, cfg)
+    worst_check = check_arrays(t, L, cfg).quantity("tangential_jerk").worst
+    g = p.geom
+    a, b = int(p.sub.offsets[0]), int(p.sub.offsets[1])
+    t_law, s, v = p.law(0)
+    worst, over = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 52.5)
+    assert over == 0
+    assert worst == pytest.approx(worst_check, abs=3.0)
+
+
+def test_the_safety_net_costs_little_on_the_curl(helpers):
+    """The curl is fixed by planning again at a lower jerk, not by the S-curve at the
+    curl's speed cap over the whole subpath (0.64 s, five times the time)."""
+    cfg, p = plan(helpers, cura_curl(), None)
+    assert p.fallbacks == 1
+    assert float(p.duration_s.sum()) <= 0.25
+
+
+def test_chunk_samples_match_subpath_samples(helpers):
+    """The compiled sampler of a whole plan (what the writers use) gives what the
+    per-subpath reference gives, on a zigzag (several subpaths) and the curl."""
+    from cdpr_slice2traj.output.assemble import chunk_samples
+    zig = [P0 + np.array([0.01 * i, 0.004 * (i % 2), 0.0]) for i in range(6)]
+    for points, cap in ((zig, 0.1), (cura_curl(), 0.025)):
+        _, pl = plan(helpers, points, cap)
+        start, pos, speed, acc, e, line = chunk_samples(pl, 1000.0)
+        assert pl.sub.n >= (5 if points is zig else 1)
+        for j in range(pl.sub.n):
+            n, p, sp, ac, ee, ln = subpath_samples(pl, j, 1000.0)
+            i0, i1 = start[j], start[j + 1]
+            assert i1 - i0 == n
+            np.testing.assert_allclose(pos[i0:i1], p, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(speed[i0:i1], sp, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(acc[i0:i1], ac, rtol=1e-12, atol=1e-10)
+            np.testing.assert_allclose(e[i0:i1], ee, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(line[i0:i1], ln)

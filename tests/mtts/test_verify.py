@@ -1,0 +1,89 @@
+"""The planner's own check (verify.py) reads a sparse subset of a slow cruise's samples;
+it must find what reading every sample finds.
+
+A slow (1.5 and 6 mm/s) subpath of 12 mm with a bend of 2 mm radius in the middle is
+planned; its output law is then read by output_check (sparse on the cruise) and by an
+evaluation of every sample (verify._excess and sampled_jerk.check_reading on all
+positions). On the cruise (3 mm from either end on), with the acceleration limit set so
+that the bend exceeds it, both find the excess, at the same worst value (to 1e-3 of the
+limit), and within the limits neither does; the worst jerk reading agrees to 1 m/s^3;
+and the sparse check evaluated less than 90 % of the samples (1.5 mm/s: 17 %).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cdpr_slice2traj.mtts import verify
+from cdpr_slice2traj.mtts.pathsplit import pathsplit
+from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.sampled_jerk import PAD, check_reading
+from cdpr_slice2traj.types import Toolpaths
+
+LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
+         "tension_min_npkg": 2.0, "tension_max_npkg": 8.0}
+DT = 0.001
+
+
+def bent_line():
+    """6 mm along x, a quarter circle of 2 mm radius, 6 mm along y (z = 5 m)."""
+    th = np.linspace(0.0, math.pi / 2, 9)
+    arc = np.c_[6e-3 + 2e-3 * np.sin(th), 2e-3 * (1 - np.cos(th))]
+    xy = np.vstack([[0.0, 0.0], arc, [8e-3, 8e-3]])
+    return np.c_[xy - [0.0, 0.05], np.full(len(xy), 5.0)]
+
+
+@pytest.fixture(scope="module", params=[0.0015, 0.006], ids=["1.5mm/s", "6mm/s"])
+def slow(request, helpers):
+    cfg = helpers.make_config(LAVAL)
+    pts = bent_line()
+    tp = dataclasses.replace(Toolpaths.single(pts), exact=np.ones(len(pts), bool),
+                             speed_cap_mps=np.full(len(pts), request.param))
+    sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
+    plan = plan_subpaths(sub, cfg, quantum_s=DT)
+    assert plan.sub.n == 1
+    return cfg, plan, request.param
+
+
+def _both(cfg, plan, amax):
+    g = plan.geom
+    t_law, s_law, v_law = plan.law(0)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    lo, hi = cfg.tension_bounds_npkg()
+    args = (cfg.anchors(), cfg.robot.gravity_mps2, lo, hi, amax, 2.0, 0.0)
+    ss, ex, _ = verify.output_check(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
+                                    DT, *args, np.inf)
+    K = int(round(t_law[-1] / DT)) + 1
+    P = np.empty((K + 2 * PAD, 3))
+    ss_all, ex_all = verify._excess(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law, DT,
+                               K, *args, P, PAD)
+    P[:PAD] = P[PAD]
+    P[PAD + K:] = P[PAD + K - 1]
+    worst_all = check_reading(P, DT)[PAD - 1:PAD + K + 1].max()
+    worst, _ = verify.sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
+                                   DT, np.inf)
+    # the cruise: away from the ends, where the S-curve accelerates (every sample is read)
+    L = s_law[-1]
+    mid, mid_all = (ss > 3e-3) & (ss < L - 3e-3), (ss_all > 3e-3) & (ss_all < L - 3e-3)
+    return ex[mid], ex_all[mid_all], worst, worst_all, len(ss), K
+
+
+def test_the_sparse_check_finds_the_bend(slow):
+    cfg, plan, v = slow
+    # the bend's centripetal acceleration is v^2 / r: a limit at 90 % of it
+    amax = 0.9 * v * v / 2e-3
+    ex, ex_all, worst, worst_all, n_read, K = _both(cfg, plan, amax)
+    assert ex_all.max() > 0.05
+    assert ex.max() == pytest.approx(ex_all.max(), abs=1e-3)
+    assert worst == pytest.approx(worst_all, abs=1.0)
+    assert n_read < 0.9 * K, (n_read, K)
+
+
+def test_within_the_limits_both_read_no_excess(slow):
+    cfg, plan, v = slow
+    ex, ex_all, *_ = _both(cfg, plan, 4.0)
+    assert ex.max() <= 0.0 and ex_all.max() <= 0.0
+    assert ex.max() == pytest.approx(ex_all.max(), abs=1e-3)

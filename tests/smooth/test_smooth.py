@@ -1,0 +1,215 @@
+"""smooth_fill(): boundary/travel untouched, fill within the tolerance, ends exact."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cdpr_slice2traj.config import Bed, load_config_text
+from cdpr_slice2traj.smooth.fill import smooth_fill
+from cdpr_slice2traj.types import BOUNDARY, FILL, TRAVEL, Toolpaths
+
+CFG_TEXT = """
+robot:
+  anchors_m: [[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096], [0.1302, 4.3064, 0.0747]]
+  mass_kg: 1.0
+limits: {tension_min_npkg: 2.0, tension_max_npkg: 8.0}
+"""
+METHODS = ("blend", "moving_average", "spline")
+
+
+def cfg_for(method, tolerance_mm=0.2, window=5):
+    cfg = load_config_text(CFG_TEXT)
+    sm = dataclasses.replace(cfg.gcode.smoothing, method=method, tolerance_mm=tolerance_mm,
+                             window=window)
+    return dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, smoothing=sm))
+
+
+def toolpaths(polylines, kinds, caps=None):
+    pts = np.vstack(polylines)
+    n = len(pts)
+    off = np.concatenate([[0], np.cumsum([len(p) for p in polylines])]).astype(np.int64)
+    cap = np.full(n, 0.08) if caps is None else np.concatenate(caps)
+    exact = np.zeros(n, bool)
+    exact[off[:-1]] = exact[off[1:] - 1] = True
+    return Toolpaths(pts, off, np.array(kinds, np.int8), np.arange(n, dtype=float),
+                     np.arange(1, n + 1, dtype=np.int64), cap, exact)
+
+
+def path(tp, p):
+    return tp.points_m[tp.offsets[p]:tp.offsets[p + 1]]
+
+
+def _pt_poly(q, poly):
+    """Distance of each point in q (K, 3) to the polyline poly (N, 3)."""
+    a, b = poly[:-1], poly[1:]
+    d = b - a
+    l2 = np.einsum("ij,ij->i", d, d)
+    w = q[:, None, :] - a[None]
+    t = np.clip(np.einsum("kij,ij->ki", w, d) / np.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(w - t[..., None] * d[None], axis=2).min(axis=1)
+
+
+def hausdorff(p, q):
+    return max(_pt_poly(q, p).max(), _pt_poly(p, q).max())
+
+
+def zigzag(lengths_mm, turns_deg, z_m=5.0, origin=(0.1, -0.2)):
+    """Polyline in the horizontal plane: segment lengths and signed turns at the vertices."""
+    pts = [np.array([origin[0], origin[1], z_m])]
+    heading = 0.3
+    for i, length in enumerate(lengths_mm):
+        if i:
+            heading += math.radians(turns_deg[i - 1])
+        step = length / 1000.0 * np.array([math.cos(heading), math.sin(heading), 0.0])
+        pts.append(pts[-1] + step)
+    return np.array(pts)
+
+
+# --------------------------------------------------------------------------- unchanged
+
+def test_none_changes_nothing():
+    poly = zigzag([10, 10, 10], [90, -90])
+    tp = toolpaths([poly], [FILL])
+    out = smooth_fill(tp, cfg_for("none"))
+    assert np.array_equal(out.points_m, tp.points_m) and out.smoothing_deviation_m == 0.0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_boundary_and_travel_are_never_changed(method):
+    polys = [zigzag([5, 8, 3, 6], [90, 120, -60]), zigzag([10, 10, 10], [90, -90]),
+             zigzag([4, 4, 4, 4], [150, -150, 150]), zigzag([7, 2, 7], [-90, -90])]
+    kinds = [BOUNDARY, FILL, TRAVEL, FILL]
+    tp = toolpaths(polys, kinds)
+    out = smooth_fill(tp, cfg_for(method))
+    assert out.kind.tolist() == kinds
+    for p in (0, 2):
+        a, b = slice(tp.offsets[p], tp.offsets[p + 1]), slice(out.offsets[p], out.offsets[p + 1])
+        assert np.array_equal(tp.points_m[a], out.points_m[b])
+        for col in ("e_mm", "line", "speed_cap_mps", "exact"):
+            assert np.array_equal(getattr(tp, col)[a], getattr(out, col)[b])
+    for p in (1, 3):
+        assert len(path(out, p)) > len(path(tp, p))           # fill corners were rounded
+    assert 0 < out.smoothing_deviation_m <= 0.2e-3
+    assert out.dwells is tp.dwells and out.events is tp.events
+
+
+def test_boundary_paths_pass_through_every_gcode_vertex_after_smoothing():
+    from cdpr_slice2traj.frontend.segment import bed_to_robot, segment
+    from test_segment import cfg_with, make_moves
+
+    square = [(0, 0), (20, 0), (20, 20), (0, 20), (0, 0)]
+    recs = [dict(x=x, y=y, z=0.2, e=float(i), f=30.0, feat=0) for i, (x, y) in enumerate(square)]
+    zz = [(2 + 2 * i, 2 + 16 * (i % 2)) for i in range(8)]
+    recs += [dict(x=x, y=y, z=0.2, e=5.0 + i, feat=1) for i, (x, y) in enumerate(zz)]
+    mv = make_moves(recs, names=("external perimeter", "solid infill"), start=(0, 0, 0.2))
+    base = cfg_with(bed=Bed(origin_m=(-0.05, 0.03, 5.0), rotation_deg=20.0, flip_z=True))
+    for method in METHODS:
+        cfg = dataclasses.replace(base, gcode=dataclasses.replace(
+            base.gcode, smoothing=cfg_for(method).gcode.smoothing))
+        tp = smooth_fill(segment(mv, cfg), cfg)
+        assert tp.kind[0] == BOUNDARY and tp.kind[1] == FILL
+        verts = bed_to_robot(np.array([[x, y, 0.2] for x, y in square]), cfg.gcode.bed)
+        got = path(tp, 0)
+        d = np.linalg.norm(verts[:, None, :] - got[None], axis=2).min(axis=1)
+        assert d.max() < 1e-6
+        assert tp.exact[tp.offsets[0]:tp.offsets[1]].all()
+        assert len(path(tp, 1)) > len(zz)
+
+
+# --------------------------------------------------------------------------- tolerance
+
+@st.composite
+def zigzags(draw):
+    n = draw(st.integers(2, 24))
+    lengths = draw(st.lists(st.floats(0.05, 40.0), min_size=n, max_size=n))
+    turns = draw(st.lists(st.one_of(st.floats(-179.9, 179.9), st.sampled_from([90.0, -90.0, 180.0, 0.0])),
+                          min_size=n - 1, max_size=n - 1))
+    tol = draw(st.sampled_from([0.2, 0.05, 0.5]))
+    return zigzag(lengths, turns), tol
+
+
+@pytest.mark.parametrize("method", METHODS)
+@settings(derandomize=True, deadline=None, max_examples=100)
+@given(case=zigzags())
+def test_every_method_stays_within_tolerance_and_keeps_endpoints(method, case):
+    poly, tol_mm = case
+    tp = toolpaths([poly], [FILL])
+    out = smooth_fill(tp, cfg_for(method, tolerance_mm=tol_mm))
+    q = path(out, 0)
+    tol = tol_mm * 1e-3
+    assert np.array_equal(q[0], poly[0]) and np.array_equal(q[-1], poly[-1])
+    h = hausdorff(poly, q)
+    assert h <= tol * (1 + 1e-9)
+    assert out.smoothing_deviation_m <= tol
+    assert out.smoothing_deviation_m >= h - 1e-12             # the report is an upper bound
+    assert np.all(np.linalg.norm(np.diff(q, axis=0), axis=1) > 0)
+    assert np.all(np.diff(out.e_mm) >= -1e-12)                # e stays monotone
+    assert out.exact[0] and out.exact[-1]
+    if method == "blend":                                       # chords too, not only vertices
+        t = np.linspace(0.0, 1.0, 7)[:, None, None]
+        dense = (q[:-1] + t * (q[1:] - q[:-1])).reshape(-1, 3)
+        assert _pt_poly(dense, poly).max() <= tol * (1 + 1e-9)
+
+
+def test_blend_corner_is_circular_and_as_large_as_the_tolerance_allows():
+    poly = zigzag([50, 50], [90.0])
+    out = smooth_fill(toolpaths([poly], [FILL]), cfg_for("blend"))
+    q = path(out, 0)
+    assert np.isclose(hausdorff(poly, q), 0.2e-3, rtol=1e-4)
+    arc = q[1:-1]
+    d = 0.2e-3 / math.tan(math.radians(90.0) / 4)               # tangent length
+    r = d / math.tan(math.radians(90.0) / 2)
+    chord = np.linalg.norm(np.diff(arc, axis=0), axis=1)
+    assert np.allclose(chord, chord[0])                         # equal angular steps
+    assert np.isclose(chord.sum(), len(chord) * 2 * r * math.sin(math.pi / 4 / len(chord)))
+
+
+def test_attributes_follow_the_original_segments():
+    poly = zigzag([10, 10], [90.0])
+    tp = toolpaths([poly], [FILL], caps=[np.array([0.1, 0.1, 0.05])])
+    for method in METHODS:
+        out = smooth_fill(tp, cfg_for(method))
+        cap = out.speed_cap_mps[1:]
+        assert cap[0] == 0.1 and cap[-1] == 0.05 and np.all(np.diff(cap) <= 0)
+        assert set(out.line.tolist()) <= {1, 2, 3} and out.line[0] == 1 and out.line[-1] == 3
+        assert out.e_mm[0] == 0.0 and out.e_mm[-1] == 2.0
+
+
+def test_moving_average_window():
+    poly = zigzag([10, 10, 10], [90.0, 90.0])
+    tp = toolpaths([poly], [FILL])
+    one = smooth_fill(tp, cfg_for("moving_average", window=1))
+    assert np.array_equal(one.points_m, tp.points_m)
+    four = smooth_fill(tp, cfg_for("moving_average", window=4))
+    five = smooth_fill(tp, cfg_for("moving_average", window=5))
+    assert np.array_equal(four.points_m, five.points_m)          # even windows round up
+
+
+def test_real_file_fill_within_tolerance():
+    pytest.importorskip("cdpr_slice2traj.frontend.gcode")
+    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
+    from cdpr_slice2traj.frontend.segment import segment
+    from test_segment import _shared_dir
+
+    d = _shared_dir()
+    if d is None or not (d / "cura_slicer.gcode").exists():
+        pytest.skip("shared G-code samples not present")
+    mv = parse_gcode_file(d / "cura_slicer.gcode")
+    for method in METHODS:
+        cfg = cfg_for(method)
+        cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(
+            cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
+        tp = segment(mv, cfg)
+        out = smooth_fill(tp, cfg)
+        assert 0 < out.smoothing_deviation_m <= 0.2e-3
+        fill = np.flatnonzero((tp.kind == FILL) & (np.diff(tp.offsets) < 60))
+        for p in fill[::50]:
+            assert hausdorff(path(tp, p), path(out, p)) <= 0.2e-3 * (1 + 1e-9)
+        others = np.flatnonzero(tp.kind != FILL)
+        for p in others[::25]:
+            assert np.array_equal(path(tp, p), path(out, p))
