@@ -252,7 +252,7 @@ def main(argv=None) -> int:
     pipeline.plan_toolpaths(tp, cfg_st)
     med_st, best_st, job_st = _median_time(lambda: pipeline.plan_toolpaths(tp, cfg_st), args.repeat)
     per_sub = np.concatenate([p.duration_s for p in job_st.plans])
-    print(f"(b) paper path, speed and tension only:")
+    print("(b) paper path, speed and tension only:")
     print(f"  duration {job_st.duration_s:.3f} s ({' + '.join(f'{d:.3f}' for d in per_sub)}); "
           f"paper MTTS {PAPER['speed+tension']} s, bang-bang {PAPER['bang-bang']} s; "
           f"warm plan median {med_st * 1e3:.1f} ms (best {best_st * 1e3:.1f})")

@@ -28,7 +28,8 @@ import numpy as np
 
 from cdpr_slice2traj.mtts.kinematics import cable_lengths, tensions_npkg
 from cdpr_slice2traj.output.csvfile import write_csv
-from cdpr_slice2traj.output.mcapfile import EventMarker, PathMarker, write_mcap
+from cdpr_slice2traj.output.mcapfile import write_mcap
+from cdpr_slice2traj.types import EventMarker, PathMarker
 from cdpr_slice2traj.types import SampleBlock
 
 ANCHORS = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],

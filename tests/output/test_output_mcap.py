@@ -10,9 +10,9 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import cdpr_slice2traj
 from cdpr_slice2traj.errors import OutputError
-from cdpr_slice2traj.output.mcapfile import (TOPICS, EventMarker, PathMarker, _trajectory_layout,
-                                         sample_times_ns, trajectory_message_class, write_mcap)
-from cdpr_slice2traj.types import SampleBlock
+from cdpr_slice2traj.output.mcapfile import (TOPICS, _trajectory_layout, sample_times_ns,
+                                             trajectory_message_class, write_mcap)
+from cdpr_slice2traj.types import EventMarker, PathMarker, SampleBlock
 
 ANCHORS = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],
                     [0.1302, 4.3064, 0.0747]])

@@ -63,7 +63,6 @@ from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata
 from mcap.writer import MCAP0_MAGIC
 
 from .. import __version__
-from ..types import EventMarker, PathMarker  # re-exported for callers
 from ..errors import OutputError
 from ..types import FEATURE_NAMES, SampleBlock
 
