@@ -13,7 +13,7 @@ from matplotlib.image import imread  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 
 from cdpr_slice2traj import pipeline
-from cdpr_slice2traj import plots  # noqa: E402
+from cdpr_slice2traj.plots import figures as plots  # noqa: E402
 from cdpr_slice2traj.cli import main  # noqa: E402
 from cdpr_slice2traj.config import load_config  # noqa: E402
 from cdpr_slice2traj.errors import InputError  # noqa: E402
