@@ -46,6 +46,8 @@ from cdpr_slice2traj.types import TRAVEL
 from cdpr_slice2traj.frontend.workspace import (fitting_translation, static_workspace_violations,
                                        workspace_extent)
 
+pytestmark = [pytest.mark.shared_data, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parents[1]
 BASE_CONFIG = ROOT / "configs" / "laval-3dof.yaml"
 
