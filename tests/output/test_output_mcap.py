@@ -345,3 +345,34 @@ def test_foxglove_schemas_match_mcap_protobuf():
     from cdpr_slice2traj.output.mcapfile import _file_descriptor_set
     assert _file_descriptor_set(SceneUpdate) == \
         build_file_descriptor_set(SceneUpdate).SerializeToString()
+
+
+# sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
+# or the writer's output (or of the version string in the header) changes it: the failure
+# message prints the new value to record here
+PLANNED_JOB_SHA256 = "6e4a74f053229489f663bc86c2ea8af2f447d2135f8f3c4221736082e7cb7ef1"
+
+
+def test_planned_job_bytes():
+    """The whole file of a small planned job (real G-code, spline-smoothed fill, motor
+    counts, 100 Hz), byte for byte."""
+    import hashlib
+
+    from cdpr_slice2traj import pipeline
+    from cdpr_slice2traj.config import load_config_text
+
+    data_dir = Path(__file__).resolve().parents[1] / "data"
+    text = (data_dir / "golden-robot.yaml").read_text()
+    for key, extra in (("  mass_kg: 1.0\n", "  spool_radius_m: 0.02\n"
+                        "  motor: {gear_ratio: 5.0, counts_per_rev: 4096.0}\n"),
+                       ("gcode:\n", "  smoothing: {method: spline, tolerance_mm: 0.1}\n")):
+        assert text.count(key) == 1
+        text = text.replace(key, key + extra)
+    cfg = load_config_text(text)
+    job = pipeline.plan_file("cura_excerpt.gcode", cfg, rate_hz=100.0, jobs=1,
+                             data=(data_dir / "cura_excerpt.gcode").read_bytes())
+    buf = io.BytesIO()
+    write_mcap(buf, pipeline.iter_samples(job), n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
+               rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
+    got = hashlib.sha256(buf.getvalue()).hexdigest()
+    assert got == PLANNED_JOB_SHA256, f"MCAP of the planned job changed: sha256 {got}"

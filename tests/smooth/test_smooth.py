@@ -100,7 +100,7 @@ def test_boundary_and_travel_are_never_changed(method):
 
 def test_boundary_paths_pass_through_every_gcode_vertex_after_smoothing():
     from cdpr_slice2traj.frontend.segment import bed_to_robot, segment
-    from test_segment import cfg_with, make_moves
+    from frontend.test_segment import cfg_with, make_moves
 
     square = [(0, 0), (20, 0), (20, 20), (0, 20), (0, 0)]
     recs = [dict(x=x, y=y, z=0.2, e=float(i), f=30.0, feat=0) for i, (x, y) in enumerate(square)]
@@ -190,11 +190,12 @@ def test_moving_average_window():
     assert np.array_equal(four.points_m, five.points_m)          # even windows round up
 
 
+@pytest.mark.shared_data
 def test_real_file_fill_within_tolerance():
     pytest.importorskip("cdpr_slice2traj.frontend.gcode")
     from cdpr_slice2traj.frontend.gcode import parse_gcode_file
     from cdpr_slice2traj.frontend.segment import segment
-    from test_segment import _shared_dir
+    from frontend.test_segment import _shared_dir
 
     d = _shared_dir()
     if d is None or not (d / "cura_slicer.gcode").exists():
@@ -213,3 +214,59 @@ def test_real_file_fill_within_tolerance():
         others = np.flatnonzero(tp.kind != FILL)
         for p in others[::25]:
             assert np.array_equal(path(tp, p), path(out, p))
+
+
+# sha256 of every array smooth_fill returns for the two G-code excerpts of tests/data, per
+# (method, tolerance_mm, window); a deliberate change of the smoothing changes them (the
+# failure message prints the new values to record here)
+EXCERPT_SHA256 = {
+    "cura_excerpt.gcode blend 0.02 5": "1657c9fa5a8ad0dcfc11802842be8d94382d0d8ad07e40c29129139bc41b54f9",
+    "cura_excerpt.gcode blend 0.2 5": "b426c2c1aa010cc4c063f9349c7eb2379e7b0f8672a948cd43ae414d280e9959",
+    "cura_excerpt.gcode moving_average 0.05 4": "f47e1d69f4feb6b035b36444f5ea88ff53795f4ad82789c7b5324f68dc74181b",
+    "cura_excerpt.gcode moving_average 0.2 5": "595f708494a285113614071e140f6f814d31fea2aadea42fd0e2b95dd67af533",
+    "cura_excerpt.gcode spline 0.02 5": "11cc4918306f538030ebec5979ddf721330116ca85a1dc4177154ce47179636a",
+    "cura_excerpt.gcode spline 0.2 5": "4929aa7325ce2826352fd144b7b269965c492a54bf24699430624a3102760f5b",
+    "puzzle_excerpt.gcode blend 0.02 5": "33f9131bd653004417dad3947adbf31b483fa23df9a9bcf3b608391a76a17ff4",
+    "puzzle_excerpt.gcode blend 0.2 5": "50d49d3d70edeebdb316c66a038baa64fbc57a8473f7b2eba34c5b02a658c6c8",
+    "puzzle_excerpt.gcode moving_average 0.05 4": "6777888520d3425037c3ae8f39e2e8231ec152ff67771cbbdce56d27ac8efe6f",
+    "puzzle_excerpt.gcode moving_average 0.2 5": "fb87cc1ac8ab7ac30ff0f4240d4bfa8ff8d0f105fe7fe95f56de30ba7708c887",
+    "puzzle_excerpt.gcode spline 0.02 5": "30c659a0490e78e48a2b95d946f115a9983cb7c6e26ab26471028712679c0994",
+    "puzzle_excerpt.gcode spline 0.2 5": "8ab8f406d1206984b9417b3710d5f695b5bcd08e5fade20dc2e9c69342e5aacd",
+}
+
+
+def _smoothed_excerpt_digests():
+    import hashlib
+    from pathlib import Path
+
+    from cdpr_slice2traj.config import load_config
+    from cdpr_slice2traj.frontend.gcode import parse_gcode
+    from cdpr_slice2traj.frontend.segment import segment
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    base = load_config(data / "golden-robot.yaml")
+    out = {}
+    for name in ("cura_excerpt.gcode", "puzzle_excerpt.gcode"):
+        moves = parse_gcode((data / name).read_bytes(), name)
+        for method, tol, window in (("blend", 0.2, 5), ("blend", 0.02, 5), ("moving_average", 0.2, 5),
+                                    ("moving_average", 0.05, 4), ("spline", 0.2, 5),
+                                    ("spline", 0.02, 5)):
+            sm = dataclasses.replace(base.gcode.smoothing, method=method, tolerance_mm=tol,
+                                     window=window)
+            cfg = dataclasses.replace(base, gcode=dataclasses.replace(base.gcode, smoothing=sm))
+            tp = smooth_fill(segment(moves, cfg, name), cfg)
+            h = hashlib.sha256()
+            for a in (tp.points_m, tp.offsets, tp.kind, tp.e_mm, tp.line, tp.speed_cap_mps, tp.exact,
+                      np.float64(tp.smoothing_deviation_m)):
+                a = np.ascontiguousarray(a)
+                h.update(f"{a.dtype.str}{a.shape}".encode())
+                h.update(a.tobytes())
+            h.update("\n".join(tp.warnings).encode())
+            out[f"{name} {method} {tol} {window}"] = h.hexdigest()
+    return out
+
+
+def test_smoothed_excerpts_bytes():
+    """Every method on real G-code, bit for bit (points, offsets, attributes, deviation)."""
+    got = _smoothed_excerpt_digests()
+    assert got == EXCERPT_SHA256, f"smoothed excerpts changed: {got}"
