@@ -54,7 +54,7 @@ import numpy, numba
 from cdpr_slice2traj import cli
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.output import csvfile as output_csv
-from cdpr_slice2traj.output import mcapfile as output_mcap
+from cdpr_slice2traj.output import mcap as output_mcap
 base = vm("VmRSS:")
 t1 = time.perf_counter()
 code = 0

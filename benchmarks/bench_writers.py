@@ -28,7 +28,7 @@ import numpy as np
 
 from cdpr_slice2traj.mtts.kinematics import cable_lengths, tensions_npkg
 from cdpr_slice2traj.output.csvfile import write_csv
-from cdpr_slice2traj.output.mcapfile import write_mcap
+from cdpr_slice2traj.output.mcap import write_mcap
 from cdpr_slice2traj.types import EventMarker, PathMarker
 from cdpr_slice2traj.types import SampleBlock
 

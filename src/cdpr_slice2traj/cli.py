@@ -156,7 +156,7 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
                 from .output.csvfile import write_csv
                 write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
             else:
-                from .output.mcapfile import write_mcap
+                from .output.mcap import write_mcap
                 write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
                            rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
         summ = pipeline.summary(job)

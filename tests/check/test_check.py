@@ -541,7 +541,7 @@ def test_reads_what_the_project_writers_write(tmp_path, smooth):
     formats: the writers' CSV (all extra columns) and MCAP (other topics, metadata record,
     a non-zero start time) check like the hand-written files."""
     out_csv = pytest.importorskip("cdpr_slice2traj.output.csvfile")
-    out_mcap = pytest.importorskip("cdpr_slice2traj.output.mcapfile")
+    out_mcap = pytest.importorskip("cdpr_slice2traj.output.mcap")
     from cdpr_slice2traj.types import SampleBlock
 
     t, p, L = smooth

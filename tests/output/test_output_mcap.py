@@ -10,8 +10,9 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import cdpr_slice2traj
 from cdpr_slice2traj.errors import OutputError
-from cdpr_slice2traj.output.mcapfile import (TOPICS, _trajectory_layout, sample_times_ns,
-                                             trajectory_message_class, write_mcap)
+from cdpr_slice2traj.output.mcap import (TOPICS, sample_times_ns, trajectory_message_class,
+                                         write_mcap)
+from cdpr_slice2traj.output.mcap.schema import MSG_HEAD_SIZE, file_descriptor_set, trajectory_layout
 from cdpr_slice2traj.types import EventMarker, PathMarker, SampleBlock
 
 ANCHORS = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],
@@ -183,8 +184,8 @@ def test_fast_path_bytes_are_what_protobuf_writes():
         _, data = write([b])
         reader = make_reader(io.BytesIO(data))
         payloads = [m.data for _, c, m in reader.iter_messages(topics=["/cdpr/trajectory"])]
-        dt, _ = _trajectory_layout(3, motors)
-        assert {len(p) for p in payloads} == {dt.itemsize - 31}
+        dt, _ = trajectory_layout(3, motors)
+        assert {len(p) for p in payloads} == {dt.itemsize - MSG_HEAD_SIZE}
         for r, payload in enumerate(payloads[1:], 1):      # row 0 has t = 0: proto3 omits it
             m = cls(t=b.t_s[r], cable_length=b.length_m[r], cable_tension=b.tension_n[r],
                     speed=b.speed_mps[r], e=b.e_mm[r], feature=int(b.feature[r]) + 1,
@@ -243,7 +244,7 @@ def _repeated(field):
 
 
 def test_proto_file_matches_the_runtime_descriptor():
-    text = (Path(cdpr_slice2traj.__file__).parent / "output" / "cdpr.proto").read_text()
+    text = (Path(cdpr_slice2traj.__file__).parent / "output" / "mcap" / "cdpr.proto").read_text()
     fields = re.findall(r"^\s*(repeated )?([\w.]+) (\w+) = (\d+);", text, re.M)
     desc = trajectory_message_class().DESCRIPTOR
     types = {1: "double", 7: "fixed32", 11: desc.fields_by_name["position"].message_type.full_name,
@@ -342,8 +343,7 @@ def test_foxglove_schemas_match_mcap_protobuf():
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
     from mcap_protobuf.schema import build_file_descriptor_set
 
-    from cdpr_slice2traj.output.mcapfile import _file_descriptor_set
-    assert _file_descriptor_set(SceneUpdate) == \
+    assert file_descriptor_set(SceneUpdate) == \
         build_file_descriptor_set(SceneUpdate).SerializeToString()
 
 
