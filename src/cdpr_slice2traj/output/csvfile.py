@@ -111,6 +111,11 @@ def write_csv(stream: BinaryIO, blocks: Iterable[SampleBlock], *, n_cables: int,
     return rows
 
 
+# the groups of one column: (SampleBlock attribute, written as an integer)
+_ONE_COLUMN = {"t": ("t_s", False), "e": ("e_mm", False), "speed": ("speed_mps", False),
+               "feature": ("feature", True), "gcode_line": ("gcode_line", True)}
+
+
 def _block_columns(block: SampleBlock, groups: tuple[str, ...], n_cables: int):
     """Split the block's columns into float and int sources, with the interleaving order
     (code j >= 0: float column j; code -j-1: int column j) and the header names."""
@@ -128,22 +133,15 @@ def _block_columns(block: SampleBlock, groups: tuple[str, ...], n_cables: int):
 
     for g in groups:
         gnames = _group_names(g, n_cables)
-        if g == "t":
-            put(gnames[0], block.t_s, False)
+        if g in _ONE_COLUMN:
+            attr, is_int = _ONE_COLUMN[g]
+            put(gnames[0], getattr(block, attr), is_int)
         elif g in ("l", "tension"):
             arr = block.length_m if g == "l" else block.tension_n
             for i, name in enumerate(gnames):
                 put(name, arr[:, i], False)
         elif g in ("x", "y", "z"):
             put(gnames[0], block.position_m[:, "xyz".index(g)], False)
-        elif g == "e":
-            put(gnames[0], block.e_mm, False)
-        elif g == "speed":
-            put(gnames[0], block.speed_mps, False)
-        elif g == "feature":
-            put(gnames[0], block.feature, True)
-        elif g == "gcode_line":
-            put(gnames[0], block.gcode_line, True)
         elif g == "motor":
             mc = block.motor_counts
             if mc is None:
@@ -217,7 +215,7 @@ def _render(fvals, ivals, order, out) -> int:
             code = order[c]
             if code >= 0:
                 v = fvals[r, code]
-                if not (abs(v) < 9.2e9):            # also catches NaN
+                if not (abs(v) < _MAX_ABS):         # also catches NaN
                     return -1 - (r * nc + c)
                 if v < 0.0 or (v == 0.0 and math.copysign(1.0, v) < 0.0):
                     out[pos] = 45                   # '-'
