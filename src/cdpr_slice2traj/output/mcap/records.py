@@ -148,27 +148,21 @@ def _put_head(out, p: int, payload: int, channel: int, seq: int, t: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def _put_stamped(out, p: int, s, tpl, q: int, vec0: int, i: int, seq) -> int:
-    """Template q stamped for sample i at out[p]: record head, outer field prefix (if
-    any), timestamp field, the template's bytes with the effector position patched in."""
-    sec, nsec = s.sec[i], s.nsec[i]
-    ts_inner = 0
+def _timestamp_size(sec: int, nsec: int) -> int:
+    """Bytes of a google.protobuf.Timestamp's fields (zeros are left out)."""
+    n = 0
     if sec != 0:
-        ts_inner += 1 + _varint_size(sec)
+        n += 1 + _varint_size(sec)
     if nsec != 0:
-        ts_inner += 1 + _varint_size(nsec)
-    length = tpl.length[q]
-    inner = 2 + ts_inner + length
-    outer = tpl.outer_tag[q]
-    payload = inner if outer < 0 else 1 + _varint_size(inner) + inner
-    c = tpl.channel[q]
-    p = _put_head(out, p, payload, c, seq[c], s.times_ns[i])
-    seq[c] += 1
-    if outer >= 0:
-        out[p] = outer
-        p = _put_varint(out, p + 1, inner)
-    out[p] = 0x0A                            # field 1: timestamp
-    out[p + 1] = ts_inner
+        n += 1 + _varint_size(nsec)
+    return n
+
+
+@njit(cache=True, inline="always")
+def _put_timestamp(out, p: int, sec: int, nsec: int, size: int) -> int:
+    """Field 1 (timestamp) of the stamped message, ``size`` from :func:`_timestamp_size`."""
+    out[p] = 0x0A
+    out[p + 1] = size
     p += 2
     if sec != 0:
         out[p] = 0x08
@@ -176,14 +170,7 @@ def _put_stamped(out, p: int, s, tpl, q: int, vec0: int, i: int, seq) -> int:
     if nsec != 0:
         out[p] = 0x10
         p = _put_varint(out, p + 1, nsec)
-    base = p
-    s0 = tpl.start[q]
-    out[p:p + length] = tpl.data[s0:s0 + length]
-    for v in range(tpl.n_vec[q]):
-        o = base + tpl.vec[vec0 + v]
-        for d in range(3):
-            _put_le(out, o + 1 + 9 * d, s.pos_bits[i, d], 8)
-    return p + length
+    return p
 
 
 @njit(cache=True)
@@ -222,8 +209,28 @@ def _build_block(s, tpl, rare, seq, dst) -> int:
             for q in range(n_tpl):
                 if not (s.marker[i] if q == 2 else s.viz[i]):
                     continue
-                dst.msg_channel[m], dst.msg_offset[m], dst.msg_sample[m] = tpl.channel[q], p, i
+                # the template stamped: record head, outer field prefix (if any), the
+                # timestamp, the template's bytes with the effector position patched in
+                c = tpl.channel[q]
+                dst.msg_channel[m], dst.msg_offset[m], dst.msg_sample[m] = c, p, i
                 m += 1
-                p = _put_stamped(out, p, s, tpl, q, vec0[q], i, seq)
+                ts_size = _timestamp_size(s.sec[i], s.nsec[i])
+                length = tpl.length[q]
+                inner = 2 + ts_size + length
+                outer = tpl.outer_tag[q]
+                payload = inner if outer < 0 else 1 + _varint_size(inner) + inner
+                p = _put_head(out, p, payload, c, seq[c], t)
+                seq[c] += 1
+                if outer >= 0:
+                    out[p] = outer
+                    p = _put_varint(out, p + 1, inner)
+                p = _put_timestamp(out, p, s.sec[i], s.nsec[i], ts_size)
+                s0 = tpl.start[q]
+                out[p:p + length] = tpl.data[s0:s0 + length]
+                for v in range(tpl.n_vec[q]):
+                    o = p + tpl.vec[vec0[q] + v]
+                    for d in range(3):
+                        _put_le(out, o + 1 + 9 * d, s.pos_bits[i, d], 8)
+                p += length
         dst.group_end[i] = p
     return p
