@@ -128,11 +128,18 @@ class Output:
 
 @dataclass(frozen=True)
 class Check:
-    """Tolerances of ``cdpr-plan check``: relative excess over a limit that still passes."""
+    """Tolerances of ``cdpr-plan check``.
 
-    rel_tol: float = 0.02               # speed, acceleration, cable limits
-    jerk_rel_tol: float = 0.10          # jerk (third differences are noisy)
-    tension_tol_npkg: float = 0.05      # absolute, on tensions per kg
+    A sample passes a limit if its reading is within the limit with its slack below, plus
+    ``noise_sigmas`` times the sample's noise floor: the finite-difference noise of the
+    file's written digits, which the check measures and reports (check/noise.py).
+    """
+
+    rel_tol: float = 0.002              # speed, acceleration, cable speed and acceleration,
+                                        # position step: relative excess over the limit
+    jerk_rel_tol: float = 0.005         # tangential, total and cable jerk: relative excess
+    tension_tol_npkg: float = 0.002     # tensions: absolute excess over the band, N/kg
+    noise_sigmas: float = 5.0           # allowance for the rounding noise, in noise floors
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.check.checker import (CheckReport, check_arrays, check_main, check_trajectory,
-                                   format_report, forward_kinematics)
+from cdpr_slice2traj.check.checker import (CheckReport, check_arrays, check_main,
+                                           check_trajectory, format_report)
+from cdpr_slice2traj.check.kinematics import forward_kinematics
 from cdpr_slice2traj.config import Limits, load_config
 from cdpr_slice2traj.errors import InputError
 
@@ -248,8 +249,8 @@ def test_mcap_compression_and_reader_against_the_mcap_library(tmp_path, smooth, 
     with open(path, "rb") as fh:
         ref = [(m.t, list(m.cable_length), m.gcode_line) for _, _, _, m in
                make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
-    from cdpr_slice2traj.check.checker import _mcap_blocks
-    blocks = list(_mcap_blocks(str(path), 3, 64))
+    from cdpr_slice2traj.check.read_mcap import mcap_blocks
+    blocks = list(mcap_blocks(str(path), 3, 64))
     got_t = np.concatenate([b.t for b in blocks])
     got_l = np.concatenate([b.lengths for b in blocks], axis=1).T
     got_g = np.concatenate([b.gcode_line for b in blocks])

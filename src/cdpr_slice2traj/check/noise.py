@@ -1,0 +1,76 @@
+"""The finite-difference noise floor of a trajectory file's written digits.
+
+The samples of a planned trajectory are exact but for the rounding of the numbers written:
+lengths rounded to a resolution q (1e-9 m for 9 decimals; the spacing of doubles in an
+MCAP file) carry independent errors uniform in +-q/2, standard deviation s_l = q/sqrt(12).
+A difference stencil with coefficients c turns them into an error of standard deviation
+s_l ||c||_2 on each length, and the forward kinematics into a position error of rms
+magnitude s_l G (``kinematics.position_noise_gain``, G = sqrt(trace((M M^T)^-1))), which
+bounds its component along the velocity or the acceleration. So the noise floor sigma of
+each reading at sample k is, with H = h dt:
+
+    speed, step            s_l G sqrt(2) / (2 dt),   s_l G sqrt(2)
+    acceleration           s_l G sqrt(6) / dt^2
+    tangential, total jerk s_l G sqrt(10) / (2 H^3)
+    cable speed, accel,    s_l sqrt(2) / (2 dt),  s_l sqrt(6) / dt^2,  s_l sqrt(10) / (2 H^3)
+      jerk
+    tension (per kg)       s_l G^2 sqrt(6) / dt^2    (tau = W (g - a), ||W||_F = G)
+
+A statistic of the file's own differences (the MAD of a high-pass residual) would measure
+the motion instead wherever its higher derivatives are not small (every jerk step of a
+planned profile puts an impulse 40 times the rounding into a fourth difference at 1 kHz,
+and a jerk that reverses every few samples puts one into most samples) and reads zero over
+rests; the resolution of the digits is what the file tells exactly, so it is measured
+(``length_resolution_m``) and propagated. The static tensions and the FK residual are read
+from single samples and carry no difference noise worth a tolerance (``None``).
+
+Linearised, an error of a stencil on values rounded to q is at most sqrt(3) ||c||_1 /
+||c||_2 sigma: 3.3 sigma for the jerk stencil, 2.8 for the second difference, 2.4 for the
+first (per cable; the three cables' errors add in the forward kinematics). The check
+allows ``noise_sigmas`` (5) sigma: above the single-cable bound, and far in the tail of the
+sum over cables.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# key -> (stencil norm ||c||_2 as a function of (dt, H), power of the FK gain G)
+_STENCILS = {
+    "speed": (lambda dt, H: math.sqrt(2) / (2 * dt), 1),
+    "accel": (lambda dt, H: math.sqrt(6) / dt ** 2, 1),
+    "tangential_jerk": (lambda dt, H: math.sqrt(10) / (2 * H ** 3), 1),
+    "jerk": (lambda dt, H: math.sqrt(10) / (2 * H ** 3), 1),
+    "cable_speed": (lambda dt, H: math.sqrt(2) / (2 * dt), 0),
+    "cable_accel": (lambda dt, H: math.sqrt(6) / dt ** 2, 0),
+    "cable_jerk": (lambda dt, H: math.sqrt(10) / (2 * H ** 3), 0),
+    "tension_min": (lambda dt, H: math.sqrt(6) / dt ** 2, 2),
+    "tension_max": (lambda dt, H: math.sqrt(6) / dt ** 2, 2),
+    "step": (lambda dt, H: math.sqrt(2), 1),
+}
+
+
+def length_resolution_m(lengths: np.ndarray) -> float:
+    """The resolution q of written lengths (N, n): the coarsest 10^-d (d = 0 .. 15) of which
+    every value is a multiple (to the doubles' rounding), and never below the spacing of
+    doubles at the largest length."""
+    L = np.abs(np.asarray(lengths, dtype=float))
+    L = L[np.isfinite(L)]
+    if not len(L):
+        return 0.0
+    ulp = float(L.max()) * 2.0 ** -52
+    for d in range(16):
+        x = L * 10.0 ** d
+        if np.all(np.abs(x - np.round(x)) <= 4.0 * ulp * 10.0 ** d):
+            return max(10.0 ** -d, ulp)
+    return ulp
+
+
+def noise_scale(key: str, sigma_l: float, dt: float, h: int):
+    """(sigma_l ||c||, power of G) of a quantity: its noise floor is that times G^power;
+    None for a quantity without difference noise."""
+    if key not in _STENCILS:
+        return None
+    norm, power = _STENCILS[key]
+    return sigma_l * norm(dt, h * dt), power
