@@ -13,7 +13,7 @@ from matplotlib.image import imread  # noqa: E402
 from click.testing import CliRunner  # noqa: E402
 
 from cdpr_slice2traj import pipeline
-from cdpr_slice2traj import plots  # noqa: E402
+from cdpr_slice2traj.plots import figures, paths, series, stages, timeseries  # noqa: E402
 from cdpr_slice2traj.cli import main  # noqa: E402
 from cdpr_slice2traj.config import load_config  # noqa: E402
 from cdpr_slice2traj.errors import InputError  # noqa: E402
@@ -92,7 +92,7 @@ def test_series_matches_analytic_derivatives(cfg):
     phi = 0.5 * al * t * t
     c = np.array([0.0, 0.1, 4.5])
     p = c + r * np.column_stack([np.cos(phi), np.sin(phi), np.zeros_like(t)])
-    ser = plots._Series(dt, cfg, buckets=10**6)
+    ser = series.Series(dt, cfg, buckets=10**6)
     ser.feed(t, p)
     ser.finish()
     inner = slice(5, -5)                          # away from the padded (rest) ends
@@ -120,10 +120,10 @@ def test_series_matches_analytic_derivatives(cfg):
 
 def test_streamed_blocks_equal_one_block(cfg, samples):
     t, p, g = samples["t_s"], samples["position_m"], samples["gcode_line"]
-    one = plots._Series(1e-3, cfg, buckets=300)
+    one = series.Series(1e-3, cfg, buckets=300)
     one.feed(t, p, g)
     one.finish()
-    many = plots._Series(1e-3, cfg, buckets=300)
+    many = series.Series(1e-3, cfg, buckets=300)
     cuts = np.unique(np.r_[0, np.random.default_rng(1).integers(0, len(t), 25), 1, 2, 3, len(t)])
     for a, b in zip(cuts[:-1], cuts[1:]):
         many.feed(t[a:b], p[a:b], g[a:b])
@@ -142,7 +142,7 @@ def test_streamed_blocks_equal_one_block(cfg, samples):
 
 
 def test_planner_speed_agrees_with_the_differences(cfg, samples):
-    ser = plots._Series(1e-3, cfg)
+    ser = series.Series(1e-3, cfg)
     ser.feed(samples["t_s"], samples["position_m"])
     ser.finish()
     _, sp = ser.line("speed")
@@ -161,7 +161,7 @@ def test_decimator_keeps_extremes_in_order():
     v = np.cumsum(rng.normal(size=1_000_000))
     v[123_457] = 1e6
     v[876_543] = -1e6
-    d = plots._Decimator(buckets=1000)
+    d = series._Decimator(buckets=1000)
     for a in range(0, len(v), 77_777):
         d.add(np.arange(a, min(a + 77_777, len(v))), v[a:a + 77_777])
     i, x = d.result()
@@ -175,7 +175,7 @@ def test_decimator_keeps_extremes_in_order():
 def test_non_uniform_time_grid_is_refused(cfg):
     t = np.array([0.0, 0.001, 0.002, 0.0035, 0.004])
     with pytest.raises(InputError, match="uniform"):
-        plots.plot_timeseries(t, np.zeros((5, 3)) + [0, 0, 4.5], cfg, "/nonexistent/x.png")
+        timeseries.plot_timeseries(t, np.zeros((5, 3)) + [0, 0, 4.5], cfg, "/nonexistent/x.png")
 
 
 def test_feature_lines_are_thinned_and_broken_between_paths():
@@ -184,38 +184,38 @@ def test_feature_lines_are_thinned_and_broken_between_paths():
     off = np.array([0, 200_000, 200_010, 400_000, n], np.int64)
     kinds = np.array([FILL, TRAVEL, FILL, BOUNDARY], np.int8)
     tp = Toolpaths(pts, off, kinds, np.zeros(n), np.arange(n), np.full(n, np.inf), np.zeros(n, bool))
-    fill = plots._feature_lines(tp, FILL, n_max=50_000)
+    fill = paths._feature_lines(tp, FILL, n_max=50_000)
     assert len(fill) <= 50_000 + 10
     assert np.isnan(fill[:, 0]).sum() == 1                  # one break between the two fill paths
     finite = fill[~np.isnan(fill[:, 0])]
     assert finite[0, 0] == 0.0 and finite[-1, 0] == pts[399_999, 0]   # path ends kept
-    trav = plots._feature_lines(tp, TRAVEL)
+    trav = paths._feature_lines(tp, TRAVEL)
     assert len(trav) == 10 and not np.isnan(trav).any()
 
 
 # ------------------------------------------------------------------ figures
 
 def test_plot_stages(job, tmp_path):
-    out = plots.plot_stages(job, [0, 1], tmp_path / "stages.png")
+    out = stages.plot_stages(job, [0, 1], tmp_path / "stages.png")
     assert_png(out)
     with pytest.raises(InputError, match="subpath 7 does not exist"):
-        plots.plot_stages(job, [7], tmp_path / "bad.png")
+        stages.plot_stages(job, [7], tmp_path / "bad.png")
 
 
 def test_plot_timeseries_with_window(cfg, samples, tmp_path):
-    full = plots.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "ts.png",
+    full = timeseries.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "ts.png",
                                  gcode_line=samples["gcode_line"])
-    win = plots.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "tsw.png",
+    win = timeseries.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "tsw.png",
                                 window=(1.0, 2.0))
     a, b = assert_png(full), assert_png(win)
     assert a.shape == b.shape and not np.array_equal(a, b)
     with pytest.raises(InputError, match="no samples in the time window"):
-        plots.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "x.png",
+        timeseries.plot_timeseries(samples["t_s"], samples["position_m"], cfg, tmp_path / "x.png",
                               window=(50.0, 60.0))
 
 
 def test_window_restricts_the_series(cfg, samples):
-    ser = plots._Series(1e-3, cfg, window=(1.0, 2.0))
+    ser = series.Series(1e-3, cfg, window=(1.0, 2.0))
     ser.feed(samples["t_s"], samples["position_m"])
     ser.finish()
     t, _ = ser.line("speed")
@@ -224,17 +224,17 @@ def test_window_restricts_the_series(cfg, samples):
 
 
 def test_plot_path_job_and_toolpaths(job, cfg, tmp_path):
-    out = plots.plot_path(job, cfg, tmp_path / "path_feature.png")
+    out = paths.plot_path(job, cfg, tmp_path / "path_feature.png")
     assert [Path(p).name for p in out] == ["path_feature.png", "path_speed.png"]
     for p in out:
         assert_png(p)
-    only = plots.plot_path(job.toolpaths, cfg, tmp_path / "tp.png")
+    only = paths.plot_path(job.toolpaths, cfg, tmp_path / "tp.png")
     assert len(only) == 1
     assert_png(only[0])
 
 
 def test_workspace_section_boundary(cfg):
-    xs, ys, m = plots.workspace_section(cfg, 4.25, n=101)
+    xs, ys, m = paths.workspace_section(cfg, 4.25, n=101)
     assert m.shape == (101, 101)
     inside = m > 0
     assert 0.2 < inside.mean() < 0.8
@@ -244,7 +244,7 @@ def test_workspace_section_boundary(cfg):
 
 
 def test_plot_main_paper_path(cfg, tmp_path):
-    out = plots.plot_main(PAPER, cfg, tmp_path / "figs", subpaths=[0, 1])
+    out = figures.plot_main(PAPER, cfg, tmp_path / "figs", subpaths=[0, 1])
     names = [Path(p).name for p in out]
     assert names == ["stages.png", "timeseries.png", "path_feature.png", "path_speed.png"]
     for p in out:
@@ -256,22 +256,22 @@ def test_plot_main_of_a_written_trajectory(cfg, samples, tmp_path, suffix):
     traj = tmp_path / f"traj.{suffix}"
     res = CliRunner().invoke(main, [PAPER, "-c", CFG_PATH, "-o", str(traj), "-q"])
     assert res.exit_code == 0, res.output
-    assert plots._is_trajectory(str(traj))
-    out = plots.plot_main(str(traj), cfg, tmp_path / "figs", window=(0.5, 4.5))
+    assert figures._is_trajectory(str(traj))
+    out = figures.plot_main(str(traj), cfg, tmp_path / "figs", window=(0.5, 4.5))
     assert [Path(p).name for p in out] == ["timeseries.png"]
     assert_png(out[0])
     # the positions rebuilt from the cable lengths give the planner's speeds
-    ser = plots._trajectory_series(str(traj), cfg, None)
+    ser = figures._trajectory_series(str(traj), cfg, None)
     assert ser.dt == pytest.approx(1e-3) and ser.count == len(samples["t_s"])
     assert ser.ext["speed"].hi[0] == pytest.approx(2.0, abs=0.01)
     assert ser.ext["tension3"].lo[0] == pytest.approx(2.0, abs=0.05)
 
 
 def test_path_csv_is_not_a_trajectory(tmp_path):
-    assert not plots._is_trajectory(PAPER)
+    assert not figures._is_trajectory(PAPER)
     g = tmp_path / "part.gcode"
     g.write_text(TINY_GCODE)
-    assert not plots._is_trajectory(str(g))
+    assert not figures._is_trajectory(str(g))
 
 
 # ------------------------------------------------------------------ CLI

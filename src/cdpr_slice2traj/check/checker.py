@@ -262,7 +262,7 @@ class _Checker:
                           f"1 mm/s; the machine is taken at rest before and after the file")
         for q in self.q:
             if q.limited and q.noise_sigma is not None and q.limit and \
-                    tol.noise_sigmas * q.noise_sigma > 0.01 * abs(q.limit):
+                    tol.noise_sigmas * q.noise_sigma > 0.05 * abs(q.limit):
                 self.notes.append(f"the written digits resolve {q.name} only to "
                                   f"{tol.noise_sigmas * q.noise_sigma:.3g} {q.unit} "
                                   f"({100 * tol.noise_sigmas * q.noise_sigma / abs(q.limit):.2g} % "
