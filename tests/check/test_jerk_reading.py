@@ -1,0 +1,114 @@
+"""One reading of the tangential jerk on both sides of the planner/checker wall: the
+planner's own reading of its written samples (``mtts.sampled_jerk.check_reading``) equals
+the checker's (``check.readings.motion``) on random smooth trajectories, at every rate.
+
+The stride-h definition of TEAM.md is the planner's ``check_reading(P, dt, h)`` (P (m, 3)
+rows, the reading at the rows 2h .. m-2h-1); until the planner side of issue 11 lands
+(branch limits) the planner reads at one sample, ``check_reading(P, dt)``, which equals
+the checker's reading at h = 1 (the rates up to 750 Hz).
+"""
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from cdpr_slice2traj.check.readings import SLOW_MPS, jerk_stride, motion
+from cdpr_slice2traj.mtts.sampled_jerk import check_reading
+
+_TAKES_STRIDE = len(inspect.signature(getattr(check_reading, "py_func", check_reading))
+                    .parameters) >= 3
+
+
+def trajectory(seed: int, rate: float, duration_s: float = 0.8) -> np.ndarray:
+    """(m, 3) positions: a few random sinusoids per axis around (0, 0, 5) m on a warped
+    clock that stops at both ends and in the middle, with rests of 12 samples before and
+    after (so the slow branch is read too)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(duration_s * rate)) + 1) / rate
+    w = 2 * np.pi * 2 / duration_s                # two stops: tau' = 1 - cos(w t) >= 0
+    tau = t - np.sin(w * t) / w
+    P = np.tile([0.0, 0.0, 5.0], (len(t), 1))
+    for c in range(3):
+        for _ in range(3):
+            amp, f, ph = rng.uniform(0.005, 0.08), rng.uniform(0.2, 2.5), rng.uniform(0, 2 * np.pi)
+            P[:, c] += amp * np.sin(2 * np.pi * f * tau + ph)
+    return np.concatenate([np.repeat(P[:1], 12, axis=0), P, np.repeat(P[-1:], 12, axis=0)])
+
+
+def _compare(P: np.ndarray, rate: float, planner):
+    dt = 1.0 / rate
+    h = jerk_stride(rate)
+    mo = motion(np.ascontiguousarray(P.T), dt, h)
+    mine = np.abs(mo.jerk_t_mps3)
+    theirs = np.asarray(planner(P, dt, h))[2 * h:len(P) - 2 * h]
+    # where the stride-h speed sits on the 1 mm/s switch, rounding may pick either branch
+    v = np.linalg.norm(P[2 * h:] - P[:-2 * h], axis=1) / (2 * h * dt)
+    far = np.abs(v[h:len(v) - h] - SLOW_MPS) > 1e-9
+    assert far.mean() > 0.99
+    assert np.count_nonzero(v < SLOW_MPS) > 0            # the slow branch is exercised
+    np.testing.assert_allclose(theirs[far], mine[far], rtol=1e-9, atol=1e-6)
+    return mine
+
+
+def _planner_one_sample(P, dt, h):
+    assert h == 1
+    return check_reading(P, dt)
+
+
+@settings(max_examples=25, derandomize=True, deadline=None)
+@given(seed=st.integers(0, 2 ** 31), rate=st.sampled_from([250.0, 400.0, 500.0]))
+def test_the_readings_agree_at_one_sample(seed, rate):
+    planner = check_reading if _TAKES_STRIDE else _planner_one_sample
+    _compare(trajectory(seed, rate), rate, planner)
+
+
+@pytest.mark.xfail(not _TAKES_STRIDE, raises=TypeError, strict=True,
+                   reason="needs branch limits: mtts.sampled_jerk.check_reading(P, dt, h), the "
+                          "stride-h reading of TEAM.md")
+@settings(max_examples=25, derandomize=True, deadline=None)
+@given(seed=st.integers(0, 2 ** 31), rate=st.sampled_from([1000.0, 1500.0, 2000.0, 4000.0]))
+def test_the_readings_agree_at_stride_h(seed, rate):
+    assert jerk_stride(rate) >= 2
+    _compare(trajectory(seed, rate), rate, check_reading)
+
+
+def test_the_checkers_reading_is_exact_on_a_cubic():
+    """A straight line s(t) = j t^3 / 6 + ...: every third difference is exactly j."""
+    rate, j = 1000.0, 37.0
+    t = np.arange(600) / rate + 0.05
+    s = j * t ** 3 / 6 + 0.4 * t ** 2 + 0.1 * t
+    u = np.array([0.6, 0.0, 0.8])
+    P = np.array([0.0, 0.1, 4.8]) + s[:, None] * u
+    mo = motion(np.ascontiguousarray(P.T), 1 / rate, jerk_stride(rate))
+    np.testing.assert_allclose(mo.jerk_t_mps3, j, rtol=1e-6)
+    np.testing.assert_allclose(mo.jerk_mps3, j, rtol=1e-6)
+
+
+def team_definition(P, dt, h):
+    """TEAM.md's definition written out per sample, rows 2h .. m-2h-1 (0 elsewhere)."""
+    H = h * dt
+    m = len(P)
+    out = np.zeros(m)
+
+    def v(k):
+        return (P[k + h] - P[k - h]) / (2 * H)
+
+    def at(k):
+        a = (P[k + h] - 2 * P[k] + P[k - h]) / H ** 2
+        return float(v(k) @ a) / float(np.linalg.norm(v(k)))
+
+    for k in range(2 * h, m - 2 * h):
+        if np.linalg.norm(v(k)) >= SLOW_MPS:
+            out[k] = abs(at(k + h) - at(k - h)) / (2 * H)
+        else:
+            out[k] = np.linalg.norm(P[k + 2 * h] - 2 * P[k + h] + 2 * P[k - h] - P[k - 2 * h]) \
+                / (2 * H ** 3)
+    return out
+
+
+@pytest.mark.parametrize("rate", [250.0, 1000.0, 2000.0])
+def test_the_checkers_reading_is_the_team_definition(rate):
+    _compare(trajectory(11, rate, duration_s=0.5), rate, team_definition)
