@@ -49,7 +49,7 @@ import numpy as np
 from ..config import Config
 from ..errors import InputError, OutputError
 from .block import Block, format_of
-from .kinematics import forward_kinematics, position_noise_gain, tensions_from_motion
+from .kinematics import fk_columns, position_noise_gain, tensions_from_motion
 from .noise import length_resolution_m, noise_scale
 from .read_csv import CSV_CHUNK_BYTES, csv_blocks
 from .read_mcap import MCAP_BATCH, mcap_blocks
@@ -59,8 +59,7 @@ from .timegrid import GridError, decide_grid, time_tol_s
 
 _GRID_SAMPLES = 1024         # samples looked at before the time grid is decided
 
-__all__ = ["check_trajectory", "check_arrays", "check_main", "CheckReport", "Quantity",
-           "format_report", "forward_kinematics"]
+__all__ = ["check_trajectory", "check_arrays", "check_main", "CheckReport", "format_report"]
 
 
 def _specs(cfg: Config, dt: float):
@@ -200,9 +199,8 @@ class _Checker:
 
     def _process(self, blk: Block):
         self._check_grid(blk)
-        P, resid = forward_kinematics(blk.lengths.T, self.A)
-        P = np.ascontiguousarray(P.T)
-        L = blk.lengths
+        L = np.ascontiguousarray(blk.lengths)
+        P, resid = fk_columns(L, self.A)
         n = len(blk.t)
         G = blk.gcode_line if blk.gcode_line is not None else np.zeros(n, dtype=np.int64)
         idx = np.arange(blk.first, blk.first + n)

@@ -76,7 +76,7 @@ def _unit_vectors(P, A):
     return es, rs
 
 
-def _fk(L, A):
+def fk_columns(L, A):
     """Forward kinematics, L (N, n) -> positions (3, n), residual (n,)."""
     if len(A) == 3:
         P = _trilaterate(L, A)
@@ -114,7 +114,7 @@ def forward_kinematics(lengths, anchors) -> tuple[np.ndarray, np.ndarray]:
     A = np.asarray(anchors, dtype=float)
     if L.ndim != 2 or L.shape[1] != len(A):
         raise ValueError(f"lengths must be (K, {len(A)}), got {L.shape}")
-    P, resid = _fk(np.ascontiguousarray(L.T), A)
+    P, resid = fk_columns(np.ascontiguousarray(L.T), A)
     return P.T.copy(), resid
 
 
