@@ -538,9 +538,9 @@ def test_report_dict_table_and_main(tmp_path, smooth):
 # ---------------------------------------------------------------------------- the writers
 
 def test_reads_what_the_project_writers_write(tmp_path, smooth):
-    """check.py shares no code with the writers; here the test alone uses them, to pin the
-    formats: the writers' CSV (all extra columns) and MCAP (other topics, metadata record,
-    a non-zero start time) check like the hand-written files."""
+    """The checker (check/) shares no code with the writers; here the test alone uses them,
+    to pin the formats: the writers' CSV (all extra columns) and MCAP (other topics,
+    metadata record, a non-zero start time) check like the hand-written files."""
     out_csv = pytest.importorskip("cdpr_slice2traj.output.csvfile")
     out_mcap = pytest.importorskip("cdpr_slice2traj.output.mcapfile")
     from cdpr_slice2traj.types import SampleBlock

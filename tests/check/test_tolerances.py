@@ -197,3 +197,29 @@ def test_the_planners_print_passes_and_one_percent_faster_fails(tmp_path):
     data = np.loadtxt(out, delimiter=",", skiprows=1, usecols=(0, 1, 2, 3))
     fast = check_trajectory(write_csv(tmp_path / "fast.csv", data[:, 0] / 1.01, data[:, 1:]), CFG)
     assert "tangential_jerk" in failing(fast), format_report(fast)
+
+
+def test_the_noise_floor_bounds_the_rounding_noise_it_models():
+    """Rounded and exact samples of the same S-curve read differently by the rounding noise:
+    its rms is the reported floor sigma (a cable's: sigma itself, within the scatter of an
+    rms over ~1000 correlated samples; a position's: below it, G bounding every direction)
+    and no sample differs by the allowed 5 sigma."""
+    from cdpr_slice2traj.check.kinematics import fk_columns
+    from cdpr_slice2traj.check.readings import cable_rates, jerk_stride, motion
+
+    t, s = scurve()
+    L = ik(P0 + s[:, None] * U).T
+    Lr = np.round(L, 9)
+    h = jerk_stride(1000.0)
+    ex, ro = motion(fk_columns(L, A)[0], 1e-3, h), motion(fk_columns(Lr, A)[0], 1e-3, h)
+    r = check_arrays(t, Lr.T, CFG)
+    moving = ex.speed_mps > 0.01
+    for key, a, b in (("tangential_jerk", ex.jerk_t_mps3, ro.jerk_t_mps3),
+                      ("accel", np.linalg.norm(ex.accel_mps2, axis=0),
+                       np.linalg.norm(ro.accel_mps2, axis=0)),
+                      ("cable_jerk", cable_rates(L, 1e-3, h)[2][0], cable_rates(Lr, 1e-3, h)[2][0])):
+        d = (b - a)[moving]
+        sigma = r.quantity(key).noise_sigma_max
+        rms = float(np.sqrt(np.mean(d * d)))
+        assert sigma / 4 < rms <= 1.15 * sigma, (key, rms, sigma)
+        assert np.abs(d).max() < 5 * sigma, key
