@@ -21,7 +21,7 @@ class Block:
 
 
 def format_of(path: str) -> str:
-    """"mcap" or "csv": by the suffix, else by the MCAP magic at the start."""
+    """The format of a trajectory file, "mcap" or "csv": by the suffix, else by the magic."""
     suf = Path(path).suffix.lower()
     if suf == ".mcap":
         return "mcap"
