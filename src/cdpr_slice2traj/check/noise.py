@@ -21,7 +21,8 @@ the motion instead wherever its higher derivatives are not small (every jerk ste
 planned profile puts an impulse 40 times the rounding into a fourth difference at 1 kHz,
 and a jerk that reverses every few samples puts one into most samples) and reads zero over
 rests; the resolution of the digits is what the file tells exactly, so it is measured
-(``length_resolution_m``) and propagated. The static tensions and the FK residual are read
+(``length_resolution_m``, on the file's first block of samples: 8 MiB of CSV, 65536 MCAP
+messages) and propagated. The static tensions and the FK residual are read
 from single samples and carry no difference noise worth a tolerance (``None``).
 
 Linearised, an error of a stencil on values rounded to q is at most sqrt(3) ||c||_1 /
