@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..check.kinematics import tensions_from_motion
 from ..config import Config
 from ..errors import InputError
 from ..types import BOUNDARY, FILL, TRAVEL, Toolpaths
@@ -58,18 +59,17 @@ def _print_points(tp: Toolpaths) -> np.ndarray:
 
 def workspace_section(cfg: Config, z_m: float, n: int = 301):
     """Static tension margin (N/kg, > 0 inside) on an x-y grid over the anchors' box at
-    robot height ``z_m``: (xs (n,), ys (n,), margin (n, n) indexed [y, x])."""
-    from ..frontend.workspace import static_workspace_violations
-
+    robot height ``z_m``: (xs (n,), ys (n,), margin (n, n) indexed [y, x]). The static
+    tensions are the checker's (``check.kinematics.tensions_from_motion`` at rest)."""
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
     xs = np.linspace(an[:, 0].min(), an[:, 0].max(), n)
     ys = np.linspace(an[:, 1].min(), an[:, 1].max(), n)
     gx, gy = np.meshgrid(xs, ys)
-    pts = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(z_m))])
-    _, _, ten = static_workspace_violations(pts, an, lo, hi, cfg.robot.gravity_mps2)
+    pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(z_m))])
+    _, ten = tensions_from_motion(pts, np.zeros_like(pts), an, cfg.robot.gravity_mps2)
     with np.errstate(invalid="ignore"):
-        m = np.minimum(ten - lo, hi - ten)
+        m = np.minimum(ten - lo, hi - ten).min(axis=0)
     m = np.where(np.isnan(m), -1e3, m)
     return xs, ys, m.reshape(gx.shape)
 
