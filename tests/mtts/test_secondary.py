@@ -38,7 +38,8 @@ from cdpr_slice2traj.mtts.intervals import u_interval
 from cdpr_slice2traj.mtts.bounds import build_bounds
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj.mtts.geometry import fit_geometry
-from cdpr_slice2traj.mtts._plan_kernel import _fewest_steps, _unbeatable_secondary
+from cdpr_slice2traj.mtts.kernel_args import rows_of
+from cdpr_slice2traj.mtts.secondary import _fewest_steps, _unbeatable_secondary
 from cdpr_slice2traj.mtts.jcon import (SCURVE_MARGIN, SECONDARY_MAX_SLOWDOWN,
                                   SECONDARY_SPEED_FRACTIONS, jcon, safe_limits, scurve, secondary)
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
@@ -405,8 +406,7 @@ def test_no_profile_within_the_limits_beats_the_bound(helpers, laval, name):
 
 def test_the_unbeatable_secondary_is_the_plan_of_a_short_move(helpers, laval):
     bd, x_env, s_all, a, b = planner_bounds(straight(3e-3), laval)
-    ss, sv, st, ok = _unbeatable_secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, s_all, a, b, x_env,
-                                           JMAX, DT)
+    ss, sv, st, ok = _unbeatable_secondary(rows_of(bd), s_all, a, b, x_env, JMAX, DT)
     assert ok
     want = secondary(bd.A, bd.B, bd.C, bd.Q, bd.R, a, b, float(s_all[b - 1] - s_all[a]), x_env, JMAX)
     assert all(np.array_equal(x, y) for x, y in zip((ss, sv, st), want))

@@ -1,8 +1,8 @@
 """ACON (paper 2.3): the fastest curve under the VCON envelope meeting every
 acceleration-level limit in both directions of travel.
 
-Implemented as a backward then a forward pass on x = s'^2 over the knots (the design
-note allows this in place of the paper's local-minimum sweeps). With constant s'' = u on
+Implemented as a backward then a forward pass on x = s'^2 over the knots, in place of
+the paper's local-minimum sweeps. With constant s'' = u on
 each segment, x[i+1] = x[i] + 2 h u; the bounds at point i are evaluated with (u[i], x[i]).
 
 * Backward: B[i] is the largest x at i from which the rest of the subpath can still be
@@ -22,12 +22,15 @@ import numba as nb
 import numpy as np
 
 from .intervals import u_interval
+from .kernel_args import rows_of
 
 INF = np.inf
 
 
 @nb.njit(cache=True)
-def _backward(A, B, C, Q, R, xenv, s, a, b, jmax):
+def _backward(rows, xenv, s, a, b, jmax):
+    """The backward bound x (b - a,) of rows a:b under the envelope xenv (M,)."""
+    A, B, C, Q, R = rows
     n = b - a
     bx = np.zeros(n)
     u_next = 0.0
@@ -89,7 +92,9 @@ def _backward(A, B, C, Q, R, xenv, s, a, b, jmax):
 
 
 @nb.njit(cache=True)
-def _forward(A, B, C, Q, R, bx, s, a, b, jmax):
+def _forward(rows, bx, s, a, b, jmax):
+    """The forward pass x (b - a,) of rows a:b from rest, under the backward bound bx."""
+    A, B, C, Q, R = rows
     n = b - a
     x = np.zeros(n)
     u_prev = 0.0
@@ -126,33 +131,26 @@ def _forward(A, B, C, Q, R, bx, s, a, b, jmax):
 
 
 @nb.njit(cache=True)
-def _acon_all(A, B, C, Q, R, xenv, s, offsets, jmax):
+def _acon_all(rows, xenv, s, offsets, jmax):
     x = np.zeros(len(s))
     bx_all = np.zeros(len(s))
     for p in range(len(offsets) - 1):
         a, b = offsets[p], offsets[p + 1]
-        bx = _backward(A, B, C, Q, R, xenv, s, a, b, jmax)
-        x[a:b] = _forward(A, B, C, Q, R, bx, s, a, b, jmax)
+        bx = _backward(rows, xenv, s, a, b, jmax)
+        x[a:b] = _forward(rows, bx, s, a, b, jmax)
         bx_all[a:b] = bx
     return x, bx_all
+
+
+@nb.njit(cache=True)
+def acon_one(rows, xenv, s, a, b):
+    """ACON (both passes, no jerk ramp) x (b - a,) of rows a:b under ``xenv`` (M,)."""
+    bx = _backward(rows, xenv, s, a, b, INF)
+    return _forward(rows, bx, s, a, b, INF)
 
 
 def acon(bounds, x_env: np.ndarray, s_m: np.ndarray, offsets: np.ndarray,
          tangential_jerk_mps3: float | None) -> tuple[np.ndarray, np.ndarray]:
     """ACON on every subpath: returns (x after ACON, the backward bound) as (M,) arrays."""
     j = np.inf if tangential_jerk_mps3 is None else float(tangential_jerk_mps3)
-    return _acon_all(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, x_env, s_m,
-                     np.asarray(offsets, np.int64), j)
-
-
-def backward_one(bounds, x_env: np.ndarray, s_m: np.ndarray, a: int, b: int,
-                 tangential_jerk_mps3: float | None) -> np.ndarray:
-    """The backward bound of one subpath (rows a:b) under the envelope ``x_env`` (M,)."""
-    j = np.inf if tangential_jerk_mps3 is None else float(tangential_jerk_mps3)
-    return _backward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, x_env, s_m, a, b, j)
-
-
-def acon_one(bounds, x_env: np.ndarray, s_m: np.ndarray, a: int, b: int) -> np.ndarray:
-    """ACON (both passes, no jerk ramp) of one subpath (rows a:b) under ``x_env`` (M,)."""
-    bx = _backward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, x_env, s_m, a, b, np.inf)
-    return _forward(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, bx, s_m, a, b, np.inf)
+    return _acon_all(rows_of(bounds), x_env, s_m, np.asarray(offsets, np.int64), j)

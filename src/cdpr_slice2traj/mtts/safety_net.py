@@ -1,0 +1,150 @@
+"""The planner's check of a subpath's output law and its safety net: the profile
+stretched to whole quanta (``to_quantum``), read at its samples for speed, acceleration,
+tension (verify.excess) and the tangential jerk as the output check reads it
+(verify.sampled_jerk), and where the jerk reads above the limit the fastest candidate
+that reads within it."""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .jcon import secondary
+from .shape import shape
+from .verify import excess, output_check, sampled_jerk
+
+# the output check allows the limit x (1 + check.jerk_rel_tol = 0.10) and its readings of
+# 1 nm lengths are noisy by 2-3 m/s^3: the planner's own reading keeps JCON's 5 %
+SAMPLED_JERK_TOL = 0.05
+# the safety net's candidates, fastest first: AREST and JCON again at these fractions of
+# the jerk limit (near rest on a curl of the path the check's |p'''| holds curvature
+# terms that grow with the jerk squared), then the S-curve at these
+RESHAPE_JERK = (0.8, 0.6, 0.45, 0.3, 0.2)
+FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
+# each reshape re-plans the whole subpath: on one longer than this (s) only the first is
+# tried before the S-curves (on a 34 s subpath the other four cost 0.8 s and all failed)
+RESHAPE_ALL_UP_TO_S = 5.0
+
+
+@nb.njit(cache=True)
+def to_quantum(jv, jt, quantum):
+    """The profile (v, knot times) stretched to a whole number of quanta: (v, t, duration)."""
+    T = jt[-1]
+    steps = max(1, int(np.ceil(T / quantum - 1e-9)))
+    k = T / (steps * quantum)
+    return jv * k, jt / k, steps * quantum
+
+
+@nb.njit(cache=True)
+def jerk_reading(geom, a, b, law, quantum, limit):
+    """Output samples (every ``quantum``) of ``law`` (s, v, t) whose tangential jerk reads
+    above ``limit`` (verify.sampled_jerk)."""
+    s, v, t = law
+    _, over = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, quantum, limit)
+    return over
+
+
+@nb.njit(cache=True)
+def _excess_at(geom, phys, a, b, law, dt, limit):
+    """(s of the samples every dt, their excess over speed, acceleration or tension, the
+    samples reading above the jerk ``limit`` or -1 if not read)."""
+    s, v, t = law
+    if limit > -np.inf:
+        return output_check(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt,
+                            phys.anchors, phys.gravity, phys.tau_min, phys.tau_max, phys.amax,
+                            phys.vmax, phys.check_tol, limit)
+    ss, ex = excess(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt, phys.anchors,
+                    phys.gravity, phys.tau_min, phys.tau_max, phys.amax, phys.vmax, phys.check_tol)
+    return ss, ex, -1
+
+
+@nb.njit(cache=True)
+def checked(geom, phys, steps, a, b, js, jv, jt):
+    """The output profile of (js, jv, jt), stretched to whole quanta, checked by the
+    planner: (v, t, duration, s of the samples exceeding speed, acceleration or tension,
+    samples whose tangential jerk reads above the limit (with SAMPLED_JERK_TOL) or -1 if
+    not read). The check samples at the planner step; where that is the quantum (the
+    output period) one evaluation of the samples also gives the jerk reading."""
+    sv, st, dur = to_quantum(jv, jt, steps.quantum)
+    one_pass = abs(steps.quantum - steps.dt) <= 1e-12 * steps.dt
+    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL) if one_pass else -np.inf
+    ss, ex, over = _excess_at(geom, phys, a, b, (js, sv, st), steps.dt, limit)
+    n_bad = 0
+    for q in range(len(ex)):
+        if ex[q] > 0.0:
+            n_bad += 1
+    bad_s = np.empty(n_bad)
+    w = 0
+    for q in range(len(ex)):
+        if ex[q] > 0.0:
+            bad_s[w] = ss[q]
+            w += 1
+    return sv, st, dur, bad_s, over
+
+
+@nb.njit(cache=True)
+def _best_reshape(rows, geom, phys, steps, task, dur):
+    """The fastest of AREST + JCON again at RESHAPE_JERK fractions of the limit whose
+    output reads within the jerk limit and passes the planner's check: (s, v, t, duration)
+    (duration inf: none)."""
+    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
+    best_s = np.zeros(0)
+    best_v = best_s
+    best_t = best_s
+    best_d = np.inf
+    for q, f in enumerate(RESHAPE_JERK):
+        if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
+            break
+        rs, rv, rt, _, _, _ = shape(rows, geom.s, task, phys.jerk * f, steps, False)
+        T = rt[-1]
+        if not np.isfinite(T) or T <= 0.0:
+            continue
+        if to_quantum(rv, rt, steps.quantum)[2] >= best_d:
+            continue
+        rv2, rt2, d2, bad_s, o2 = checked(geom, phys, steps, task.a, task.b, rs, rv, rt)
+        if o2 < 0:
+            o2 = jerk_reading(geom, task.a, task.b, (rs, rv2, rt2), steps.quantum, limit)
+        if o2 == 0 and len(bad_s) == 0:
+            # no break: a lower jerk is not always slower (JCON may hand a subpath to the
+            # secondary technique at one jerk and not at another)
+            best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
+    return best_s, best_v, best_t, best_d
+
+
+@nb.njit(cache=True)
+def safety_net(rows, geom, phys, steps, task, law, dur, over):
+    """The final law (s, v, t) of the task's rows (stretched, lasting ``dur``), read at its
+    output samples as the output check reads the tangential jerk (sampled_jerk.py). Where
+    it exceeds the limit, the fastest of the candidates that read within it: AREST + JCON
+    again at a lower jerk (RESHAPE_JERK; kept only if the planner's check of speed,
+    acceleration and tensions passes too), and the secondary technique's jerk-limited
+    S-curve (within every limit by construction) at the limit or lower (FALLBACK_JERK: the
+    first that reads within). ``over``: the law's samples read above the limit by
+    ``checked``, or -1 (not read). Returns (s, v, t, duration, samples still over, fell
+    back)."""
+    js, jv, jt = law
+    if not phys.jerk < np.inf:
+        return js, jv, jt, dur, 0, False
+    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
+    a = task.a
+    b = task.b
+    if over < 0:
+        over = jerk_reading(geom, a, b, law, steps.quantum, limit)
+    if over == 0:
+        return js, jv, jt, dur, 0, False
+    best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur)
+    L = geom.s[b - 1] - geom.s[a]
+    for f in FALLBACK_JERK:
+        ss, sv, st = secondary(rows.A, rows.B, rows.C, rows.Q, rows.R, a, b, L, task.env,
+                               phys.jerk * f)
+        if len(ss) < 2:
+            break
+        sv2, st2, d2 = to_quantum(sv, st, steps.quantum)
+        if d2 >= best_d:
+            break       # a lower jerk is slower still
+        if jerk_reading(geom, a, b, (ss, sv2, st2), steps.quantum, limit) == 0:
+            best_s, best_v, best_t, best_d = ss, sv2, st2, d2
+            break
+    if best_d < np.inf:
+        return best_s, best_v, best_t, best_d, 0, True
+    return js, jv, jt, dur, over, False
+

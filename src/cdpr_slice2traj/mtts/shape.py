@@ -1,0 +1,79 @@
+"""One subpath's profile under its ceiling: AREST (the reverse sweep from rest at the end,
+then the forward sweep from rest at the start under it), JCON's windows on the forward
+curve, and the secondary technique where it wins (secondary.py)."""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .arest import _sweep
+from .jcon import _jcon
+from .profile import knot_times
+from .secondary import _unbeatable_secondary, _use_secondary
+
+# a sweep's step budget: far above any subpath's (1 ms steps: 5.5 h of motion)
+MAX_SWEEP_STEPS = 20_000_000
+# JCON's iterations and its widest window (knots)
+JCON_ITERATIONS = 12
+JCON_MAX_WINDOW = 4000
+
+
+@nb.njit(cache=True)
+def lifted(xb, env):
+    """The sweeps' ceiling: the ACON bound xb (K,) with its resting end points replaced
+    (AREST takes the ends), under the envelope env (K,)."""
+    out = xb.copy()
+    n = len(xb)
+    if n >= 3:
+        out[0] = xb[1]
+        out[n - 1] = xb[n - 2]
+    else:
+        for i in range(n):
+            out[i] = env[i]
+    for i in range(n):
+        if env[i] < out[i]:
+            out[i] = env[i]
+    return out
+
+
+@nb.njit(cache=True)
+def arest(rows, s_all, a, b, ceiling, dt, jmax):
+    """AREST on rows a:b under ``ceiling`` (x (b - a,) at the knots): the forward sweep's
+    curve (s, v) (K,), which from where the reverse sweep first met the ceiling takes the
+    reverse curve (a jerk-limited stop) to the end."""
+    s = s_all[a:b]
+    cv = np.sqrt(np.maximum(ceiling, 0.0))
+    es, ev, touch = _sweep(rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b, s, cv * cv, dt,
+                           jmax, True, True, np.inf, MAX_SWEEP_STEPS)
+    tail = (s_all[b - 1] - s_all[a]) - touch
+    fs, fv, _ = _sweep(rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b, es, ev * ev, dt,
+                       jmax, False, True, tail, MAX_SWEEP_STEPS)
+    return fs, fv
+
+
+@nb.njit(cache=True)
+def shape(rows, s_all, task, jmax, steps, record):
+    """AREST, JCON and the secondary technique on the task's rows under its ceiling, at
+    jerk limit ``jmax`` (inf: none): (s, v, knot times, jerk excesses left, AREST's s, v).
+    Where the secondary S-curve is unbeatable the sweeps are skipped; with ``record`` they
+    run all the same for AREST's curve (else it is empty), and the result is the same."""
+    a = task.a
+    b = task.b
+    empty = np.zeros(0)
+    if jmax < np.inf:
+        ss, sv, st, ok = _unbeatable_secondary(rows, s_all, a, b, task.env, jmax, steps.dt)
+        if ok:
+            if record:
+                ms, mv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
+                return ss, sv, st, 0, ms, mv
+            return ss, sv, st, 0, empty, empty
+    fs, fv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
+    ms = fs if record else empty
+    mv = fv if record else empty
+    if jmax < np.inf:
+        js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol, JCON_ITERATIONS,
+                             JCON_MAX_WINDOW)
+        L = s_all[b - 1] - s_all[a]
+        rs, rv, rt, left = _use_secondary(rows, a, b, L, task.env, jmax, steps.dt, js, jv, left)
+        return rs, rv, rt, left, ms, mv
+    return fs, fv, knot_times(fs, fv), 0, ms, mv
