@@ -12,8 +12,8 @@ every plan (every chunk of a job, in order). The cases:
   configs/laval-3dof.yaml at 1 kHz;
 * ``gcode``: every shared print that plans, on the e2e test's placed config
   (tests/test_e2e_shared_gcode.placed_config) at 1 kHz, ``-j 1`` chunking: the e2e test's
-  prefix of lines (``prefix``) and, for the prints that take a few minutes at most, the
-  whole file (``whole``).
+  prefix of lines (``prefix``) and the whole file (``whole``; the vase, 4 MB, takes about
+  3 min alone, and its planner check repairs 20 subpaths).
 
     python tests/mtts/driver_reference.py            # write the JSON (minutes)
     python tests/mtts/driver_reference.py --only paths paper_csv
@@ -51,9 +51,7 @@ LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
 TOP, BOTTOM = (0.0, -1.2, 4.5), (0.0, -1.2, 5.5)
 GCODE = ("cura_slicer.gcode", "screw.gcode", "puzzle_all.gcode", "benchy arcs.gcode",
          "vase_slic3r-1.3.gcode", "move.gcode")
-# the whole prints of the reference; the vase (4 MB, hours of printing) only as its prefix
-WHOLE = ("cura_slicer.gcode", "screw.gcode", "puzzle_all.gcode", "benchy arcs.gcode",
-         "move.gcode")
+WHOLE = GCODE
 # a check tolerance below zero: the planner's check finds excesses, the repair loop
 # lowers the envelope (Plan.repaired > 0) and the safety net replaces a subpath
 REPAIR_CHECK = -0.005

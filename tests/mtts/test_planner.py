@@ -304,15 +304,6 @@ def test_stage_curves_cover_the_subpath_and_the_last_is_the_plan(staged, path):
             assert np.allclose(pt, knot_times(ps, pv), rtol=1e-12, atol=1e-12)
 
 
-def test_compiled_driver_plans_the_same_durations(helpers, staged):
-    """plan_subpaths without keep_stages runs the same stages in one compiled loop."""
-    cfg = helpers.make_config(LAVAL)
-    for name, (pts, exact) in stage_paths(helpers).items():
-        fast = plan_subpaths(helpers.subpaths_of(pts, cfg, exact=exact), cfg, quantum_s=Q)
-        assert np.allclose(fast.duration_s, staged[name].duration_s, rtol=0, atol=Q / 2), \
-            (name, list(fast.duration_s), list(staged[name].duration_s))
-
-
 # ------------------------------------------------------------------------- errors
 
 def static_tensions(helpers, p, anchors):

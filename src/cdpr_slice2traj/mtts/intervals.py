@@ -42,28 +42,6 @@ def u_interval(A, B, C, Q, R, i, x):
     return lo, hi
 
 
-@nb.njit(cache=True, inline="always")
-def interp_interval(A, B, C, Q, R, i, x, frac):
-    """u-interval at a fraction ``frac`` of the way from point i to i+1 (finite values).
-
-    The intersection of both points' intervals (conservative); if that is empty, the
-    nearer point's; if that is empty too (x is above the point's envelope), the hardest
-    braking it asks for, so a sweep slows down rather than stalls.
-    """
-    lo, hi = u_interval(A, B, C, Q, R, i, x)
-    if i + 1 < A.shape[0] and frac > 0.0:
-        lo2, hi2 = u_interval(A, B, C, Q, R, i + 1, x)
-        if max(lo, lo2) <= min(hi, hi2):
-            return max(lo, lo2), min(hi, hi2)
-        if frac >= 0.5:
-            lo, hi = lo2, hi2
-    if lo <= hi:
-        return lo, hi
-    # rows with a tiny u coefficient ask for absurd values here: bound the answer
-    brake = min(max(min(hi, lo), -20.0), 20.0) if np.isfinite(min(hi, lo)) else 0.0
-    return brake, brake
-
-
 @nb.njit(cache=True)
 def span_interval(A, B, C, Q, R, i_from, i_to, x):
     """u-interval valid at every knot i_from..i_to (inclusive) at x, finite values.

@@ -1,10 +1,18 @@
-"""MTTS on subpaths: the order of the planner's stages, in one place.
+"""MTTS on subpaths: the planner's entry point, ``plan_subpaths``, and its result, ``Plan``.
 
-``plan_subpaths`` runs VCON -> ACON -> AREST -> JCON on every subpath (each from rest to
-rest, independent of the others) and returns their final speed profiles, each stretched
-so that its duration is a whole number of planner time steps (the paper's "always
-rounded up": a stretched profile is slower everywhere, and a uniformly slower trajectory
-keeps every tension limit because the tension set is convex and contains rest).
+Every subpath is planned from rest to rest, independently of the others:
+
+    fit_geometry (geometry.py) -> build_bounds (bounds.py: every limit as per-point rows)
+    -> VCON (vcon.py) -> ACON (acon.py) on the whole chunk, here;
+    -> AREST (shape.py, arest.py) -> JCON (jcon.py) -> secondary technique (secondary.py)
+    -> the planner's check and repairs -> rounding up to whole quanta -> safety net
+    (safety_net.py, verify.py, sampled_jerk.py), per subpath in one compiled loop
+    (driver.py), which also records the stage curves when asked.
+
+Each final profile is stretched so that its duration is a whole number of quanta (the
+paper's "always rounded up": a stretched profile is slower everywhere, and a uniformly
+slower trajectory keeps every tension limit because the tension set is convex and
+contains rest).
 """
 from __future__ import annotations
 

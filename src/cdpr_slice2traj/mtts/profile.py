@@ -28,28 +28,6 @@ def knot_times(s, v):
 
 
 @nb.njit(cache=True)
-def sample_time_law(s, v, t_knots, t_query):
-    """s, s', s'' at sorted query times (Q,) for the profile (s, v) with knot times."""
-    q = len(t_query)
-    out_s = np.empty(q)
-    out_v = np.empty(q)
-    out_a = np.empty(q)
-    k = 0
-    n = len(s)
-    for i in range(q):
-        t = t_query[i]
-        while k < n - 2 and t_knots[k + 1] <= t:
-            k += 1
-        ds = s[k + 1] - s[k]
-        u = (v[k + 1] ** 2 - v[k] ** 2) / (2.0 * ds) if ds > 0.0 else 0.0
-        tau = min(max(t - t_knots[k], 0.0), t_knots[k + 1] - t_knots[k])
-        out_s[i] = min(s[k] + v[k] * tau + 0.5 * u * tau * tau, s[k + 1])
-        out_v[i] = max(v[k] + u * tau, 0.0)
-        out_a[i] = u
-    return out_s, out_v, out_a
-
-
-@nb.njit(cache=True)
 def interp_x(s_knots, x_knots, s_query):
     """x = v^2 linear in s between knots, at sorted queries; outside -> inf."""
     out = np.empty(len(s_query))
@@ -70,24 +48,6 @@ def interp_x(s_knots, x_knots, s_query):
         f = min(max(f, 0.0), 1.0)
         out[i] = x_knots[k] + f * (x_knots[k + 1] - x_knots[k])
     return out
-
-
-def lower_envelope(curves, s_end: float) -> tuple[np.ndarray, np.ndarray]:
-    """Pointwise minimum of several (s, v) curves on the union of their knots.
-
-    Each curve counts only over its own s-range. The result starts and ends at rest.
-    Interpolating the minimum of piecewise-linear x(s) at the union of knots lies below
-    the true minimum, so the result never exceeds any curve.
-    """
-    s_all = np.unique(np.concatenate([c[0] for c in curves] + [np.array([0.0, s_end])]))
-    s_all = s_all[(s_all >= 0.0) & (s_all <= s_end)]
-    x = np.full(len(s_all), np.inf)
-    for cs, cv in curves:
-        x = np.minimum(x, interp_x(cs, cv * cv, s_all))
-    x[0] = 0.0
-    x[-1] = 0.0
-    x = np.where(np.isfinite(x), x, 0.0)
-    return s_all, np.sqrt(np.maximum(x, 0.0))
 
 
 def duration_s(s: np.ndarray, v: np.ndarray) -> float:

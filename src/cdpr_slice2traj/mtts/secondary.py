@@ -57,21 +57,22 @@ def _unbeatable_secondary(rows, s_all, a, b, env, jmax, dt):
 
 
 @nb.njit(cache=True)
-def _use_secondary(rows, a, b, L, env, jmax, dt, js, jv, left):
-    """JCON's secondary technique (a jerk-limited S-curve within every limit): taken where
-    it saves at least one planner step over JCON's result (js, jv) (on a short straight
-    move it is the optimum, which the sweeps' steps approach only to a few percent; a
-    smaller gain vanishes when the duration is rounded up to whole samples), and for a
-    subpath JCON left with ``left`` jerk excesses when it costs at most
-    SECONDARY_MAX_SLOWDOWN of the subpath's time or SECONDARY_MAX_EXTRA_S. The S-curve's
-    time is known before its knots are made. Returns (s, v, knot times, excesses left)."""
+def _use_secondary(rows, task, L, jmax, dt, js, jv, left):
+    """JCON's secondary technique (a jerk-limited S-curve within every limit) for the
+    task's rows (length L m, under its envelope): taken where it saves at least one
+    planner step over JCON's result (js, jv) (on a short straight move it is the optimum,
+    which the sweeps' steps approach only to a few percent; a smaller gain vanishes when
+    the duration is rounded up to whole samples), and for a subpath JCON left with
+    ``left`` jerk excesses when it costs at most SECONDARY_MAX_SLOWDOWN of the subpath's
+    time or SECONDARY_MAX_EXTRA_S. The S-curve's time is known before its knots are made.
+    Returns (s, v, knot times, excesses left)."""
     jt = knot_times(js, jv)
     t_old = jt[-1]
     if left > 0:
         slowest = max(SECONDARY_MAX_SLOWDOWN * t_old, t_old + SECONDARY_MAX_EXTRA_S)
     else:
         slowest = (np.ceil(t_old / dt - 1e-9) - 1.0) * dt
-    t_sec, x_lim, a_lim = _choice(rows, a, b, L, env, jmax, slowest)
+    t_sec, x_lim, a_lim = _choice(rows, task.a, task.b, L, task.env, jmax, slowest)
     if not t_sec <= slowest:
         return js, jv, jt, left
     ss, sv, st = chosen_scurve(L, t_sec, x_lim, a_lim, jmax)

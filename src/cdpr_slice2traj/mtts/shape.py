@@ -74,6 +74,6 @@ def shape(rows, s_all, task, jmax, steps, record):
         js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol, JCON_ITERATIONS,
                              JCON_MAX_WINDOW)
         L = s_all[b - 1] - s_all[a]
-        rs, rv, rt, left = _use_secondary(rows, a, b, L, task.env, jmax, steps.dt, js, jv, left)
+        rs, rv, rt, left = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
         return rs, rv, rt, left, ms, mv
     return fs, fv, knot_times(fs, fv), 0, ms, mv

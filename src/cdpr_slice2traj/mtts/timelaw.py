@@ -6,10 +6,9 @@ profile the acceleration is constant, and the Hermite cubic through those end va
 slopes is then exactly the planned quadratic (on a piece of the secondary technique's
 S-curve the jerk is constant, and the cubic is that piece exactly, given its times), so
 resampling at any rate (k / rate) reproduces the planned speed and acceleration with no
-overshoot. (An interpolating C2 spline through
-the same knots, ``clamped_spline`` below, rings by several percent in acceleration
-wherever the planned acceleration changes quickly, which is exactly where the limits
-bind; the tests compare the two.) The sweeps place knots one planner step apart, so a
+overshoot (an interpolating C2 spline through the same knots rings by several percent
+in acceleration wherever the planned acceleration changes quickly, which is exactly
+where the limits bind). The sweeps place knots one planner step apart, so a
 change of acceleration between knots is a jerk the sweeps bounded.
 """
 from __future__ import annotations
@@ -18,44 +17,6 @@ import numba as nb
 import numpy as np
 
 from .profile import knot_times
-
-
-@nb.njit(cache=True)
-def clamped_spline(t, y, d0, dn):
-    """Second derivatives M (n,) of the C2 cubic spline through (t, y), end slopes d0, dn."""
-    n = len(t)
-    M = np.zeros(n)
-    if n < 2:
-        return M
-    diag = np.empty(n)
-    up = np.empty(n)
-    low = np.empty(n)
-    rhs = np.empty(n)
-    h0 = t[1] - t[0]
-    diag[0] = 2.0 * h0
-    up[0] = h0
-    low[0] = 0.0
-    rhs[0] = 6.0 * ((y[1] - y[0]) / h0 - d0)
-    for i in range(1, n - 1):
-        ha = t[i] - t[i - 1]
-        hb = t[i + 1] - t[i]
-        low[i] = ha
-        diag[i] = 2.0 * (ha + hb)
-        up[i] = hb
-        rhs[i] = 6.0 * ((y[i + 1] - y[i]) / hb - (y[i] - y[i - 1]) / ha)
-    hl = t[n - 1] - t[n - 2]
-    low[n - 1] = hl
-    diag[n - 1] = 2.0 * hl
-    up[n - 1] = 0.0
-    rhs[n - 1] = 6.0 * (dn - (y[n - 1] - y[n - 2]) / hl)
-    for i in range(1, n):
-        w = low[i] / diag[i - 1]
-        diag[i] -= w * up[i - 1]
-        rhs[i] -= w * rhs[i - 1]
-    M[n - 1] = rhs[n - 1] / diag[n - 1]
-    for i in range(n - 2, -1, -1):
-        M[i] = (rhs[i] - up[i] * M[i + 1]) / diag[i]
-    return M
 
 
 @nb.njit(cache=True, inline="always")
