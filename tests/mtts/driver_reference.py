@@ -8,6 +8,9 @@ every plan (every chunk of a job, in order). The cases:
   edge, a tension-limited vertical line, a straight line, an L corner, a helix) planned
   by ``plan_subpaths`` on the paper's limits with a 1 ms quantum, and a case whose
   planner check finds an excess and repairs it (``repair``);
+* ``long_path``: the first LONG_PATH_M of benchmarks/bench_plan.py's long smooth 3D path
+  (lines and arcs, z varying) through ``pipeline.plan_toolpaths`` on
+  configs/laval-3dof.yaml: its planner check finds an excess on its own (a repair);
 * ``paper_csv``: samples/paper_path.csv through ``pipeline.plan_file`` on
   configs/laval-3dof.yaml at 1 kHz;
 * ``gcode``: every shared print that plans, on the e2e test's placed config
@@ -55,6 +58,7 @@ WHOLE = GCODE
 # a check tolerance below zero: the planner's check finds excesses, the repair loop
 # lowers the envelope (Plan.repaired > 0) and the safety net replaces a subpath
 REPAIR_CHECK = -0.005
+LONG_PATH_M = 8.0
 
 
 def helix(r=0.15, pitch=0.05, turns=1.5, centre=(0.0, -0.9, 4.8), chord=0.001):
@@ -98,6 +102,20 @@ def plan_repair(*, keep_stages: bool = False):
     return plan_path("paper_path", keep_stages=keep_stages, check=REPAIR_CHECK)
 
 
+def plan_long_path(*, keep_stages: bool = False):
+    """The plans of the long path's first LONG_PATH_M."""
+    from cdpr_slice2traj.config import load_config
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bench_plan
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    cfg = load_config(ROOT / "configs" / "laval-3dof.yaml")
+    pts = bench_plan.prefix(bench_plan.long_path(LONG_PATH_M), LONG_PATH_M)
+    return pipeline.plan_toolpaths(pipeline.toolpaths_from_points(pts), cfg,
+                                   keep_stages=keep_stages).plans
+
+
 def plan_paper_csv(*, keep_stages: bool = False):
     from cdpr_slice2traj.config import load_config
     cfg = load_config(ROOT / "configs" / "laval-3dof.yaml")
@@ -131,7 +149,7 @@ def _timed(fn, *args, **kw):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", nargs="*", default=["paths", "paper_csv", "gcode"])
+    ap.add_argument("--only", nargs="*", default=["paths", "long_path", "paper_csv", "gcode"])
     ap.add_argument("--files", nargs="*", default=list(GCODE))
     ap.add_argument("--whole", nargs="*", default=list(WHOLE))
     args = ap.parse_args(argv)
@@ -141,6 +159,8 @@ def main(argv=None) -> int:
         for name in short_paths():
             out["paths"][name] = _entry([plan_path(name)], 0.0)
         out["paths"]["repair"] = _entry([plan_repair()], 0.0)
+    if "long_path" in args.only:
+        out["long_path"] = _entry(*_timed(plan_long_path))
     if "paper_csv" in args.only:
         out["paper_csv"] = _entry(*_timed(plan_paper_csv))
     if "gcode" in args.only:

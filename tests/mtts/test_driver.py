@@ -97,3 +97,16 @@ def test_shared_prints_match_the_reference(name, part):
     assert sum(p.repaired for p in plans) == want["repaired"]
     assert sum(p.fallbacks for p in plans) == want["fallbacks"]
     assert ref.law_digest(plans) == want["sha256"]
+
+
+def test_a_repair_the_check_finds_on_its_own_matches_the_reference():
+    """The long path's planner check finds an excess at the usual slack."""
+    want = DIGESTS["long_path"]
+    plans = ref.plan_long_path()
+    assert sum(p.repaired for p in plans) == want["repaired"] > 0
+    assert ref.law_digest(plans) == want["sha256"]
+    staged = ref.plan_long_path(keep_stages=True)
+    assert len(staged) == len(plans)
+    for p, q in zip(plans, staged):
+        assert_same_laws(p, q)
+        assert q.repaired == p.repaired and len(q.stages) == q.sub.n
