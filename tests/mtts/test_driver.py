@@ -5,6 +5,11 @@ prof_off, duration_s`` of every plan of each case (tests/mtts/driver_reference.p
 them and says how). Recording the stage curves (``keep_stages=True``) must not change a
 bit of the laws, and a case whose planner check finds excesses exercises the repair loop
 and the safety net.
+
+After a deliberate change of the planner's output, make the digests again (minutes; the
+whole vase print about 3) and commit them with the change that caused them::
+
+    PYTHONPATH=src python tests/mtts/driver_reference.py
 """
 from __future__ import annotations
 
