@@ -251,8 +251,11 @@ def _segment_data(points, u, s, d2u, j):
 
 
 @nb.njit(cache=True, inline="always")
-def _on_segment(points, u, s, d2u, j, c, gk, steps, sq, out_p, out_d1, out_d2):
-    """Point, dp/ds and d2p/ds2 at arc length sq on segment j (its _segment_data)."""
+def _on_segment(points, u, s, d2u, j, seg, sq, out):
+    """Point, dp/ds and d2p/ds2 at arc length sq on segment j (seg: its _segment_data)
+    into out = (p (3,), d1 (3,), d2 (3,))."""
+    c, gk, steps = seg
+    out_p, out_d1, out_d2 = out
     h = u[j + 1] - u[j]
     ds = s[j + 1] - s[j]
     target = min(max(sq - s[j], 0.0), ds)
@@ -296,9 +299,7 @@ def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
     computed once."""
     j = a
     jd = -1
-    c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    gk = (0.0, 0.0, 0.0, 0.0)
-    steps = 0
+    seg = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0)
     p = np.empty(3)
     d1 = np.empty(3)
     d2 = np.empty(3)
@@ -306,9 +307,9 @@ def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
         x = min(max(sq[q], 0.0), s[b - 1])
         j = _segment_of(s, a, b, j, x)
         if j != jd:
-            c, gk, steps = _segment_data(points, u, s, d2u, j)
+            seg = _segment_data(points, u, s, d2u, j)
             jd = j
-        _on_segment(points, u, s, d2u, j, c, gk, steps, x, p, d1, d2)
+        _on_segment(points, u, s, d2u, j, seg, x, (p, d1, d2))
         for k in range(3):
             out_p[q, k] = p[k]
             out_d1[q, k] = d1[k]
