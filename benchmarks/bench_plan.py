@@ -54,9 +54,10 @@ import sys, time, json
 t0 = time.perf_counter()
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj import pipeline
+from cdpr_slice2traj.frontend.pathcsv import read_path_csv
 t1 = time.perf_counter()
 cfg = load_config(sys.argv[1])
-tp = pipeline.toolpaths_from_points(pipeline.read_path_csv(sys.argv[2]))
+tp = pipeline.toolpaths_from_points(read_path_csv(sys.argv[2]))
 t2 = time.perf_counter()
 job = pipeline.plan_toolpaths(tp, cfg)
 t3 = time.perf_counter()
@@ -229,11 +230,12 @@ def main(argv=None) -> int:
     from cdpr_slice2traj import pipeline
     from cdpr_slice2traj.config import load_config
     from cdpr_slice2traj.mtts.pathsplit import pathsplit
+    from cdpr_slice2traj.frontend.pathcsv import read_path_csv
     from cdpr_slice2traj.frontend.workspace import static_workspace_violations
 
     cfg = load_config(CONFIG)
     lim = cfg.limits
-    tp = pipeline.toolpaths_from_points(pipeline.read_path_csv(PAPER_CSV))
+    tp = pipeline.toolpaths_from_points(read_path_csv(PAPER_CSV))
     pipeline.plan_toolpaths(tp, cfg)                       # warm-up (compile / cache load)
     med, best, job = _median_time(lambda: pipeline.plan_toolpaths(tp, cfg), args.repeat)
     print(f"(a) paper path, all limits (v {lim.speed_mps}, a {lim.accel_mps2}, jerk "

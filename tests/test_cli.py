@@ -441,10 +441,10 @@ def _config_variant(tmp_path, old, new):
 
 
 BAD_PATHS = {
-    "nan": (["x,y,z", "0,0,4.5", "nan,0,4.6", "0.1,0,4.6"], 3, ["path.csv:3:", "NaN"]),
+    "nan": (["x,y,z", "0,0,4.5", "nan,0,4.6", "0.1,0,4.6"], 3, ["path.csv: row 3:", "NaN"]),
     "one_point": (["x,y,z", "0,0,4.5", "0,0,4.5"], 3, ["at least two distinct points"]),
     "outside_workspace": (["x,y,z", "0,0,4.5", "0,0,0.5"], 4, ["outside the static workspace"]),
-    "not_a_number": (["x,y,z", "0,0,4.5", "0,zero,4.6"], 3, ["path.csv:3:", "not a number"]),
+    "not_a_number": (["x,y,z", "0,0,4.5", "0,zero,4.6"], 3, ["path.csv: row 3:", "not a number"]),
     "bad_header": (["a,b,c", "0,0,4.5", "0,0.1,4.6"], 3, ["x,y,z"]),
 }
 

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
-from cdpr_slice2traj.errors import WorkspaceError
+from cdpr_slice2traj.errors import InputError, WorkspaceError
 from cdpr_slice2traj.preflight import format_report, preflight_main, preflight_report
 from cdpr_slice2traj.frontend.segment import robot_to_bed_vector
 from cdpr_slice2traj.frontend.workspace import static_workspace_violations
@@ -248,10 +248,16 @@ def test_a_part_that_does_not_fit_has_no_room(far_report):
     assert "room to move" not in format_report(far_report)
 
 
-def test_gcode_without_motion_is_a_clear_verdict(cfg, tmp_path):
-    g = tmp_path / "macro.gcode"
-    g.write_text("M104 S200\nG4 S2\nG95 A1 B1\nM117 hello\n")
-    rep = preflight_report(cfg, str(g))
-    assert rep["ok"] and rep["part"]["empty"]
-    text = format_report(rep)
-    assert "no motion" in text and text.rstrip().endswith("(no motion in the G-code: nothing to fit)")
+@pytest.mark.parametrize("data", [b"M104 S200\nG4 S2\nG95 A1 B1\nM117 hello\n", b"",
+                                  b"\x00\x01\x02binary\xff", "G1 X1\n".encode("utf-16")],
+                         ids=["macro", "empty", "binary", "utf16"])
+def test_gcode_the_planner_refuses_is_refused(cfg, tmp_path, data):
+    """The pre-flight refuses what ``plan`` refuses, with the same error (exit status 3)."""
+    g = tmp_path / "part.gcode"
+    g.write_bytes(data)
+    with pytest.raises(InputError) as pre:
+        preflight_report(cfg, str(g))
+    with pytest.raises(InputError) as plan:
+        pipeline.plan_file(str(g), cfg)
+    assert str(pre.value) == str(plan.value)
+    assert str(pre.value).startswith(f"{g}:")

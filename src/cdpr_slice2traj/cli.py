@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -18,8 +19,8 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .config import load_config
-from .errors import CdprError, OutputError
+from .config import check_rate_hz, load_config
+from .errors import CdprError, ConfigError, OutputError, printable, shown
 
 EXAMPLE = """\b
 Examples (from the repository root: the bundled samples and the paper's robot):
@@ -57,7 +58,9 @@ def _fail(exc: BaseException, verbose: bool) -> None:
     if verbose:
         traceback.print_exc()
     code = exc.exit_code if isinstance(exc, CdprError) else 1
-    click.echo(f"cdpr-plan: error: {exc}", err=True)
+    if isinstance(exc, click.BadParameter):
+        code = 2
+    _say(f"cdpr-plan: error: {exc}")
     sys.exit(code)
 
 
@@ -66,8 +69,16 @@ def _crash(exc: BaseException, verbose: bool) -> None:
     if verbose:
         traceback.print_exc()
     hint = "" if verbose else " (run with -v for the traceback)"
-    click.echo(f"cdpr-plan: error: internal error: {type(exc).__name__}: {exc}{hint}", err=True)
+    _say(f"cdpr-plan: error: internal error: {type(exc).__name__}: {exc}{hint}")
     sys.exit(1)
+
+
+def _say(message: str) -> None:
+    """One line on stderr, safe for a terminal whatever the input held (see errors.printable)."""
+    try:
+        click.echo(printable(message), err=True)
+    except (OSError, ValueError):       # stderr closed: the exit status says it
+        pass
 
 
 def _stderr_is_tty() -> bool:
@@ -77,20 +88,37 @@ def _stderr_is_tty() -> bool:
         return False
 
 
+_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 def _interrupt(signum, frame):
-    """Ctrl-C or SIGTERM: remove the output's temporary files, end the pool workers and
-    exit 130 at once. Not a KeyboardInterrupt: one landing inside numba's compiler (a first
-    run compiling its kernels) is swallowed by ctypes and breaks the compile, and one
-    landing inside the pool's result handling can deadlock the pool's shutdown."""
+    """Ctrl-C, SIGTERM or SIGHUP (a closed terminal, a dropped ssh session): remove the
+    outputs' temporary files, end the pool workers and exit 128 + the signal's number at
+    once. Not a KeyboardInterrupt: one landing inside numba's compiler (a first run
+    compiling its kernels) is swallowed by ctypes and breaks the compile, and one landing
+    inside the pool's result handling can deadlock the pool's shutdown."""
     import multiprocessing as mp
     from .output.atomic import remove_pending
     remove_pending()
     for child in mp.active_children():
         child.terminate()
     _clear_line()
-    click.echo("cdpr-plan: interrupted; no output written", err=True)
-    sys.stderr.flush()
-    os._exit(130)
+    _say(f"cdpr-plan: interrupted ({signal.Signals(signum).name}); no output written")
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.flush()
+    os._exit(128 + signum)
+
+
+@contextlib.contextmanager
+def _handling_signals():
+    """The interrupt handler for the command's duration; the caller's handlers (a Python
+    caller's, a test runner's) are given back on the way out."""
+    old = {sig: signal.signal(sig, _interrupt) for sig in _SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 @click.group(cls=_DefaultGroup, context_settings={"help_option_names": ["-h", "--help"]},
@@ -117,30 +145,37 @@ def main():
 @click.option("-v", "--verbose", is_flag=True, help="Tracebacks on errors.")
 def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
              quiet, verbose):
-    # restored on the way out, so a Python caller (or a test runner) keeps its own
-    old = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
-              quiet, verbose)
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+    with _handling_signals():
+        try:
+            _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path,
+                  jobs, quiet)
+        except KeyboardInterrupt:
+            _clear_line()
+            _say("cdpr-plan: interrupted; no output written")
+            sys.exit(130)
+        except (CdprError, click.BadParameter, OSError) as exc:
+            _clear_line()
+            _fail(_located(exc, input), verbose)
+        except Exception as exc:  # noqa: BLE001 - never a bare traceback
+            _clear_line()
+            _crash(exc, verbose)
 
 
-def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs,
-          quiet, verbose):
+def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs, quiet):
     from . import pipeline
-    from .output.atomic import atomic_output
-    try:
-        cfg = load_config(config_path)
-        if rate_hz is not None and not rate_hz > 0:
-            raise click.BadParameter("--rate must be > 0")
-        fmt = fmt or ("mcap" if str(output).lower().endswith(".mcap") else "csv")
-        if fmt == "mcap" and output == "-":
-            raise OutputError("MCAP needs an output file (-o print.mcap)")
-        extra = tuple(c.strip() for c in columns.split(",") if c.strip()) or cfg.output.columns
-        if output != "-" and Path(output).exists() and not overwrite:
-            raise OutputError("exists; use --overwrite", file=str(output))
+    from .output.atomic import Outputs
+    cfg = load_config(config_path)
+    if rate_hz is not None:
+        check_rate_hz(rate_hz, "--rate")
+    fmt = fmt or ("mcap" if str(output).lower().endswith(".mcap") else "csv")
+    if fmt == "mcap" and output == "-":
+        raise OutputError("MCAP needs an output file (-o print.mcap)")
+    extra = tuple(c.strip() for c in columns.split(",") if c.strip()) or cfg.output.columns
+    # every output checked and opened (as a temporary file) before the work starts; all
+    # of them appear at the end, or none
+    with Outputs(overwrite=overwrite, inputs=(input, config_path)) as outs:
+        fh = outs.add(output, binary=True)
+        rf = outs.add(report_path, binary=False) if report_path else None
         data = sys.stdin.buffer.read() if input == "-" else None
         name = "<stdin>" if input == "-" else input
         n_jobs = jobs or pipeline.default_jobs()
@@ -151,31 +186,29 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
                                  progress=bar.planning, stream=True)
         blocks = bar.writing(pipeline.iter_samples(job), job)
-        with atomic_output(output, overwrite=overwrite, binary=True) as fh:
-            if fmt == "csv":
-                from .output.csvfile import write_csv
-                write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
-            else:
-                from .output.mcapfile import write_mcap
-                write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
-                           rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
+        if fmt == "csv":
+            from .output.csvfile import write_csv
+            write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
+        else:
+            from .output.mcapfile import write_mcap
+            write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
+                       rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
         summ = pipeline.summary(job)
-        if report_path:
-            with atomic_output(report_path, overwrite=True, binary=False) as rf:
-                json.dump(summ, rf, indent=2, default=_json_default)
-                rf.write("\n")
-        if not quiet:
-            click.echo(format_summary(summ), err=True)
-    except KeyboardInterrupt:
-        _clear_line()
-        click.echo("cdpr-plan: interrupted; no output written", err=True)
-        sys.exit(130)
-    except (CdprError, click.BadParameter, OSError) as exc:
-        _clear_line()
-        _fail(exc, verbose)
-    except Exception as exc:  # noqa: BLE001 - never a bare traceback
-        _clear_line()
-        _crash(exc, verbose)
+        if rf is not None:
+            json.dump(summ, rf, indent=2, default=_json_default)
+            rf.write("\n")
+    if not quiet:
+        click.echo(format_summary(summ), err=True)
+
+
+def _located(exc: BaseException, input: str) -> BaseException:
+    """A planning error from deep inside names the input; for a path file its ``line``
+    is a row (the planner keeps each point's row in the line column)."""
+    if isinstance(exc, CdprError) and exc.file is None and not isinstance(exc, (OutputError, ConfigError)):
+        if str(input).lower().endswith(".csv") and exc.line is not None and exc.row is None:
+            exc.row, exc.line = exc.line, None
+        exc.located(file="<stdin>" if input == "-" else str(input))
+    return exc
 
 
 def _json_default(o):
@@ -306,16 +339,23 @@ def _where(at, pos_index: int) -> str:
 @click.argument("trajectory", type=click.Path(exists=True, dir_okay=False))
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
 @click.option("--json", "json_out", default=None, help="Also write the report as JSON ('-' = stdout).")
+@click.option("--overwrite", is_flag=True, help="Replace an existing JSON report.")
 @click.option("-v", "--verbose", is_flag=True)
-def check_cmd(trajectory, config_path, json_out, verbose):
+def check_cmd(trajectory, config_path, json_out, overwrite, verbose):
     from .check.checker import check_main
-    try:
-        cfg = load_config(config_path)
-        sys.exit(check_main(trajectory, cfg, json_out=json_out))
-    except (CdprError, OSError) as exc:
-        _fail(exc, verbose)
-    except Exception as exc:  # noqa: BLE001
-        _crash(exc, verbose)
+    from .output.atomic import Outputs
+    with _handling_signals():
+        try:
+            cfg = load_config(config_path)
+            with Outputs(overwrite=overwrite, inputs=(trajectory, config_path)) as outs:
+                # the checker writes its report to the path given: a temporary file here
+                target = outs.reserve(json_out) if json_out is not None else None
+                code = check_main(trajectory, cfg, json_out=target)
+            sys.exit(code)
+        except (CdprError, OSError) as exc:
+            _fail(exc, verbose)
+        except Exception as exc:  # noqa: BLE001
+            _crash(exc, verbose)
 
 
 @main.command("check-config", help="Pre-flight: the static workspace at the bed's height and, with a "
@@ -326,14 +366,25 @@ def check_cmd(trajectory, config_path, json_out, verbose):
 @click.argument("gcode", required=False, type=click.Path(exists=True, dir_okay=False, allow_dash=True))
 @click.option("-v", "--verbose", is_flag=True)
 def check_config_cmd(config_path, gcode, verbose):
+    with _handling_signals():
+        try:
+            from .preflight import preflight_main
+            cfg = load_config(config_path)
+            sys.exit(preflight_main(cfg, gcode))
+        except (CdprError, OSError) as exc:
+            _fail(exc, verbose)
+        except Exception as exc:  # noqa: BLE001
+            _crash(exc, verbose)
+
+
+def _subpath_list(ctx, param, value: str) -> list[int]:
     try:
-        from .preflight import preflight_main
-        cfg = load_config(config_path)
-        sys.exit(preflight_main(cfg, gcode))
-    except (CdprError, OSError) as exc:
-        _fail(exc, verbose)
-    except Exception as exc:  # noqa: BLE001
-        _crash(exc, verbose)
+        idx = [int(x) for x in value.split(",") if x.strip()]
+    except ValueError:
+        raise click.BadParameter(f"must be subpath numbers like 0,1, got {shown(value)}") from None
+    if any(i < 0 for i in idx):
+        raise click.BadParameter(f"subpath numbers start at 0, got {shown(value)}")
+    return idx
 
 
 @main.command("plot", help="Write PNG figures: MTTS stages per subpath, kinematics and tensions "
@@ -343,22 +394,46 @@ def check_config_cmd(config_path, gcode, verbose):
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--outdir", default="plots", show_default=True)
 @click.option("--window", nargs=2, type=float, default=None, help="Time window START END (s).")
-@click.option("--subpaths", default="0", show_default=True, help="Subpaths for the stage figure, e.g. 0,1.")
+@click.option("--subpaths", default="0", show_default=True, callback=_subpath_list,
+              help="Subpaths for the stage figure, e.g. 0,1.")
+@click.option("--overwrite", is_flag=True, help="Replace existing figures.")
 @click.option("-v", "--verbose", is_flag=True)
-def plot_cmd(input, config_path, outdir, window, subpaths, verbose):
-    try:
-        from .plots.figures import plot_main
-        cfg = load_config(config_path)
-        idx = [int(x) for x in subpaths.split(",") if x.strip()]
-        for path in plot_main(input, cfg, outdir, window=window, subpaths=idx):
-            click.echo(path)
-    except ImportError as exc:
-        click.echo(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})", err=True)
-        sys.exit(1)
-    except (CdprError, OSError) as exc:
-        _fail(exc, verbose)
-    except Exception as exc:  # noqa: BLE001
-        _crash(exc, verbose)
+def plot_cmd(input, config_path, outdir, window, subpaths, overwrite, verbose):
+    with _handling_signals():
+        try:
+            for path in _plot(input, config_path, outdir, window, subpaths, overwrite):
+                click.echo(path)
+        except ImportError as exc:
+            _say(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})")
+            sys.exit(1)
+        except (CdprError, OSError) as exc:
+            _fail(exc, verbose)
+        except Exception as exc:  # noqa: BLE001
+            _crash(exc, verbose)
+
+
+def _plot(input, config_path, outdir, window, subpaths, overwrite) -> list[str]:
+    """The figures are drawn into a temporary directory, then written into ``outdir`` by
+    the same rules as every output (all of them or none, no file read or clobbered)."""
+    from .output.atomic import Outputs, temporary_dir
+    from .plots.figures import plot_main
+    cfg = load_config(config_path)
+    out = Path(outdir)
+    if out.exists() and not out.is_dir():
+        raise OutputError("is not a directory", file=str(out))
+    with temporary_dir() as tmp:
+        drawn = plot_main(input, cfg, tmp, window=window, subpaths=subpaths)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot create the directory: {exc.strerror}", file=str(out)) from None
+        with Outputs(overwrite=overwrite, inputs=(input, config_path)) as outs:
+            written = []
+            for f in drawn:
+                dest = out / Path(f).name
+                outs.add(dest, binary=True).write(Path(f).read_bytes())
+                written.append(str(dest))
+    return written
 
 
 if __name__ == "__main__":  # pragma: no cover

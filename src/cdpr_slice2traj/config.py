@@ -15,7 +15,7 @@ from pathlib import Path
 
 import yaml
 
-from .errors import ConfigError
+from .errors import ConfigError, brief
 
 Vec3 = tuple[float, float, float]
 
@@ -185,26 +185,26 @@ def _coerce(value, tp, key: str):
         return _build(tp, value, key)
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"'{key}' must be a number, got {value!r}")
+            raise ConfigError(f"'{key}' must be a number, got {brief(value)}{_float_hint(value)}")
         if not math.isfinite(value):
-            raise ConfigError(f"'{key}' must be finite, got {value!r}")
+            raise ConfigError(f"'{key}' must be finite, got {brief(value)}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"'{key}' must be an integer, got {value!r}")
+            raise ConfigError(f"'{key}' must be an integer, got {brief(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"'{key}' must be true or false, got {value!r}")
+            raise ConfigError(f"'{key}' must be true or false, got {brief(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"'{key}' must be a string, got {value!r}")
+            raise ConfigError(f"'{key}' must be a string, got {brief(value)}")
         return value
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"'{key}' must be a list, got {value!r}")
+            raise ConfigError(f"'{key}' must be a list, got {brief(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(v, args[0], f"{key}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
@@ -212,20 +212,31 @@ def _coerce(value, tp, key: str):
         return tuple(_coerce(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
     if origin is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"'{key}' must be a mapping, got {value!r}")
+            raise ConfigError(f"'{key}' must be a mapping, got {brief(value)}")
         kt, vt = typing.get_args(tp)
-        return {_coerce(k, kt, key): _coerce(v, vt, f"{key}.{k}") for k, v in value.items()}
+        return {_coerce(k, kt, key): _coerce(v, vt, _join(key, k)) for k, v in value.items()}
     raise ConfigError(f"'{key}': unsupported type {tp}")  # pragma: no cover
+
+
+def _float_hint(value) -> str:
+    """YAML 1.1 reads ``1e3`` and ``1.0e9`` (no sign, or no dot, in the exponent) as text."""
+    if isinstance(value, str) and len(value) < 40:
+        try:
+            float(value)
+        except ValueError:
+            return ""
+        return " (YAML reads this as text: write the exponent with a sign and a dot, 1.0e+9)"
+    return ""
 
 
 def _build(cls, data, prefix: str):
     if not isinstance(data, dict):
-        raise ConfigError(f"'{prefix or 'config'}' must be a mapping, got {data!r}")
+        raise ConfigError(f"'{prefix or 'config'}' must be a mapping, got {brief(data)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for k in data:
         if k not in fields:
-            near = [n for n in fields if _close(str(k), n)]
+            near = [n for n in fields if _close(str(k)[:100], n)]
             hint = f"; did you mean '{_join(prefix, near[0])}'?" if near else ""
             raise ConfigError(f"unknown key '{_join(prefix, k)}'{hint}")
     kwargs = {}
@@ -252,7 +263,8 @@ def _build(cls, data, prefix: str):
 
 
 def _join(prefix: str, name) -> str:
-    return f"{prefix}.{name}" if prefix else str(name)
+    name = str(name) if len(str(name)) <= 80 else str(name)[:80] + "..."
+    return f"{prefix}.{name}" if prefix else name
 
 
 def _close(a: str, b: str) -> bool:
@@ -260,10 +272,49 @@ def _close(a: str, b: str) -> bool:
     return difflib.SequenceMatcher(None, a, b).ratio() > 0.75
 
 
+# What one run may allocate is bounded from its inputs: the output rate sets the samples
+# per second of print, the segment length the path points per metre.
+RATE_HZ_RANGE = (1.0, 100_000.0)          # controller rates; 100 kHz is 10x the fastest in use
+SEGMENT_LENGTH_RANGE_M = (1e-5, 0.1)      # PATHSPLIT resampling
+TIME_STEP_RANGE_S = (1e-5, 0.1)           # planner grid
+
+
+def check_rate_hz(rate_hz: float, what: str) -> None:
+    """Raise :class:`ConfigError` unless ``rate_hz`` is within :data:`RATE_HZ_RANGE`."""
+    lo, hi = RATE_HZ_RANGE
+    if not lo <= rate_hz <= hi:
+        raise ConfigError(f"{what} must be between {lo:g} and {hi:g} Hz, got {rate_hz:g} (each "
+                          "second of print is that many samples, held and written)")
+
+
+def _check_range(value: float, rng: tuple[float, float], key: str, unit: str) -> None:
+    if not rng[0] <= value <= rng[1]:
+        raise ConfigError(f"'{key}' must be between {rng[0]:g} and {rng[1]:g} {unit}, got {value:g}")
+
+
+def _check_anchors(anchors) -> None:
+    """Three cables pulling a point mass: three anchors that span a plane."""
+    import numpy as np
+    n = len(anchors)
+    if n < 3:
+        raise ConfigError(f"'robot.anchors_m' needs at least 3 anchors, got {n}")
+    if n != 3:
+        raise ConfigError(f"'robot.anchors_m' has {n} anchors: the planner handles 3 cables")
+    a = np.asarray(anchors, float)
+    span = float(np.ptp(a, axis=0).max())
+    area = 0.5 * float(np.linalg.norm(np.cross(a[1] - a[0], a[2] - a[0])))
+    if not span > 0 or area <= 1e-9 * span * span:
+        what = "coincide" if not span > 0 else "are on one line"
+        raise ConfigError(f"'robot.anchors_m': the three anchors {what}; no tension can hold "
+                          "the end-effector sideways")
+
+
 def _validate(cfg: Config) -> None:
     lim, rob = cfg.limits, cfg.robot
-    if len(rob.anchors_m) < 3:
-        raise ConfigError(f"'robot.anchors_m' needs at least 3 anchors, got {len(rob.anchors_m)}")
+    _check_anchors(rob.anchors_m)
+    check_rate_hz(cfg.output.rate_hz, "'output.rate_hz'")
+    _check_range(cfg.planner.segment_length_m, SEGMENT_LENGTH_RANGE_M, "planner.segment_length_m", "m")
+    _check_range(cfg.planner.time_step_s, TIME_STEP_RANGE_S, "planner.time_step_s", "s")
     for a, b in (("tension_min_n", "tension_min_npkg"), ("tension_max_n", "tension_max_npkg")):
         if getattr(lim, a) is not None and getattr(lim, b) is not None:
             raise ConfigError(f"give 'limits.{a}' or 'limits.{b}', not both")
@@ -275,19 +326,34 @@ def _validate(cfg: Config) -> None:
     if not 0 < cfg.planner.beta_max_deg < 180:
         raise ConfigError(f"'planner.beta_max_deg' must be in (0, 180), got {cfg.planner.beta_max_deg}")
     if cfg.gcode.feedrate not in ("honour", "scale", "ignore"):
-        raise ConfigError(f"'gcode.feedrate' must be honour, scale or ignore, got {cfg.gcode.feedrate!r}")
+        raise ConfigError(f"'gcode.feedrate' must be honour, scale or ignore, got {brief(cfg.gcode.feedrate)}")
     if cfg.gcode.smoothing.method not in ("none", "moving_average", "spline", "blend"):
         raise ConfigError("'gcode.smoothing.method' must be none, moving_average, spline or blend, "
-                          f"got {cfg.gcode.smoothing.method!r}")
+                          f"got {brief(cfg.gcode.smoothing.method)}")
     bad = {v for v in cfg.gcode.features.values()} - {"boundary", "fill", "travel"}
     if bad:
-        raise ConfigError(f"'gcode.features' values must be boundary, fill or travel, got {sorted(bad)}")
+        raise ConfigError(f"'gcode.features' values must be boundary, fill or travel, got {brief(sorted(bad))}")
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML without aliases: ``*name`` can make a value of exponential size out of a
+    few lines ("billion laughs"), and a robot config has no use for them."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise ConfigError(f"YAML aliases ({brief('*' + str(event.anchor))}) are not "
+                              "allowed in a config; write the value out",
+                              line=event.start_mark.line + 1)
+        return super().compose_node(parent, index)
 
 
 def load_config_text(text: str, name: str = "<config>") -> Config:
     """Parse YAML text into a validated :class:`Config`."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)
+    except ConfigError as exc:
+        raise exc.located(file=name) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         raise ConfigError(f"not valid YAML: {getattr(exc, 'problem', exc)}", file=name,
@@ -304,7 +370,22 @@ def load_config(path: str | Path) -> Config:
     """Load a robot config file (YAML)."""
     p = Path(path)
     try:
-        text = p.read_text()
+        raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
-    return load_config_text(text, str(path))
+    return load_config_text(_decode(raw, str(path)), str(path))
+
+
+def _decode(raw: bytes, name: str) -> str:
+    """The config's text: UTF-8 (a UTF-8 BOM is allowed); anything else is named."""
+    from .frontend.encoding import text_encoding_problem
+    problem = text_encoding_problem(raw)
+    if problem is not None:
+        msg, line = problem
+        raise ConfigError(f"{msg}; a config must be UTF-8 text", file=name, line=line)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ConfigError(f"not UTF-8 text: byte 0x{raw[exc.start]:02x} (Latin-1 or another "
+                          "8-bit encoding?); save the config as UTF-8", file=name, line=line) from None

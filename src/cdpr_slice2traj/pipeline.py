@@ -21,8 +21,9 @@ import numpy as np
 
 from . import __version__
 from .output.assemble import Totals, samples as _samples
-from .config import Config
-from .errors import InputError
+from .config import Config, check_rate_hz
+from .errors import InputError, PlanningError
+from .frontend.pathcsv import read_path_rows
 from .mtts.pathsplit import Subpaths, pathsplit
 from .mtts.planner import Plan, plan_subpaths
 from .types import FEATURE_NAMES, SampleBlock, Toolpaths
@@ -112,42 +113,44 @@ def _run_chunks(work, jobs, fn):
         yield from map(fn, work)
 
 
-def read_path_csv(path: str | Path) -> np.ndarray:
-    """An xyz path file: header ``x,y,z``, one point per row in metres -> (N, 3)."""
-    name = str(path)
-    try:
-        with open(path, "r") as fh:
-            header = fh.readline()
-            cols = [c.strip().lower() for c in header.strip().split(",")]
-            if cols[:3] != ["x", "y", "z"]:
-                raise InputError(f"header must start with x,y,z, got {header.strip()!r}", file=name, line=1)
-            rows = []
-            for n, text in enumerate(fh, start=2):
-                if not text.strip() or text.lstrip().startswith("#"):
-                    continue
-                parts = text.strip().split(",")
-                try:
-                    vals = [float(v) for v in parts[:3]]
-                except ValueError:
-                    raise InputError("not a number", file=name, line=n, text=text) from None
-                if len(parts) < 3:
-                    raise InputError("needs 3 values x,y,z", file=name, line=n, text=text)
-                if not all(math.isfinite(v) for v in vals):
-                    raise InputError("NaN or infinite coordinate", file=name, line=n, text=text)
-                rows.append(vals)
-    except OSError as exc:
-        raise InputError(f"cannot read path file: {exc.strerror}", file=name) from None
-    pts = np.array(rows, float).reshape(-1, 3)
-    distinct = np.concatenate([[True], np.any(np.diff(pts, axis=0) != 0, axis=1)]) if len(pts) else np.zeros(0, bool)
-    if distinct.sum() < 2:
-        raise InputError("a path needs at least two distinct points", file=name)
-    return pts
-
-
-def toolpaths_from_points(points_m: np.ndarray) -> Toolpaths:
-    """One boundary path through the points (duplicates are dropped by PATHSPLIT)."""
+def toolpaths_from_points(points_m: np.ndarray, rows: np.ndarray | None = None) -> Toolpaths:
+    """One boundary path through the points (duplicates are dropped by PATHSPLIT); ``rows``
+    (N,): where each point is in its file (1, 2, ... when not given)."""
     tp = Toolpaths.single(points_m)
-    return tp
+    return tp if rows is None else dataclasses.replace(tp, line=np.asarray(rows, np.int64))
+
+
+# Bounds on what one run holds in memory at once, checked from the front end's output
+# before anything of that size is made (the figures: about 100 bytes a point or sample)
+MAX_PATH_POINTS = 1 << 24         # path points after PATHSPLIT's resampling, all held
+MAX_DWELL_SAMPLES = 1 << 24       # samples of one dwell (made as one block)
+MAX_CHUNK_SAMPLES = 1 << 25       # samples of one planned chunk (made as one block)
+_CHUNK_POINTS = 200_000           # path points per planned chunk
+_STREAM_CHUNK_POINTS = 20_000     # the same, streamed (at 1 kHz)
+
+
+def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, rows: bool = False) -> None:
+    """Refuse a job whose resampled path or whose dwells would not fit the bounds above;
+    ``rows``: the input is a path file (its locations are rows, not G-code lines)."""
+    pts = np.asarray(tp.points_m, float)
+    seg = cfg.planner.segment_length_m
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
+    est = len(pts) + length / seg
+    if not est <= MAX_PATH_POINTS:
+        raise InputError(f"the path is {length:.4g} m long: about {est:.3g} points at "
+                         f"planner.segment_length_m = {seg:g} m, more than the limit of "
+                         f"{MAX_PATH_POINTS} held at once; plan the print in parts or raise "
+                         "planner.segment_length_m", file=name)
+    dw = tp.dwells
+    if len(dw.duration_s):
+        n = np.asarray(dw.duration_s, float) * rate_hz
+        w = int(np.argmax(n))
+        if not n[w] <= MAX_DWELL_SAMPLES:
+            where = {"row" if rows else "line": int(dw.line[w])}
+            raise InputError(f"a dwell of {float(dw.duration_s[w]):.6g} s is {n[w]:.3g} samples at "
+                             f"{rate_hz:g} Hz, more than the limit of {MAX_DWELL_SAMPLES} for one "
+                             f"dwell ({MAX_DWELL_SAMPLES / rate_hz:.0f} s at this rate); split it "
+                             "into shorter dwells", file=name, **where)
 
 
 def _worker_init():
@@ -216,6 +219,8 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     chunks are planned only as :func:`iter_samples` consumes them (once), and the job's
     duration and summary are complete after that."""
     rate = float(rate_hz or cfg.output.rate_hz)
+    check_rate_hz(rate, "the output rate")
+    check_size(tp, cfg, rate, name)
     t0 = time.perf_counter()
     sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
     quantum = 1.0 / rate
@@ -224,10 +229,12 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     # chunks of at most 200,000 points, and about 16 per worker: a chunk's cost follows
     # its print time, not its points, so many small chunks keep the workers evenly busy
     # (the output does not depend on the chunking: subpaths are independent)
-    target = 200_000 if jobs <= 1 else min(200_000, max(2_000, len(sub.points_m) // (16 * jobs) + 1))
+    target = (_CHUNK_POINTS if jobs <= 1 else
+              min(_CHUNK_POINTS, max(2_000, len(sub.points_m) // (16 * jobs) + 1)))
     if stream:
-        # a streamed chunk's profiles are what is held in memory: keep them small
-        target = min(target, 20_000)
+        # a streamed chunk's profiles and samples are what is held in memory: keep them
+        # small, the smaller the higher the rate
+        target = min(target, max(1, int(_STREAM_CHUNK_POINTS * min(1.0, 1000.0 / rate))))
     work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
     report = progress or (lambda done, total, n: None)
     report(0, len(work), int(sub.n))
@@ -247,20 +254,24 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     return job
 
 
+def _bounded(plans, rate_hz: float, name: str):
+    """The plans, each refused before it is sampled if its samples would not fit
+    :data:`MAX_CHUNK_SAMPLES`."""
+    for plan in plans:
+        n = float(np.sum(np.ceil(np.asarray(plan.duration_s, float) * rate_hz)))
+        if not n <= MAX_CHUNK_SAMPLES:
+            raise PlanningError(f"one stretch of the print takes {n / rate_hz:.6g} s, {n:.3g} "
+                                f"samples at {rate_hz:g} Hz, more than the limit of "
+                                f"{MAX_CHUNK_SAMPLES} made at once; lower the rate", file=name)
+        yield plan
+
+
 def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
     """Controller-rate samples of the whole job, streamed in blocks."""
     cfg = job.cfg
-    yield from _samples(iter(job.plans), job.toolpaths, job.rate_hz, cfg.anchors(), cfg.robot.mass_kg,
+    yield from _samples(_bounded(iter(job.plans), job.rate_hz, job.name), job.toolpaths, job.rate_hz, cfg.anchors(), cfg.robot.mass_kg,
                         cfg.robot.gravity_mps2, block_size=block_size, totals=job.totals,
                         motor=cfg.robot.motor, spool_radius_m=cfg.robot.spool_radius_m)
-
-
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def metadata(job: Job) -> dict[str, str]:
@@ -350,7 +361,7 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
 
     Returns the toolpaths (robot frame, SI) and a few figures for the summary.
     """
-    from .frontend.gcode import parse_gcode
+    from .frontend.gcode import no_motion_text, parse_gcode
     from .frontend.segment import segment
     from .smooth.fill import smooth_fill
     from .frontend.workspace import check_toolpaths_workspace
@@ -363,24 +374,9 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
     # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
     tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))
     if tp.n_paths == 0:
-        raise InputError(_no_motion_text(moves), file=name)
+        raise InputError(no_motion_text(moves), file=name)
     check_toolpaths_workspace(tp, cfg, name)
     return tp, {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
-
-
-def _no_motion_text(moves) -> str:
-    """Why a G-code file gives nothing to plan (a firmware macro, a config file ...)."""
-    from .frontend.gcode import DWELL, E_ONLY
-
-    kinds = np.asarray(moves.kind)
-    what = [f"{moves.n_lines} lines", f"{len(moves.event_text)} commands kept as events"]
-    if moves.event_text:
-        what[-1] += f" (first: {moves.event_text[0].strip()[:40]!r} at line {int(moves.event_line[0])})"
-    n_dw, n_e = int(np.count_nonzero(kinds == DWELL)), int(np.count_nonzero(kinds == E_ONLY))
-    if n_dw or n_e:
-        what.append(f"{n_dw} dwells and {n_e} extruder-only moves")
-    return ("no motion to plan: no G0/G1/G2/G3/G28 in the file moves the end-effector ("
-            + ", ".join(what) + ")")
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
@@ -394,8 +390,16 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
     is_csv = str(path).lower().endswith(".csv")
     info = {}
     if is_csv:
-        tp = toolpaths_from_points(read_path_csv(path))
-        sha = file_sha256(path)
+        from .frontend.workspace import check_toolpaths_workspace
+        if data is None:
+            try:
+                data = Path(path).read_bytes()
+            except OSError as exc:
+                raise InputError(f"cannot read path file: {exc.strerror}", file=str(path)) from None
+        tp = toolpaths_from_points(*read_path_rows(path, data))
+        # on the points as given, before PATHSPLIT resamples them
+        check_toolpaths_workspace(tp, cfg, str(path), rows=True)
+        sha = hashlib.sha256(data).hexdigest()
     else:
         if data is None:
             try:

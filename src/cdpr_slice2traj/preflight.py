@@ -94,7 +94,7 @@ def _vertical_scan(cfg: Config) -> dict:
 
 def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     """Parse and segment the G-code; where the part is and whether it fits."""
-    from .frontend.gcode import parse_gcode
+    from .frontend.gcode import no_motion_text, parse_gcode
     from .frontend.segment import robot_to_bed, robot_to_bed_vector, segment
     from .smooth.fill import smooth_fill
     from .types import TRAVEL
@@ -117,8 +117,8 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     out = {"file": name, "gcode_lines": int(moves.n_lines), "paths": int(tp.n_paths),
            "points": int(len(pts)), "warnings": list(tp.warnings)}
     if len(pts) == 0:
-        out.update(fits=True, empty=True)
-        return out
+        # what the planner refuses, the pre-flight refuses too
+        raise InputError(no_motion_text(moves), file=name)
     off = np.asarray(tp.offsets, np.int64)
     pid = np.repeat(np.arange(tp.n_paths), np.diff(off))
     printed = np.asarray(tp.kind)[pid] != TRAVEL
@@ -133,7 +133,7 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     m, cab = _margins(pts, cfg)
     bad = ~(m > 0)
     w = int(np.argmin(m))
-    out.update(empty=False, fits=bool(not bad.any()), outside_points=int(bad.sum()),
+    out.update(fits=bool(not bad.any()), outside_points=int(bad.sum()),
                worst_margin_npkg=float(m[w]), worst_margin_n=float(m[w] * mass),
                worst_cable=int(cab[w]) + 1, worst_line=int(tp.line[w]),
                worst_gcode_mm=robot_to_bed(pts[w][None], bed)[0].tolist(),
@@ -316,55 +316,51 @@ def format_report(rep: dict) -> str:
     if part is not None:
         lines += ["", f"Part: {part['file']} ({part['gcode_lines']} lines, {part['paths']} paths, "
                       f"{part['points']} path points)"]
-        if part.get("empty"):
-            lines.append("  no motion: nothing to check")
+        for key, what in (("extent_printed", "printed"), ("extent_all", "all motion")):
+            e = part.get(key)
+            if e is None:
+                continue
+            lines.append(f"  {what + ' extent':<22} G-code {_v(e['gcode_min_mm'], '{:.1f}')} .. "
+                         f"{_v(e['gcode_max_mm'], '{:.1f}')} mm")
+            lines.append(f"  {'':<22} robot  {_v(e['robot_min_m'])} .. {_v(e['robot_max_m'])} m")
+        wm = part["worst_margin_npkg"]
+        wm_txt = (f"{wm:.3f} N/kg ({part['worst_margin_n']:.3f} N)" if math.isfinite(wm)
+                  else "undefined (a point level with the anchors)")
+        lines.append(f"  worst static margin    {wm_txt}, cable {part['worst_cable']} at line "
+                     f"{part['worst_line']}, G-code {_v(part['worst_gcode_mm'], '{:.1f}')} mm")
+        if part["fits"]:
+            lines.append("  FITS: every path point (travel included) is inside the static workspace")
+            room = part.get("room_mm")
+            if room:
+                lines.append(f"  room to move the part  {_room_text(room)} (G-code frame, +z up; "
+                             f"how far it can go and still fit)")
         else:
-            for key, what in (("extent_printed", "printed"), ("extent_all", "all motion")):
-                e = part.get(key)
-                if e is None:
-                    continue
-                lines.append(f"  {what + ' extent':<22} G-code {_v(e['gcode_min_mm'], '{:.1f}')} .. "
-                             f"{_v(e['gcode_max_mm'], '{:.1f}')} mm")
-                lines.append(f"  {'':<22} robot  {_v(e['robot_min_m'])} .. {_v(e['robot_max_m'])} m")
-            wm = part["worst_margin_npkg"]
-            wm_txt = (f"{wm:.3f} N/kg ({part['worst_margin_n']:.3f} N)" if math.isfinite(wm)
-                      else "undefined (a point level with the anchors)")
-            lines.append(f"  worst static margin    {wm_txt}, cable {part['worst_cable']} at line "
-                         f"{part['worst_line']}, G-code {_v(part['worst_gcode_mm'], '{:.1f}')} mm")
-            if part["fits"]:
-                lines.append("  FITS: every path point (travel included) is inside the static workspace")
-                room = part.get("room_mm")
-                if room:
-                    lines.append(f"  room to move the part  {_room_text(room)} (G-code frame, +z up; "
-                                 f"how far it can go and still fit)")
+            rr = part["outside_line_ranges"]
+            more = part["outside_line_range_count"] - len(rr)
+            shown = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in rr) + (
+                f" and {more} more ranges" if more > 0 else "")
+            lines.append(f"  DOES NOT FIT: {part['outside_points']} of {part['points']} path points "
+                         f"are outside the static workspace (lines {shown})")
+            mv = part.get("move")
+            if mv is None:
+                lines.append("  no translation of the part fits it in the workspace (the part is "
+                             "larger than the workspace at these tension limits)")
             else:
-                rr = part["outside_line_ranges"]
-                more = part["outside_line_range_count"] - len(rr)
-                shown = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in rr) + (
-                    f" and {more} more ranges" if more > 0 else "")
-                lines.append(f"  DOES NOT FIT: {part['outside_points']} of {part['points']} path points "
-                             f"are outside the static workspace (lines {shown})")
-                mv = part.get("move")
-                if mv is None:
-                    lines.append("  no translation of the part fits it in the workspace (the part is "
-                                 "larger than the workspace at these tension limits)")
-                else:
-                    lines.append(f"  move the part by       {_v(mv['gcode_mm'], '{:+.1f}')} mm in the "
-                                 f"G-code frame ({mv['distance_mm']:.1f} mm)")
-                    lines.append(f"  i.e. set               gcode.bed.origin_m: "
-                                 f"[{', '.join(f'{v:.4f}' for v in mv['new_bed_origin_m'])}]")
-                    mh = part.get("move_horizontal")
-                    if mh is None:
-                        lines.append("  keeping its height:    no horizontal move alone fits it")
-                    elif np.linalg.norm(np.subtract(mh["robot_m"], mv["robot_m"])) > 1e-4:
-                        lines.append(f"  keeping its height:    {_v(mh['gcode_mm'], '{:+.1f}')} mm -> "
-                                     f"gcode.bed.origin_m: "
-                                     f"[{', '.join(f'{v:.4f}' for v in mh['new_bed_origin_m'])}]")
-            for w in part["warnings"][:5]:
-                lines.append(f"  note: {w}")
+                lines.append(f"  move the part by       {_v(mv['gcode_mm'], '{:+.1f}')} mm in the "
+                             f"G-code frame ({mv['distance_mm']:.1f} mm)")
+                lines.append(f"  i.e. set               gcode.bed.origin_m: "
+                             f"[{', '.join(f'{v:.4f}' for v in mv['new_bed_origin_m'])}]")
+                mh = part.get("move_horizontal")
+                if mh is None:
+                    lines.append("  keeping its height:    no horizontal move alone fits it")
+                elif np.linalg.norm(np.subtract(mh["robot_m"], mv["robot_m"])) > 1e-4:
+                    lines.append(f"  keeping its height:    {_v(mh['gcode_mm'], '{:+.1f}')} mm -> "
+                                 f"gcode.bed.origin_m: "
+                                 f"[{', '.join(f'{v:.4f}' for v in mh['new_bed_origin_m'])}]")
+        for w in part["warnings"][:5]:
+            lines.append(f"  note: {w}")
     lines += ["", "verdict: " + ("OK" if rep["ok"] else "NOT OK")
-              + (" (no motion in the G-code: nothing to fit)" if part is not None and part.get("empty") else
-                 " (the part fits)" if part is not None and rep["ok"] else
+              + (" (the part fits)" if part is not None and rep["ok"] else
                  " (the part does not fit)" if part is not None else
                  " (the workspace at the bed is not empty)" if rep["ok"] else
                  " (no workspace at the bed)")]

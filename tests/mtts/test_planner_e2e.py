@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.config import load_config
+from cdpr_slice2traj.frontend.pathcsv import read_path_csv
 
 RATE = 1000.0
 DT = 1.0 / RATE
@@ -77,7 +78,7 @@ def cfg(helpers):
 
 @pytest.fixture(scope="module")
 def paper(helpers, cfg):
-    pts = pipeline.read_path_csv(helpers.ROOT / "samples" / "paper_path.csv")
+    pts = read_path_csv(helpers.ROOT / "samples" / "paper_path.csv")
     job, out = run(pts, cfg)
     return pts, job, out
 

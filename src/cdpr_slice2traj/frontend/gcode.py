@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from . import _gcode_kernels as _k
-from ..errors import GcodeError, InputError
+from ..errors import GcodeError, InputError, shown
+from .encoding import text_encoding_problem
 
 MOTION, E_ONLY, DWELL = 0, 1, 2          # record kinds
 FLAG_VERTEX = 1    # record ends a G-code command (an original G-code vertex)
@@ -43,7 +44,7 @@ FLAG_ARC = 2       # record is a point on a G2/G3 arc
 FLAG_G0 = 4        # came from G0 (or G28)
 
 __all__ = ["MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX", "FLAG_ARC", "FLAG_G0", "Moves",
-           "parse_gcode", "parse_gcode_file"]
+           "parse_gcode", "parse_gcode_file", "no_motion_text"]
 
 _AXES = "XYZ"
 _MAX_LISTED_LINES = 5
@@ -101,6 +102,9 @@ def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 
     if not 0 < arc_max_angle_deg <= 180:
         raise ValueError(f"arc_max_angle_deg must be in (0, 180], got {arc_max_angle_deg!r}")
 
+    problem = text_encoding_problem(data)
+    if problem is not None:
+        raise GcodeError(problem[0], file=name, line=problem[1])
     buf = np.frombuffer(data, dtype=np.uint8)
     nl = data.count(b"\n")
     cap = nl + min(2 * nl, 1 << 22) + 1024   # room for arc points; untouched pages are free
@@ -149,6 +153,20 @@ def parse_gcode_file(path, **kw) -> Moves:
             raise InputError(f"cannot read G-code: {exc.strerror or exc}", file=name) from None
     kw.setdefault("name", name)
     return parse_gcode(data, **kw)
+
+
+def no_motion_text(moves: Moves) -> str:
+    """Why a G-code file gives nothing to plan (a firmware macro, a config file, nothing)."""
+    kinds = np.asarray(moves.kind)
+    what = [f"{moves.n_lines} lines", f"{len(moves.event_text)} commands kept as events"]
+    if moves.event_text:
+        what[-1] += (f" (first: {shown(moves.event_text[0].strip(), 40)} at line "
+                     f"{int(moves.event_line[0])})")
+    n_dw, n_e = int(np.count_nonzero(kinds == DWELL)), int(np.count_nonzero(kinds == E_ONLY))
+    if n_dw or n_e:
+        what.append(f"{n_dw} dwells and {n_e} extruder-only moves")
+    return ("no motion to plan: no G0/G1/G2/G3/G28 in the file moves the end-effector ("
+            + ", ".join(what) + ")")
 
 
 # ---------------------------------------------------------------------------------------

@@ -241,13 +241,23 @@ def _fix_text(pts, an, lo, hi, g, bed) -> str:
     return fix
 
 
-def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>") -> None:
+def _fix_rows_text(pts, an, lo, hi, g) -> str:
+    """The fix for a path file: the translation in the robot frame (it has no bed)."""
+    t = fitting_translation(pts, an, lo, hi, g)
+    if t is None:
+        return "no translation of the path fits it in the workspace"
+    return f"moving every point by ({t[0]:+.4f}, {t[1]:+.4f}, {t[2]:+.4f}) m fits it"
+
+
+def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>",
+                              rows: bool = False) -> None:
     """Raise :class:`WorkspaceError` if any path point is outside the static workspace.
 
-    The message names how many points fail, their G-code lines, the worst point's cable
-    and tension (N and N/kg) and the smallest translation of the whole print that fits
-    (in the G-code frame, and as the change of ``gcode.bed.origin_m``), or says that none
-    does. The error's ``line`` is the first failing G-code line.
+    The message names how many points fail, their G-code lines (``rows``: the rows of a
+    path file), the worst point's cable and tension (N and N/kg) and the smallest
+    translation of the whole print that fits (in the G-code frame, and as the change of
+    ``gcode.bed.origin_m``), or says that none does. The error's ``line`` (``row``) is the
+    first failing one.
     """
     pts = np.asarray(tp.points_m, float)
     if len(pts) == 0:
@@ -274,12 +284,16 @@ def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>")
         side = "below the minimum" if t_w <= lo else "above the maximum"
         worst = (f"cable {k + 1} needs {t_w * mass:.3g} N ({t_w:.3g} N/kg), {side}")
     lim = f"({lo:g}, {hi:g}) N/kg" if math.isfinite(hi) else f"above {lo:g} N/kg"
+    unit = "row" if rows else "line"
+    at = (f"({pts[w, 0]:.4g}, {pts[w, 1]:.4g}, {pts[w, 2]:.4g}) m" if rows else
+          f"G-code ({pg[0]:.1f}, {pg[1]:.1f}, {pg[2]:.1f}) mm")
     head = (f"{int(bad.sum())} of {len(pts)} path points are outside the static workspace "
-            f"(static cable tensions must stay within {lim}): G-code lines "
-            f"{_fmt_runs(_line_runs(bad, np.asarray(tp.line)))}; worst at line {int(tp.line[w])}, "
-            f"G-code ({pg[0]:.1f}, {pg[1]:.1f}, {pg[2]:.1f}) mm: {worst}")
-    fix = _fix_text(pts, an, lo, hi, g, bed)
-    raise WorkspaceError(f"{head}; {fix}", file=name, line=int(tp.line[np.flatnonzero(bad)[0]]))
+            f"(static cable tensions must stay within {lim}): {'' if rows else 'G-code '}{unit}s "
+            f"{_fmt_runs(_line_runs(bad, np.asarray(tp.line)))}; worst at {unit} {int(tp.line[w])}, "
+            f"{at}: {worst}")
+    fix = _fix_text(pts, an, lo, hi, g, bed) if not rows else _fix_rows_text(pts, an, lo, hi, g)
+    first = int(tp.line[np.flatnonzero(bad)[0]])
+    raise WorkspaceError(f"{head}; {fix}", file=name, **({"row": first} if rows else {"line": first}))
 
 
 def workspace_extent(cfg: Config, z_robot_m: float, resolution_m: float = 0.01) -> dict:

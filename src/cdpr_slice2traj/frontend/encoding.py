@@ -1,0 +1,38 @@
+"""Is an input file text at all? UTF-16/32 and binary files named before parsing.
+
+A G-code, path or config file is ASCII or UTF-8 text. Read as bytes, a UTF-16 file is
+every other byte NUL, so a parser would see no command it knows (and call the file "no
+motion"); a binary file is noise. Both are told apart here by their first bytes and the
+first NUL byte, which no text file has.
+"""
+from __future__ import annotations
+
+_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32 text (little-endian byte order mark)"),
+         (b"\x00\x00\xfe\xff", "UTF-32 text (big-endian byte order mark)"),
+         (b"\xff\xfe", "UTF-16 text (little-endian byte order mark)"),
+         (b"\xfe\xff", "UTF-16 text (big-endian byte order mark)"))
+_MAGIC = ((b"GCDE", "binary G-code (Prusa .bgcode)"),
+          (b"\x89PNG", "a PNG image"), (b"PK\x03\x04", "a zip archive"),
+          (b"\x1f\x8b", "gzip-compressed data"), (b"\x89MCAP", "an MCAP file"))
+_SNIFF = 4096              # bytes looked at for UTF-16 without a byte order mark
+
+
+def text_encoding_problem(data: bytes) -> tuple[str, int] | None:
+    """``(what the file is, 1-based line of the evidence)`` if ``data`` is not ASCII /
+    UTF-8 text, else None. Checks: byte order marks of UTF-16 and UTF-32, a few binary
+    formats by their magic bytes, UTF-16 without a mark (NUL at every other byte), and
+    any NUL byte."""
+    for mark, what in _BOMS:
+        if data.startswith(mark):
+            return f"is {what}, not UTF-8; convert it (iconv -f UTF-16 -t UTF-8)", 1
+    for magic, what in _MAGIC:
+        if data.startswith(magic):
+            return f"is {what}, not text", 1
+    nul = data.find(b"\x00")
+    if nul < 0:
+        return None
+    head = data[:_SNIFF]
+    if len(head) >= 4 and (head[1::2].count(0) > 0.9 * (len(head) // 2)
+                           or head[0::2].count(0) > 0.9 * ((len(head) + 1) // 2)):
+        return "looks like UTF-16 text (a NUL byte every other byte), not UTF-8; convert it", 1
+    return f"is not a text file (binary data: a NUL byte at offset {nul})", data.count(b"\n", 0, nul) + 1
