@@ -47,10 +47,12 @@ def shared_gcode() -> Path:
 
 @pytest.fixture(autouse=True)
 def _keep_sigterm():
-    """``plan`` installs a SIGTERM handler; do not leave it behind in the test process."""
-    old = signal.getsignal(signal.SIGTERM)
+    """``plan`` installs SIGTERM and SIGHUP handlers; do not leave them behind in the test
+    process."""
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGHUP)
     yield
-    signal.signal(signal.SIGTERM, old)
+    signal.signal(signal.SIGTERM, old[0])
+    signal.signal(signal.SIGHUP, old[1])
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -399,14 +401,17 @@ def test_one_sigint_after_a_second_leaves_nothing(tmp_path, cache):
 
 
 def test_interrupt_handler_restored_after_plan(small_csv, tmp_path):
-    """``plan`` handles Ctrl-C and SIGTERM itself, and gives the caller's handlers back."""
-    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    """``plan`` handles Ctrl-C, SIGTERM and SIGHUP itself, and gives the caller's handlers
+    back."""
+    sigs = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    before = [signal.getsignal(s) for s in sigs]
     res = cli(small_csv, "-c", CONFIG, "-o", tmp_path / "o.csv", "-q")
     assert res.exit_code == 0, res.stderr
-    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert [signal.getsignal(s) for s in sigs] == before
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_signal_while_writing_leaves_nothing(tmp_path, sig):
     """Wait until the temporary output file exists (planning done, writing), then signal.
 
@@ -426,8 +431,8 @@ def test_signal_while_writing_leaves_nothing(tmp_path, sig):
     assert proc.poll() is None, "the run finished before it could be interrupted"
     proc.send_signal(sig)
     err = _interrupted_cleanly(proc, out)
-    assert proc.returncode in (130, -sig), (proc.returncode, err)
-    assert "interrupted; no output written" in err
+    assert proc.returncode in (128 + sig, -sig), (proc.returncode, err)
+    assert "no output written" in err
 
 
 # ---------------------------------------------------------------------------- bad input

@@ -304,6 +304,6 @@ def test_no_motion_is_a_clear_error_not_an_empty_trajectory(case, tmp_path):
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith(f"cdpr-plan: error: {g}: no motion to plan")
     assert not out.exists()
-    # check-config says so too, with a verdict rather than an error
-    res = CliRunner().invoke(main, ["check-config", str(CFG_PATH), str(g)])
-    assert res.exit_code == 0 and "no motion" in res.output and "Traceback" not in res.output
+    # check-config refuses it the same way
+    pre = CliRunner().invoke(main, ["check-config", str(CFG_PATH), str(g)])
+    assert pre.exit_code == InputError.exit_code and pre.stderr == res.stderr

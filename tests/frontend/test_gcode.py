@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.frontend._gcode_kernels import parse_number
+from cdpr_slice2traj.frontend.lexer import parse_number
 from cdpr_slice2traj.errors import GcodeError, InputError
 from cdpr_slice2traj.frontend.gcode import (DWELL, E_ONLY, FLAG_ARC, FLAG_G0, FLAG_VERTEX, MOTION,
                                    Moves, parse_gcode, parse_gcode_file)
@@ -531,7 +531,7 @@ def test_every_file_in_shared_gcode_parses():
 
 
 def test_constants_match_the_kernel():
-    from cdpr_slice2traj.frontend import _gcode_kernels as k
+    from cdpr_slice2traj.frontend import records as k
     assert (MOTION, E_ONLY, DWELL) == (k.MOTION, k.E_ONLY, k.DWELL) == (0, 1, 2)
     assert (FLAG_VERTEX, FLAG_ARC, FLAG_G0) == (k.FLAG_VERTEX, k.FLAG_ARC, k.FLAG_G0) == (1, 2, 4)
 

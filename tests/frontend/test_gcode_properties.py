@@ -16,7 +16,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdpr_slice2traj.frontend._gcode_kernels import parse_number
+from cdpr_slice2traj.frontend.lexer import parse_number
 from cdpr_slice2traj.errors import GcodeError
 from cdpr_slice2traj.frontend.gcode import DWELL, E_ONLY, FLAG_G0, FLAG_VERTEX, MOTION, parse_gcode
 

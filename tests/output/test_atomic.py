@@ -147,3 +147,63 @@ def test_remove_pending_removes_open_temporaries_only(tmp_path):
             assert atomic._PENDING == set()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["done.csv"]
     assert (tmp_path / "done.csv").read_text() == "a\n"
+
+
+def test_outputs_appear_all_or_none(tmp_path):
+    """The second destination appears meanwhile: neither output is written."""
+    from cdpr_slice2traj.output.atomic import Outputs
+    a, b = tmp_path / "a.csv", tmp_path / "b.json"
+    with pytest.raises(OutputError, match="b.json: exists"):
+        with Outputs(overwrite=False) as outs:
+            outs.add(a, binary=True).write(b"a")
+            outs.add(b, binary=False).write("b")
+            b.write_text("theirs")
+    assert not a.exists() and b.read_text() == "theirs"
+    assert sorted(os.listdir(tmp_path)) == ["b.json"]
+
+
+def test_a_failed_commit_restores_what_it_replaced(tmp_path):
+    from cdpr_slice2traj.output.atomic import Outputs
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_bytes(b"old")
+    with pytest.raises(OutputError):
+        with Outputs(overwrite=True) as outs:
+            outs.add(a, binary=True).write(b"new")
+            outs.add(b, binary=True).write(b"b")
+            for t in tmp_path.glob(".b.csv.*.tmp"):
+                t.unlink()                       # b's rename will fail, after a's
+    assert a.read_bytes() == b"old" and not b.exists()
+    assert sorted(os.listdir(tmp_path)) == ["a.csv"]
+
+
+@pytest.mark.parametrize("spelling", ["same", "dotdot", "symlink", "hardlink"])
+def test_an_input_is_never_a_destination(tmp_path, spelling):
+    src = tmp_path / "in.gcode"
+    src.write_bytes(b"G1 X1\n")
+    (tmp_path / "d").mkdir()
+    dest = {"same": src, "dotdot": tmp_path / "d" / ".." / "in.gcode",
+            "symlink": tmp_path / "lnk", "hardlink": tmp_path / "hard"}[spelling]
+    if spelling == "symlink":
+        os.symlink(src, dest)
+    elif spelling == "hardlink":
+        os.link(src, dest)
+    with pytest.raises(OutputError, match="this command reads"):
+        with atomic_output(dest, overwrite=True, binary=True, inputs=[src]) as f:
+            f.write(b"x")                                # pragma: no cover
+    assert src.read_bytes() == b"G1 X1\n"
+
+
+def test_a_character_device_is_written_as_a_stream(tmp_path):
+    with atomic_output(os.devnull, overwrite=False, binary=True) as f:
+        f.write(b"x")
+    assert not os.path.isfile(os.devnull)
+
+
+def test_write_errors_name_the_destination(tmp_path):
+    import errno as _errno
+    with pytest.raises(OutputError, match="out.csv: cannot write output: No space left"):
+        with atomic_output(tmp_path / "out.csv", overwrite=False, binary=True) as f:
+            f._raw.write = lambda data: (_ for _ in ()).throw(
+                OSError(_errno.ENOSPC, "No space left on device"))
+            f.write(b"x")
+    assert os.listdir(tmp_path) == []

@@ -29,7 +29,8 @@ _FIT_MARGIN = 1e-6        # N/kg kept inside the bounds by a suggested translati
 def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray:
     try:
         return static_tensions_npkg(points_m, anchors_m, g)
-    except np.linalg.LinAlgError:          # a singular point somewhere: solve by Cramer
+    except (np.linalg.LinAlgError, ZeroDivisionError):
+        # a singular point somewhere (level with the anchors, or on one): solve by Cramer
         return _cramer(np.ascontiguousarray(points_m, float),
                        np.ascontiguousarray(anchors_m, float), g)
 
@@ -38,9 +39,13 @@ def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray
 def _f_at(qx, qy, qz, an, g):
     """Static tensions (3,) at one point, Cramer's rule on M f = (0, 0, g); nan if singular."""
     e = np.empty((3, 3))
+    out = np.empty(3)
     for k in range(3):
         dx, dy, dz = qx - an[k, 0], qy - an[k, 1], qz - an[k, 2]
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not n > 0:                                   # on the anchor: no cable direction
+            out[:] = np.nan
+            return out
         e[k, 0], e[k, 1], e[k, 2] = dx / n, dy / n, dz / n
     c0 = e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]          # (e2 x e3)_z
     c1 = e[2, 0] * e[0, 1] - e[2, 1] * e[0, 0]          # (e3 x e1)_z
@@ -48,7 +53,6 @@ def _f_at(qx, qy, qz, an, g):
     det = (e[0, 0] * (e[1, 1] * e[2, 2] - e[1, 2] * e[2, 1])
            - e[0, 1] * (e[1, 0] * e[2, 2] - e[1, 2] * e[2, 0])
            + e[0, 2] * (e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]))
-    out = np.empty(3)
     if abs(det) < 1e-14:
         out[:] = np.nan
         return out
