@@ -397,7 +397,7 @@ def test_one_sigint_after_a_second_leaves_nothing(tmp_path, cache):
     proc.send_signal(signal.SIGINT)
     err = _interrupted_cleanly(proc, out)
     assert proc.returncode == 130, (proc.returncode, err)
-    assert "interrupted; no output written" in err
+    assert "interrupted (SIGINT); no output written" in err
 
 
 def test_interrupt_handler_restored_after_plan(small_csv, tmp_path):

@@ -402,3 +402,9 @@ def test_no_numpy_warnings(work, rows):
         res = cli("w.csv", "-c", "robot.yaml", "-o", "o.csv")
     one_error(res, 4)
     assert "RuntimeWarning" not in res.stderr
+
+
+@pytest.mark.parametrize("jobs", ["0", "-3", "100000"])
+def test_absurd_worker_counts_are_refused(work, jobs):
+    line = one_error(cli("p.csv", "-c", "robot.yaml", "-o", "o.csv", "-j", jobs), 2)
+    assert "-j must be between 1 and" in line and temporaries(work) == []

@@ -178,7 +178,7 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         rf = outs.add(report_path, binary=False) if report_path else None
         data = sys.stdin.buffer.read() if input == "-" else None
         name = "<stdin>" if input == "-" else input
-        n_jobs = jobs or pipeline.default_jobs()
+        n_jobs = _jobs(jobs, pipeline.default_jobs())
         bar = _Progress(enabled=not quiet and _stderr_is_tty())
         bar.status(f"reading {name} ...")
         # streamed: each chunk is planned, sampled, written and dropped in turn, so memory
@@ -198,7 +198,17 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
             json.dump(summ, rf, indent=2, default=_json_default)
             rf.write("\n")
     if not quiet:
-        click.echo(format_summary(summ), err=True)
+        click.echo("\n".join(printable(ln) for ln in format_summary(summ).split("\n")), err=True)
+
+
+def _jobs(jobs: int | None, cores: int) -> int:
+    """-j N: worker processes, at least 1 and at most 4 per core (each is a process)."""
+    if jobs is None:
+        return cores
+    if not 1 <= jobs <= 4 * cores:
+        raise click.BadParameter(f"-j must be between 1 and {4 * cores} (4 per core on "
+                                 f"{cores} cores), got {jobs}")
+    return jobs
 
 
 def _located(exc: BaseException, input: str) -> BaseException:

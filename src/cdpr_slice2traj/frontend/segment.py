@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..config import Bed, Config
+from ..errors import shown
 from ..types import BOUNDARY, FEATURE_CODES, TRAVEL, Dwells, Events, Toolpaths
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -97,44 +98,12 @@ def speed_caps_mps(feed_mmps: np.ndarray, mode: str, scale: float = 1.0) -> np.n
     return np.where(ok, f * k / 1000.0, np.inf)
 
 
-def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
-    """Cut parsed moves into boundary / fill / travel paths in the robot frame (m, z down).
-
-    Fills every field of :class:`Toolpaths`: points, offsets, kind, e_mm, line (the
-    record's line; a path's first point takes the line of its first move), speed_cap_mps
-    (from the feedrate and ``gcode.feedrate``: honour F/1000, scale F*scale/1000, ignore
-    inf; no feed -> inf), exact (G-code vertices and arc points of boundary paths, and
-    every path's end points), dwells, events and warnings (the parser's first).
-    """
-    gc = cfg.gcode
-    pos = np.asarray(moves.pos_mm, dtype=float).reshape(-1, 3)
-    m = len(pos)
-    e = np.asarray(moves.e_mm, dtype=float).reshape(m)
-    rkind = np.asarray(moves.kind).reshape(m)
-    flags = np.asarray(moves.flags).astype(np.int64).reshape(m)
-    feed = np.asarray(moves.feed_mmps, dtype=float).reshape(m)
-    line = np.asarray(moves.line, dtype=np.int64).reshape(m)
+def _record_kinds(moves, gc, moving, extruding, line, name: str, warnings: list) -> np.ndarray:
+    """Path kind of each record (M,) int8: TRAVEL for moves without extrusion, the kind
+    of its feature tag for extruding ones (BOUNDARY when the tag is missing or unknown,
+    with a warning appended to ``warnings``), -1 for records that do not move."""
+    m = len(moving)
     feature = np.asarray(moves.feature, dtype=np.int64).reshape(m)
-    dwell_s = np.asarray(moves.dwell_s, dtype=float).reshape(m)
-    start = np.asarray(moves.start_mm, dtype=float).reshape(3)
-    warnings = list(moves.warnings)
-
-    prev_pos = np.empty_like(pos)
-    prev_e = np.empty_like(e)
-    if m:
-        prev_pos[0], prev_pos[1:] = start, pos[:-1]
-        prev_e[0], prev_e[1:] = float(moves.start_e_mm), e[:-1]
-    d = pos - prev_pos
-    seg2 = np.einsum("ij,ij->i", d, d)
-    de = e - prev_e
-
-    motion = rkind == MOTION
-    moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
-    # An E change without (measurable) motion is an E-only move at rest.
-    e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
-    dwell = rkind == DWELL
-    extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
-
     # feature tag -> kind; slot n_names stands for "no tag"
     names = tuple(moves.feature_names)
     table = np.full(len(names) + 1, BOUNDARY, np.int8)
@@ -160,9 +129,51 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
                 warnings.append(f"{name}: {n} extruding moves have no feature tag (first at line "
                                 f"{line[r]}); they are treated as boundary (followed exactly)")
             else:
-                warnings.append(f"{name}: feature tag {names[slot]!r} is not in gcode.features "
+                warnings.append(f"{name}: feature tag {shown(names[slot])} is not in gcode.features "
                                 f"({n} moves, first at line {line[r]}); treated as boundary "
                                 f"(followed exactly)")
+
+    return rec_kind
+
+
+def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
+    """Cut parsed moves into boundary / fill / travel paths in the robot frame (m, z down).
+
+    Fills every field of :class:`Toolpaths`: points, offsets, kind, e_mm, line (the
+    record's line; a path's first point takes the line of its first move), speed_cap_mps
+    (from the feedrate and ``gcode.feedrate``: honour F/1000, scale F*scale/1000, ignore
+    inf; no feed -> inf), exact (G-code vertices and arc points of boundary paths, and
+    every path's end points), dwells, events and warnings (the parser's first).
+    """
+    gc = cfg.gcode
+    pos = np.asarray(moves.pos_mm, dtype=float).reshape(-1, 3)
+    m = len(pos)
+    e = np.asarray(moves.e_mm, dtype=float).reshape(m)
+    rkind = np.asarray(moves.kind).reshape(m)
+    flags = np.asarray(moves.flags).astype(np.int64).reshape(m)
+    feed = np.asarray(moves.feed_mmps, dtype=float).reshape(m)
+    line = np.asarray(moves.line, dtype=np.int64).reshape(m)
+    dwell_s = np.asarray(moves.dwell_s, dtype=float).reshape(m)
+    start = np.asarray(moves.start_mm, dtype=float).reshape(3)
+    warnings = list(moves.warnings)
+
+    prev_pos = np.empty_like(pos)
+    prev_e = np.empty_like(e)
+    if m:
+        prev_pos[0], prev_pos[1:] = start, pos[:-1]
+        prev_e[0], prev_e[1:] = float(moves.start_e_mm), e[:-1]
+    d = pos - prev_pos
+    seg2 = np.einsum("ij,ij->i", d, d)
+    de = e - prev_e
+
+    motion = rkind == MOTION
+    moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
+    # An E change without (measurable) motion is an E-only move at rest.
+    e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
+    dwell = rkind == DWELL
+    extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
+
+    rec_kind = _record_kinds(moves, gc, moving, extruding, line, name, warnings)
 
     cap = speed_caps_mps(feed, gc.feedrate, gc.feedrate_scale)
 
