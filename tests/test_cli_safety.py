@@ -408,3 +408,18 @@ def test_no_numpy_warnings(work, rows):
 def test_absurd_worker_counts_are_refused(work, jobs):
     line = one_error(cli("p.csv", "-c", "robot.yaml", "-o", "o.csv", "-j", jobs), 2)
     assert "-j must be between 1 and" in line and temporaries(work) == []
+
+
+def test_plot_figures_all_or_none_and_not_clobbered(work):
+    pytest.importorskip("matplotlib")
+    figs = work / "figs"
+    figs.mkdir()
+    (figs / "timeseries.png").write_bytes(b"mine")
+    line = one_error(cli("plot", "p.csv", "-c", "robot.yaml", "-o", figs), 6)
+    assert "timeseries.png: exists; use --overwrite" in line
+    assert os.listdir(figs) == ["timeseries.png"] and (figs / "timeseries.png").read_bytes() == b"mine"
+    res = cli("plot", "p.csv", "-c", "robot.yaml", "-o", figs, "--overwrite")
+    assert res.exit_code == 0, res.stderr
+    assert (figs / "timeseries.png").read_bytes().startswith(b"\x89PNG")
+    assert sorted(Path(p).name for p in res.stdout.split()) == sorted(os.listdir(figs))
+    assert temporaries(work) == []

@@ -1,6 +1,6 @@
 """``cdpr-plan check-config``: pre-flight checks of a robot config, and of a part on it.
 
-Without a G-code file: the static tension workspace (design.md section 3, paper eq. 22:
+Without a G-code file: the static tension workspace (paper eq. 22:
 every static cable tension strictly inside (tau_min, tau_max)) at the bed's height and at a
 few print heights above it: extent, area, tension margin at the section's centre and at
 its best point, and the heights at which the workspace exists at all.

@@ -1,4 +1,4 @@
-"""Parsed G-code moves -> tagged polylines in the robot frame (design.md section 1).
+"""Parsed G-code moves -> tagged polylines in the robot frame.
 
 Every motion record is tagged boundary, fill or travel. A record that moves without
 extruding (dE <= 0, or a G0) is travel; an extruding record takes its kind from

@@ -1,4 +1,4 @@
-"""Static tension workspace (design.md section 3, paper eq. 22).
+"""Static tension workspace (paper eq. 22).
 
 A point is usable only if its static tensions ``f = W g`` (``W = M^-1``) satisfy
 ``tau_min < f_k < tau_max`` for every cable, strictly. A path point outside cannot be
