@@ -150,6 +150,9 @@ def test_check_json_never_onto_its_inputs_and_not_clobbered(work):
     res = cli("check", "t.csv", "-c", "robot.yaml", "--json", "r.json", "--overwrite")
     assert res.exit_code == 0 and (work / "r.json").read_text().startswith("{")
     assert temporaries(work) == []
+    if Path("/dev/full").exists():
+        line = one_error(cli("check", "t.csv", "-c", "robot.yaml", "--json", "/dev/full"), 6)
+        assert "/dev/full: cannot write output: No space left on device" in line
 
 
 # ------------------------------------------------------------------ atomic multi-output

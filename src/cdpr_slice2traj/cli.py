@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import signal
@@ -60,6 +61,10 @@ def _fail(exc: BaseException, verbose: bool) -> None:
     code = exc.exit_code if isinstance(exc, CdprError) else 1
     if isinstance(exc, click.BadParameter):
         code = 2
+    if isinstance(exc, OSError) and exc.errno == errno.EPIPE:
+        # the report on standard output lost its reader (| head): an output error
+        from .output.atomic import STDOUT_NAME, write_error
+        exc, code = write_error(exc, STDOUT_NAME), OutputError.exit_code
     _say(f"cdpr-plan: error: {exc}")
     sys.exit(code)
 
@@ -360,7 +365,13 @@ def check_cmd(trajectory, config_path, json_out, overwrite, verbose):
             with Outputs(overwrite=overwrite, inputs=(trajectory, config_path)) as outs:
                 # the checker writes its report to the path given: a temporary file here
                 target = outs.reserve(json_out) if json_out is not None else None
-                code = check_main(trajectory, cfg, json_out=target)
+                try:
+                    code = check_main(trajectory, cfg, json_out=target)
+                except OSError as exc:
+                    full = exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+                    if target is None or target == "-" or not (full or exc.filename == target):
+                        raise
+                    raise OutputError(f"cannot write output: {exc.strerror}", file=json_out) from None
             sys.exit(code)
         except (CdprError, OSError) as exc:
             _fail(exc, verbose)

@@ -72,19 +72,20 @@ class _Guarded:
         try:
             return self._raw.write(data)
         except OSError as exc:
-            raise _write_error(exc, self._name) from None
+            raise write_error(exc, self._name) from None
 
     def flush(self):
         try:
             self._raw.flush()
         except OSError as exc:
-            raise _write_error(exc, self._name) from None
+            raise write_error(exc, self._name) from None
 
     def __getattr__(self, attr):
         return getattr(self._raw, attr)
 
 
-def _write_error(exc: OSError, name: str) -> OutputError:
+def write_error(exc: OSError, name: str) -> OutputError:
+    """The OutputError for a failed write to ``name`` (a closed pipe said as such)."""
     if exc.errno == errno.EPIPE:
         # nothing more can reach the reader; keep the interpreter's own final flush quiet
         if name == STDOUT_NAME:
@@ -299,7 +300,7 @@ def _finish(t: _Target) -> None:
         elif t.dest != STDOUT_NAME:
             t.stream.close()
     except OSError as exc:
-        raise _write_error(exc, t.dest) from None
+        raise write_error(exc, t.dest) from None
 
 
 def _commit(t: _Target, *, overwrite: bool) -> str | None:
