@@ -279,6 +279,7 @@ def test_workspace_of_a_path_file_is_checked_on_its_rows(work):
     (work / "far.csv").write_text("x,y,z\n0,0,4.5\n# far\n0,0,0.5\n")
     line = one_error(cli("far.csv", "-c", "robot.yaml", "-o", "o.csv"), 4)
     assert "far.csv: row 4:" in line and "rows 4" in line and "G-code" not in line
+    assert "1 of 2 path points" in line             # the raw points, not PATHSPLIT's
 
 
 # ------------------------------------------------------------------------ YAML aliases

@@ -158,13 +158,13 @@ def test_shared_gcode_plans_end_to_end(path, tmp_path):
     assert "Traceback" not in res.stderr, res.stderr
 
     if not has_motion or res.exit_code == InputError.exit_code and "no motion" in res.stderr:
-        # a firmware file: a clear one-line error, nothing written; check-config agrees
+        # a firmware file: a clear one-line error, nothing written; check-config refuses it too
         assert res.exit_code == InputError.exit_code, res.stderr
         lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and "no motion to plan" in lines[0], res.stderr
         assert not out.exists()
         cc = runner.invoke(main, ["check-config", str(cfg_path), str(src)])
-        assert cc.exit_code == 0 and "no motion" in cc.output and "Traceback" not in cc.output
+        assert cc.exit_code == InputError.exit_code and cc.stderr == res.stderr
         return
 
     assert res.exit_code == 0, f"{path.name} (first {n_lines} of {n_file} lines): {res.stderr}"
