@@ -427,3 +427,9 @@ def test_plot_figures_all_or_none_and_not_clobbered(work):
     assert (figs / "timeseries.png").read_bytes().startswith(b"\x89PNG")
     assert sorted(Path(p).name for p in res.stdout.split()) == sorted(os.listdir(figs))
     assert temporaries(work) == []
+
+
+def test_a_path_file_summary_names_rows(work):
+    res = cli("p.csv", "-c", "robot.yaml", "-o", "o.csv")
+    assert res.exit_code == 0, res.stderr
+    assert "row 3" in res.stderr and "G-code line" not in res.stderr

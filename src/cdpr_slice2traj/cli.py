@@ -290,6 +290,7 @@ class _Progress:
 
 
 def format_summary(s: dict) -> str:
+    src = "row" if str(s["input"]).lower().endswith(".csv") else "G-code line"
     by = ", ".join(f"{k} {v:.3f} m" for k, v in s["path_length_by_feature_m"].items() if v > 0)
     act = ", ".join(f"{k} {v:.3f} m" for k, v in list(s["active_limits_m"].items())[:6]) or "none"
     lines = [
@@ -298,11 +299,11 @@ def format_summary(s: dict) -> str:
         f" dwells {s['dwell_s']:.3f} s)",
         f"  path length     {s['path_length_m']:.3f} m ({by or 'none'})",
         f"  paths           {s['paths']} in {s['subpaths']} subpaths; {s['events']} events",
-        f"  peak speed      {s['peak_speed_mps']:.4f} m/s{_where(s['peak_speed_at'], 1)}",
+        f"  peak speed      {s['peak_speed_mps']:.4f} m/s{_where(s['peak_speed_at'], 1, src)}",
         f"  peak tension    {s['peak_tension_n']:.3f} N{_cable(s['peak_tension_at'])}"
-        f"{_where(s['peak_tension_at'], 2)}",
+        f"{_where(s['peak_tension_at'], 2, src)}",
         f"  least tension   {_n(s['min_tension_n'])} N{_cable(s['min_tension_at'])}"
-        f"{_where(s['min_tension_at'], 2)}",
+        f"{_where(s['min_tension_at'], 2, src)}",
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
         f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "
@@ -335,16 +336,16 @@ def _cable(at) -> str:
     return f" in cable {at[1]}" if at and len(at) > 2 else ""
 
 
-def _where(at, pos_index: int) -> str:
+def _where(at, pos_index: int, src: str = "G-code line") -> str:
     """`` at t = 1.234 s, (x, y, z) m, G-code line 56`` from a summary ``*_at`` tuple
-    (t, [cable,] position, gcode_line)."""
+    (t, [cable,] position, gcode_line); ``src`` names the line ("row" for a path file)."""
     if not at:
         return ""
     out = f" at t = {at[0]:.3f} s"
     if len(at) > pos_index:
         out += ", (" + ", ".join(f"{c:.4f}" for c in at[pos_index]) + ") m"
     if len(at) > pos_index + 1 and at[pos_index + 1]:
-        out += f", G-code line {at[pos_index + 1]}"
+        out += f", {src} {at[pos_index + 1]}"
     return out
 
 
