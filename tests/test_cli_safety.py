@@ -433,3 +433,17 @@ def test_a_path_file_summary_names_rows(work):
     res = cli("p.csv", "-c", "robot.yaml", "-o", "o.csv")
     assert res.exit_code == 0, res.stderr
     assert "row 3" in res.stderr and "G-code line" not in res.stderr
+
+
+def test_an_endless_input_is_refused_at_its_bound(work, monkeypatch):
+    from cdpr_slice2traj.frontend import encoding
+    monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 1 << 20)
+    line = one_error(cli("/dev/zero", "-c", "robot.yaml", "-o", "o.csv"), 3)
+    assert "/dev/zero: the G-code is larger than" in line
+
+
+def test_closed_stdin_is_exit_3(work):
+    res = run("-", "-c", CONFIG, "-o", work / "o.csv", stdin=subprocess.DEVNULL,
+              preexec_fn=lambda: os.close(0))
+    assert res.returncode == 3, res.stderr
+    assert b"<stdin>: standard input is closed" in res.stderr

@@ -14,7 +14,6 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Iterator
 
 import numpy as np
@@ -23,6 +22,7 @@ from . import __version__
 from .output.assemble import Totals, samples as _samples
 from .config import Config, check_rate_hz
 from .errors import InputError, PlanningError
+from .frontend.encoding import read_input
 from .frontend.pathcsv import read_path_rows
 from .mtts.pathsplit import Subpaths, pathsplit
 from .mtts.planner import Plan, plan_subpaths
@@ -392,20 +392,14 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
     if is_csv:
         from .frontend.workspace import check_toolpaths_workspace
         if data is None:
-            try:
-                data = Path(path).read_bytes()
-            except OSError as exc:
-                raise InputError(f"cannot read path file: {exc.strerror}", file=str(path)) from None
+            data, _ = read_input(path, "path file")
         tp = toolpaths_from_points(*read_path_rows(path, data))
         # on the points as given, before PATHSPLIT resamples them
         check_toolpaths_workspace(tp, cfg, str(path), rows=True)
         sha = hashlib.sha256(data).hexdigest()
     else:
         if data is None:
-            try:
-                data = Path(path).read_bytes()
-            except OSError as exc:
-                raise InputError(f"cannot read G-code: {exc.strerror}", file=str(path)) from None
+            data, _ = read_input(path, "G-code")
         tp, info = toolpaths_from_gcode(data, cfg, str(path))
         sha = hashlib.sha256(data).hexdigest()
     front = time.perf_counter() - t0

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -94,20 +93,14 @@ def _vertical_scan(cfg: Config) -> dict:
 
 def _gcode_part(cfg: Config, gcode_path: str) -> dict:
     """Parse and segment the G-code; where the part is and whether it fits."""
+    from .frontend.encoding import read_input
     from .frontend.gcode import no_motion_text, parse_gcode
     from .frontend.segment import robot_to_bed, robot_to_bed_vector, segment
     from .smooth.fill import smooth_fill
     from .types import TRAVEL
     from .frontend.workspace import fitting_translation
 
-    name = str(gcode_path)
-    if name == "-":
-        data, name = sys.stdin.buffer.read(), "<stdin>"
-    else:
-        try:
-            data = Path(gcode_path).read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read G-code: {exc.strerror}", file=name) from None
+    data, name = read_input(gcode_path, "G-code")
     moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                         arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
     tp = smooth_fill(segment(moves, cfg, name), cfg)

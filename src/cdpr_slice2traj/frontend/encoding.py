@@ -7,6 +7,12 @@ first NUL byte, which no text file has.
 """
 from __future__ import annotations
 
+import sys
+
+from ..errors import InputError
+
+MAX_INPUT_BYTES = 1 << 31  # 2 GiB: a G-code or path file beyond it is not a print (/dev/zero)
+
 _BOMS = ((b"\xff\xfe\x00\x00", "UTF-32 text (little-endian byte order mark)"),
          (b"\x00\x00\xfe\xff", "UTF-32 text (big-endian byte order mark)"),
          (b"\xff\xfe", "UTF-16 text (little-endian byte order mark)"),
@@ -36,3 +42,30 @@ def text_encoding_problem(data: bytes) -> tuple[str, int] | None:
                            or head[0::2].count(0) > 0.9 * ((len(head) + 1) // 2)):
         return "looks like UTF-16 text (a NUL byte every other byte), not UTF-8; convert it", 1
     return f"is not a text file (binary data: a NUL byte at offset {nul})", data.count(b"\n", 0, nul) + 1
+
+
+def read_input(path, what: str) -> tuple[bytes, str]:
+    """(the bytes of ``path`` (``"-"`` = standard input), its name for messages), at most
+    :data:`MAX_INPUT_BYTES`; ``what`` names it in errors ("G-code", "path file")."""
+    if str(path) == "-":
+        name = "<stdin>"
+        if sys.stdin is None or getattr(sys.stdin, "closed", False):
+            raise InputError("standard input is closed", file=name)
+        stream, close = sys.stdin.buffer, False
+    else:
+        name = str(path)
+        try:
+            stream, close = open(path, "rb"), True
+        except OSError as exc:
+            raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+    try:
+        data = stream.read(MAX_INPUT_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+    finally:
+        if close:
+            stream.close()
+    if len(data) > MAX_INPUT_BYTES:
+        raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split it",
+                         file=name)
+    return data, name

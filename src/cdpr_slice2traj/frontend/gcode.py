@@ -30,16 +30,14 @@ so learned, with home for whatever was never given.
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from . import modal, records as _k
 from .messages import gcode_error, warnings_text
-from ..errors import GcodeError, InputError, shown
-from .encoding import text_encoding_problem
+from ..errors import GcodeError, shown
+from .encoding import read_input, text_encoding_problem
 
 MOTION, E_ONLY, DWELL = 0, 1, 2          # record kinds
 FLAG_VERTEX = 1    # record ends a G-code command (an original G-code vertex)
@@ -143,15 +141,7 @@ def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 
 
 def parse_gcode_file(path, **kw) -> Moves:
     """Read a G-code file (``"-"`` = standard input) and parse it."""
-    if str(path) == "-":
-        data = sys.stdin.buffer.read()
-        name = "<stdin>"
-    else:
-        name = str(path)
-        try:
-            data = Path(path).read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read G-code: {exc.strerror or exc}", file=name) from None
+    data, name = read_input(path, "G-code")
     kw.setdefault("name", name)
     return parse_gcode(data, **kw)
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .encoding import text_encoding_problem
+from .encoding import read_input, text_encoding_problem
 
 MAX_COORD_M = 1000.0      # |x|, |y|, |z|: a cable robot spans metres; more is a unit mistake
 
@@ -29,10 +29,7 @@ def read_path_rows(path: str | Path, data: bytes | None = None) -> tuple[np.ndar
     :data:`MAX_COORD_M`, fewer than two distinct points."""
     name = str(path)
     if data is None:
-        try:
-            data = Path(path).read_bytes()
-        except OSError as exc:
-            raise InputError(f"cannot read path file: {exc.strerror}", file=name) from None
+        data, name = read_input(path, "path file")
     problem = text_encoding_problem(data)
     if problem is not None:
         raise InputError(problem[0], file=name, row=problem[1])
