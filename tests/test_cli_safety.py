@@ -447,3 +447,8 @@ def test_closed_stdin_is_exit_3(work):
               preexec_fn=lambda: os.close(0))
     assert res.returncode == 3, res.stderr
     assert b"<stdin>: standard input is closed" in res.stderr
+
+
+def test_an_endless_config_is_refused_at_its_bound(work):
+    line = one_error(cli("p.csv", "-c", "/dev/zero", "-o", "o.csv"), 2)
+    assert "/dev/zero: larger than 1 MiB" in line

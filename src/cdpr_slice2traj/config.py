@@ -274,6 +274,7 @@ def _close(a: str, b: str) -> bool:
 
 # What one run may allocate is bounded from its inputs: the output rate sets the samples
 # per second of print, the segment length the path points per metre.
+MAX_CONFIG_BYTES = 1 << 20                # a robot config is a few kB
 RATE_HZ_RANGE = (1.0, 100_000.0)          # controller rates; 100 kHz is 10x the fastest in use
 SEGMENT_LENGTH_RANGE_M = (1e-5, 0.1)      # PATHSPLIT resampling
 TIME_STEP_RANGE_S = (1e-5, 0.1)           # planner grid
@@ -368,11 +369,14 @@ def load_config_text(text: str, name: str = "<config>") -> Config:
 
 def load_config(path: str | Path) -> Config:
     """Load a robot config file (YAML)."""
-    p = Path(path)
     try:
-        raw = p.read_bytes()
+        with open(Path(path), "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"cannot read config: {exc.strerror}", file=str(path)) from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"larger than {MAX_CONFIG_BYTES >> 20} MiB: not a robot config",
+                          file=str(path))
     return load_config_text(_decode(raw, str(path)), str(path))
 
 
