@@ -6,6 +6,7 @@ protobuf class built at run time from a FileDescriptorProto), and checked.
 """
 from __future__ import annotations
 
+import importlib
 import dataclasses
 import io
 import json
@@ -541,8 +542,8 @@ def test_reads_what_the_project_writers_write(tmp_path, smooth):
     """The checker (check/) shares no code with the writers; here the test alone uses them,
     to pin the formats: the writers' CSV (all extra columns) and MCAP (other topics,
     metadata record, a non-zero start time) check like the hand-written files."""
-    out_csv = pytest.importorskip("cdpr_slice2traj.output.csvfile")
-    out_mcap = pytest.importorskip("cdpr_slice2traj.output.mcap")
+    out_csv = importlib.import_module("cdpr_slice2traj.output.csvfile")
+    out_mcap = importlib.import_module("cdpr_slice2traj.output.mcap")
     from cdpr_slice2traj.types import SampleBlock
 
     t, p, L = smooth

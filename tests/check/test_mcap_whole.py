@@ -3,6 +3,7 @@ end (end magic, footer, summary), a corrupted summary or data section, a statist
 that counts other messages. Files from the project's writer and from the ``mcap`` package."""
 from __future__ import annotations
 
+import importlib
 import os
 import struct
 import zlib
@@ -35,7 +36,7 @@ def lengths():
 @pytest.fixture(scope="module")
 def project_mcap(tmp_path_factory) -> bytes:
     """An MCAP from the project's writer (its summary has a CRC, its data section none)."""
-    out_mcap = pytest.importorskip("cdpr_slice2traj.output.mcapfile")
+    out_mcap = importlib.import_module("cdpr_slice2traj.output.mcap")
     from cdpr_slice2traj.types import SampleBlock
 
     t, L, p = lengths()

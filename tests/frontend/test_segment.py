@@ -1,6 +1,7 @@
 """segment(): tagging, path breaks, dwells, events, speed caps, exact flags, bed frame."""
 from __future__ import annotations
 
+import importlib
 import dataclasses
 import math
 import time
@@ -300,7 +301,7 @@ def _shared_dir() -> Path | None:
 
 
 def test_constants_match_the_parser():
-    gcode = pytest.importorskip("cdpr_slice2traj.frontend.gcode")
+    gcode = importlib.import_module("cdpr_slice2traj.frontend.gcode")
     assert (gcode.MOTION, gcode.E_ONLY, gcode.DWELL) == (MOTION, E_ONLY, DWELL)
     assert (gcode.FLAG_VERTEX, gcode.FLAG_ARC, gcode.FLAG_G0) == (seg.FLAG_VERTEX, seg.FLAG_ARC, seg.FLAG_G0)
 

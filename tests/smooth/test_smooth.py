@@ -1,6 +1,7 @@
 """smooth_fill(): boundary/travel untouched, fill within the tolerance, ends exact."""
 from __future__ import annotations
 
+import importlib
 import dataclasses
 import math
 
@@ -192,7 +193,7 @@ def test_moving_average_window():
 
 @pytest.mark.shared_data
 def test_real_file_fill_within_tolerance():
-    pytest.importorskip("cdpr_slice2traj.frontend.gcode")
+    importlib.import_module("cdpr_slice2traj.frontend.gcode")
     from cdpr_slice2traj.frontend.gcode import parse_gcode_file
     from cdpr_slice2traj.frontend.segment import segment
     from frontend.test_segment import _shared_dir
