@@ -39,6 +39,22 @@ class Robot:
     motor_torque_max_nm: float | None = None   # becomes a tension limit T/r (paper 2.2)
     motor: Motor = field(default_factory=Motor)
     gravity_mps2: float = 9.81
+    # z_down: gravity (0, 0, +g) (the paper); z_up: gravity (0, 0, -g) (Hangprinter, RRF)
+    frame: str = "z_down"
+    # per-cable spool radii (N,) and line reeving for the motor positions; with these
+    # set, motor turns = length * mechanical_advantage / (2 pi radius) (RRF M666 R, U, O)
+    spool_radii_m: tuple[float, ...] | None = None
+    mechanical_advantage: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if self.frame not in ("z_down", "z_up"):
+            raise ConfigError(f"'robot.frame' must be z_down or z_up, got {self.frame!r}")
+        n = len(self.anchors_m)
+        for key in ("spool_radii_m", "mechanical_advantage"):
+            v = getattr(self, key)
+            if v is not None and (len(v) != n or min(v) <= 0):
+                raise ConfigError(f"'robot.{key}' needs {n} positive entries (one per anchor), "
+                                  f"got {list(v)}")
 
 
 @dataclass(frozen=True)
@@ -60,6 +76,12 @@ class Limits:
     tension_max_n: float | None = None
     tension_min_npkg: float | None = None
     tension_max_npkg: float | None = None
+    # per-cable limits (N entries, newtons), in place of the common ones for those cables
+    cable_tension_min_n: tuple[float, ...] | None = None
+    cable_tension_max_n: tuple[float, ...] | None = None
+    # the pretension the tension distribution aims at (RRF M666 T), newtons; default: the
+    # middle of each cable's limits, or its minimum + m g without an upper limit
+    tension_target_n: float | None = None
 
 
 @dataclass(frozen=True)
@@ -153,8 +175,62 @@ class Config:
         import numpy as np
         return np.asarray(self.robot.anchors_m, dtype=float)
 
+    def __post_init__(self):
+        lim, n = self.limits, self.n_cables
+        for key in ("cable_tension_min_n", "cable_tension_max_n"):
+            v = getattr(lim, key)
+            if v is not None and (len(v) != n or min(v) < 0):
+                raise ConfigError(f"'limits.{key}' needs {n} entries >= 0 (one per anchor), "
+                                  f"got {list(v)}")
+        if n >= 3 and (lim.cable_tension_min_n is not None or lim.cable_tension_max_n is not None):
+            lo, hi = self.cable_tension_bounds_npkg()
+            bad = [k + 1 for k in range(n) if not lo[k] < hi[k]]
+            if bad:
+                raise ConfigError(f"'limits.cable_tension_min_n' / 'limits.cable_tension_max_n': "
+                                  f"empty tension limits for cable(s) {bad}")
+
+    @property
+    def gravity_z_mps2(self) -> float:
+        """Gravity's z component in the robot frame (+g z down, -g z up)."""
+        g = self.robot.gravity_mps2
+        return g if self.robot.frame == "z_down" else -g
+
+    def cable_tension_bounds_npkg(self):
+        """(tau_min (N,), tau_max (N,)) per unit mass, per cable: the per-cable limits
+        where given, else the common ones (tension_bounds_npkg, the motor torque folded
+        in either way)."""
+        import numpy as np
+        lim, m, n = self.limits, self.robot.mass_kg, self.n_cables
+        lo, hi = self._common_bounds_npkg()
+        lo_k = np.full(n, lo) if lim.cable_tension_min_n is None else \
+            np.asarray(lim.cable_tension_min_n, float) / m
+        hi_k = np.full(n, hi) if lim.cable_tension_max_n is None else \
+            np.minimum(np.asarray(lim.cable_tension_max_n, float) / m, self._torque_cap_npkg())
+        return lo_k, hi_k
+
+    def tension_target_npkg(self):
+        """The tension distribution's target (N,) per unit mass (Limits.tension_target_n)."""
+        import numpy as np
+        lo, hi = self.cable_tension_bounds_npkg()
+        if self.limits.tension_target_n is not None:
+            return np.full(self.n_cables, self.limits.tension_target_n / self.robot.mass_kg)
+        return np.where(np.isfinite(hi), 0.5 * (lo + hi), lo + self.robot.gravity_mps2)
+
+    def _torque_cap_npkg(self) -> float:
+        rob = self.robot
+        if rob.motor_torque_max_nm is not None and rob.spool_radius_m is not None:
+            return rob.motor_torque_max_nm / rob.spool_radius_m / rob.mass_kg
+        return math.inf
+
     def tension_bounds_npkg(self) -> tuple[float, float]:
-        """(tau_min, tau_max) per unit mass, folding in the motor torque limit."""
+        """(tau_min, tau_max) per unit mass, folding in the motor torque limit; with
+        per-cable limits, their envelope (the least minimum, the largest maximum)."""
+        if self.limits.cable_tension_min_n is None and self.limits.cable_tension_max_n is None:
+            return self._common_bounds_npkg()
+        lo, hi = self.cable_tension_bounds_npkg()
+        return float(lo.min()), float(hi.max())
+
+    def _common_bounds_npkg(self) -> tuple[float, float]:
         lim, rob = self.limits, self.robot
         lo = lim.tension_min_npkg if lim.tension_min_npkg is not None else (
             lim.tension_min_n / rob.mass_kg if lim.tension_min_n is not None else 0.0)

@@ -3,7 +3,9 @@
 At path point i, with x = s'^2 and u = s'' (the acceleration on the segment that leaves
 the point), the end-effector acceleration is a = p' u + p'' x. Each limit contributes:
 
-* linear rows ``A[i, j] u + B[i, j] x <= C[i, j]`` (tension, cable acceleration);
+* linear rows ``A[i, j] u + B[i, j] x <= C[i, j]`` (tension, cable acceleration); the
+  tension rows: three cables W (g - a) within the limits, 2N rows; more cables the
+  exact polygon of wrench.py, N (N - 1) rows;
 * a velocity-level cap ``x <= xcap[i]`` (speed, feedrate, cable speed, geometric jerk);
 * the acceleration norm ``|p' u + p'' x|^2 <= amax^2`` as the quadratic
   ``Q[i,0] u^2 + Q[i,1] u x + Q[i,2] x^2 <= R[i]`` (R = inf: not limited).
@@ -18,6 +20,7 @@ import numba as nb
 import numpy as np
 
 from ..config import Config
+from . import wrench
 from .geometry import Geometry
 from .kinematics import cable_vectors
 
@@ -69,6 +72,18 @@ def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
     A = np.concatenate([wd1, -wd1], axis=1)
     B = np.concatenate([wd2, -wd2], axis=1)
     C = np.concatenate([f - tau_min, tau_max - f], axis=1)
+    return A, B, C, f
+
+
+def polygon_rows(g: Geometry, anchors_m, g_z, tension: wrench.Tension):
+    """N > 3 cables: the exact polygon (wrench.zonotope_rows), N (N - 1) rows, and the
+    static tensions f (M, N) the tension distribution commands at rest."""
+    pts = np.ascontiguousarray(g.points_m, float)
+    an = np.ascontiguousarray(anchors_m, float)
+    A, B, C = wrench.zonotope_rows(pts, np.ascontiguousarray(g.d1, float),
+                                   np.ascontiguousarray(g.d2, float), an, float(g_z),
+                                   tension.tau_min, tension.tau_max)
+    f, _ = wrench.distribute(pts, np.zeros_like(pts), an, float(g_z), *tension)
     return A, B, C, f
 
 
@@ -141,10 +156,14 @@ def build_bounds(g: Geometry, speed_cap_mps: np.ndarray, cfg: Config) -> Bounds:
     xcap = cap_stack.min(axis=0)
     cap_source = np.argmin(cap_stack, axis=0)
 
-    tau_min, tau_max = cfg.tension_bounds_npkg()
-    A, B, C, f = tension_rows(g, anchors, cfg.robot.gravity_mps2, tau_min, tau_max)
     nc = anchors.shape[0]
-    labels = [f"tension {k + 1} min" for k in range(nc)] + [f"tension {k + 1} max" for k in range(nc)]
+    if nc == 3:
+        tau_min, tau_max = cfg.cable_tension_bounds_npkg()
+        A, B, C, f = tension_rows(g, anchors, cfg.gravity_z_mps2, tau_min, tau_max)
+        labels = [f"tension {k + 1} min" for k in range(nc)] + [f"tension {k + 1} max" for k in range(nc)]
+    else:
+        A, B, C, f = polygon_rows(g, anchors, cfg.gravity_z_mps2, wrench.tension_of(cfg))
+        labels = ["tension"] * A.shape[1]
     if lim.cable_accel_mps2 is not None:
         A2, B2, C2 = cable_accel_rows(r1, r2, lim.cable_accel_mps2)
         A, B, C = (np.concatenate([A, A2], 1), np.concatenate([B, B2], 1), np.concatenate([C, C2], 1))
