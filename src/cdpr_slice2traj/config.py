@@ -177,6 +177,8 @@ class Config:
 
     def __post_init__(self):
         lim, n = self.limits, self.n_cables
+        if n > 8:
+            raise ConfigError(f"'robot.anchors_m' has {n} anchors; the planner handles 3 to 8")
         for key in ("cable_tension_min_n", "cable_tension_max_n"):
             v = getattr(lim, key)
             if v is not None and (len(v) != n or min(v) < 0):

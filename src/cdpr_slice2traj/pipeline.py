@@ -20,7 +20,7 @@ from typing import Iterator
 import numpy as np
 
 from . import __version__
-from .output.assemble import Totals, samples as _samples
+from .output.assemble import Totals, cable_tension, motor_radius_m, samples as _samples
 from .config import Config
 from .errors import InputError
 from .mtts.pathsplit import Subpaths, pathsplit
@@ -251,8 +251,9 @@ def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
     """Controller-rate samples of the whole job, streamed in blocks."""
     cfg = job.cfg
     yield from _samples(iter(job.plans), job.toolpaths, job.rate_hz, cfg.anchors(), cfg.robot.mass_kg,
-                        cfg.robot.gravity_mps2, block_size=block_size, totals=job.totals,
-                        motor=cfg.robot.motor, spool_radius_m=cfg.robot.spool_radius_m)
+                        cfg.gravity_z_mps2, block_size=block_size, totals=job.totals,
+                        motor=cfg.robot.motor, spool_radius_m=motor_radius_m(cfg),
+                        tension=cable_tension(cfg))
 
 
 def file_sha256(path: str | Path) -> str:

@@ -249,12 +249,15 @@ def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>")
     (in the G-code frame, and as the change of ``gcode.bed.origin_m``), or says that none
     does. The error's ``line`` is the first failing G-code line.
     """
+    if cfg.n_cables != 3:
+        from .wrench_workspace import check_toolpaths_wrench_workspace
+        return check_toolpaths_wrench_workspace(tp, cfg, name)
     pts = np.asarray(tp.points_m, float)
     if len(pts) == 0:
         return
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
-    g = cfg.robot.gravity_mps2
+    g = cfg.gravity_z_mps2
     bad, cable, tension = static_workspace_violations(pts, an, lo, hi, g)
     if not bad.any():
         return

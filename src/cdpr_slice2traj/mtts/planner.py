@@ -127,7 +127,7 @@ def _violations(geom, a, b, s_prof, v_prof, t_prof, dt, quantum, cfg, rel_tol):
     jerk = np.inf if lim.tangential_jerk_mps3 is None else lim.tangential_jerk_mps3
     _, _, _, bad_s, over = _checked(
         geom.points_m, geom.u_m, geom.s_m, geom.d2u, a, b, s_prof, v_prof, t_prof, dt, quantum,
-        cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+        cfg.anchors(), cfg.gravity_z_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,
         np.inf if lim.speed_mps is None else lim.speed_mps, rel_tol,
         jerk * (1.0 + SAMPLED_JERK_TOL))
@@ -158,7 +158,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
     prof_s, prof_v, prof_t, off, durations, unresolved, repaired, fallbacks = plan_all(
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.s_m, geom.u_m, geom.d2u,
         np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
-        cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+        cfg.anchors(), cfg.gravity_z_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,
         np.inf if lim.speed_mps is None else lim.speed_mps, check, repair_rounds, 0.05)
     bad = np.flatnonzero(durations <= 0)
@@ -179,9 +179,6 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     Each duration is rounded up to a whole number of ``quantum_s`` (default: the planner
     step; the pipeline passes the output period so every subpath starts on a sample).
     """
-    if cfg.n_cables != 3:
-        raise PlanningError(f"the planner handles exactly 3 cables (a point-mass end-effector); "
-                            f"the config has {cfg.n_cables}")
     dt = cfg.planner.time_step_s
     jerk = cfg.limits.tangential_jerk_mps3
     geom = fit_geometry(sub.points_m, sub.offsets)
@@ -236,7 +233,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         fs, fv, ft, dur, over, fell = _safety_net(
             bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.u_m, geom.s_m,
             geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, 0.05,
-            cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
+            cfg.anchors(), cfg.gravity_z_mps2, lo, hi,
             np.inf if lim.accel_mps2 is None else lim.accel_mps2,
             np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, st, dur, over)
         unresolved += 0 if fell else left + over

@@ -2,7 +2,8 @@
 
 Samples the cubic-spline time law of the output profile (stretched to whole samples) at
 the planner step, maps it through the geometry and recomputes speed, total acceleration
-and cable tensions (tau = W (g - a)) from scratch; where the step is the output period
+and cable tensions (wrench.tension_excess: tau = W (g - a) for three cables, the
+exact polygon for more) from scratch; where the step is the output period
 the same evaluation gives the tangential jerk reading of sampled_jerk.py. Where a limit
 is exceeded the planner lowers its ceiling there and plans the subpath again
 (_plan_kernel). This is not the user-facing `check`, which reads the written file.
@@ -13,7 +14,7 @@ import numba as nb
 import numpy as np
 
 from .geometry import eval_arcs
-from .kinematics import _tensions3
+from .wrench import tension_excess
 from .sampled_jerk import PAD, check_reading
 from .timelaw import eval_hermite
 
@@ -170,7 +171,8 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
         for k in range(3):
             acc[q, k] = D1[q, k] * sdd[q] + D2[q, k] * sd[q] * sd[q]
     tension_limited = tau_min > -np.inf or tau_max < np.inf
-    tau = _tensions3(pos, acc, anchors, gravity) if tension_limited else np.empty((0, 3))
+    tex = tension_excess(pos, acc, anchors, gravity, tau_min, tau_max, span) if tension_limited \
+        else np.empty(0)
     for q in range(K):
         worst = -1.0
         if vmax < np.inf:
@@ -180,9 +182,6 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
             an = np.sqrt(acc[q, 0] ** 2 + acc[q, 1] ** 2 + acc[q, 2] ** 2)
             worst = max(worst, an / amax - 1.0 - rel_tol)
         if tension_limited:
-            for c in range(3):
-                worst = max(worst, (tau_min - tau[q, c]) / span - rel_tol)
-                if tau_max < np.inf:
-                    worst = max(worst, (tau[q, c] - tau_max) / span - rel_tol)
+            worst = max(worst, tex[q] - rel_tol)
         ex[q] = worst
     return ex

@@ -17,6 +17,7 @@ import numpy as np
 from ..mtts import timelaw
 from ..mtts.geometry import eval_arcs, evaluate
 from ..mtts.kinematics import cable_lengths, tensions_npkg
+from ..mtts.wrench import Tension, distribute, tension_of
 from ..mtts.planner import Plan
 from ..mtts.timelaw import eval_hermite
 from ..types import EventMarker, PathMarker, SampleBlock, Toolpaths
@@ -139,10 +140,35 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
     return start, pos, speed, acc, e, ln
 
 
+def cable_tension(cfg) -> Tension | None:
+    """The tension distribution's box and target for more than three cables (three: the
+    tensions are unique, none needed)."""
+    return tension_of(cfg) if cfg.n_cables > 3 else None
+
+
+def motor_radius_m(cfg):
+    """Line length per spool radian, scalar or (N,): the spool radii (per cable where
+    given) over the mechanical advantage; None without a radius."""
+    rob = cfg.robot
+    r = rob.spool_radii_m if rob.spool_radii_m is not None else rob.spool_radius_m
+    if r is None:
+        return None
+    if rob.mechanical_advantage is None:
+        return r if rob.spool_radii_m is None else np.asarray(r, float)
+    return np.asarray(r, float) / np.asarray(rob.mechanical_advantage, float)
+
+
 def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.ndarray,
             mass_kg: float, gravity_mps2: float, *, block_size: int = 65536,
-            totals: Totals | None = None, motor=None, spool_radius_m=None) -> Iterator[SampleBlock]:
-    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``."""
+            totals: Totals | None = None, motor=None, spool_radius_m=None,
+            tension: Tension | None = None) -> Iterator[SampleBlock]:
+    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``.
+
+    ``gravity_mps2``: gravity's z component in the robot frame (Config.gravity_z_mps2).
+    Tensions: three cables the unique W (g - a); more the distribution closest to
+    ``tension.target`` (wrench.distribute, needed then). ``spool_radius_m``: scalar or
+    (N,), line length per spool radian (motor_radius_m).
+    """
     totals = totals if totals is not None else Totals()
     cols = _Columns()
     k = 0
@@ -167,7 +193,12 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
         acc = np.concatenate(cols.acc)
         speed = np.concatenate(cols.speed)
         lengths = cable_lengths(pos, anchors_m)
-        tau = tensions_npkg(pos, acc, anchors_m, gravity_mps2) * mass_kg
+        if tension is None:
+            tau = tensions_npkg(pos, acc, anchors_m, gravity_mps2) * mass_kg
+        else:
+            tau = distribute(np.ascontiguousarray(pos), np.ascontiguousarray(acc),
+                             np.ascontiguousarray(anchors_m, float), float(gravity_mps2),
+                             *tension)[0] * mass_kg
         gline = np.concatenate(cols.line)
         _track(totals, kk, pos, speed, tau, rate_hz, gline)
         motor_counts = None
