@@ -16,9 +16,13 @@
 # The minimum force is 2 N, not RRF's 0: a line at 0 N is slack.
 #
 # Frame: RRF's, z up, origin at the homed mover above the bed's centre; gravity (0, 0, -g).
-# The wrench-feasible workspace at these limits (a tension in [2, 70] N holds the mover at
-# rest; wrench.static_margin_npkg on a 2 cm grid): at the bed (z = 0) |x|, |y| up to about
-# 0.9 m inside the triangle ABC, narrowing to about 0.5 m at z = 1.5 m.
+# The wrench-feasible workspace at these limits (some tension in [2, 70] N holds the mover
+# at rest; wrench.static_margin_npkg on a 2 cm grid), horizontal sections:
+#   z = 0 (bed):  x -1.32..1.22 m, y -1.48..1.18 m (2.90 m^2), square |x|, |y| <= 0.44 m
+#   z = 0.5 m:    x -0.96..0.88 m, y -1.08..0.86 m (1.68 m^2), square <= 0.34 m
+#   z = 1.0 m:    x -0.64..0.60 m, y -0.72..0.58 m (0.78 m^2), square <= 0.22 m
+#   z = 1.5 m:    x -0.36..0.34 m, y -0.42..0.34 m (0.27 m^2), square <= 0.12 m
+#   z = 2.0 m:    0.03 m^2 around the axis under D
 robot:
   frame: z_up
   anchors_m:

@@ -3,12 +3,14 @@
 # all four, gravity is the only force pulling it down.
 #
 # Frame: the paper's, z down, origin at the centroid of the four anchors.
-# Workspace: a tension in [1.5, 60] N holds the mover at rest (wrench.static_margin_npkg,
-# 2 cm grid): at the bed (z = 2.0 m) |x|, |y| < about 1.2 m; at z = 1.0 m about 1.0 m;
-# close under the anchors' plane (z < 0.2 m) the lines are nearly horizontal and the
-# tensions needed exceed the maximum. Because nothing pulls down but gravity, the
-# downward acceleration is limited by the minimum tension, and pretension cannot be
-# added (the null space only trades tension between opposite cable pairs).
+# Workspace (some tension in [1.5, 60] N holds the mover at rest; wrench.static_margin_npkg
+# on a 2 cm grid), horizontal sections, square |x|, |y| <= r:
+#   z = 2.0 m (bed) r = 1.16 m;  z = 1.5 m r = 1.22 m;  z = 1.0 m r = 1.30 m;
+#   z = 0.5 m r = 1.40 m;  z = 0.2 m r = 1.46 m;  z = 0.1 m: the centre is outside (the
+#   lines are nearly horizontal, holding the weight needs more than 60 N).
+# Nothing pulls the mover down but gravity: the downward acceleration is limited by the
+# minimum tension, and no pretension can be added (the null space only trades tension
+# between the two diagonal pairs of cables).
 robot:
   anchors_m:
     - [1.5, 1.5, 0.0]
