@@ -336,6 +336,22 @@ def check_config_cmd(config_path, gcode, verbose):
         _crash(exc, verbose)
 
 
+@main.command("import-config", help="Write a robot config (YAML, to standard output) from a "
+                                    "RepRapFirmware Hangprinter config.g (M669 anchors, M666 spools, "
+                                    "forces and mass, M201/M203 limits), naming in comments every "
+                                    "setting used and ignored.")
+@click.argument("config_g", type=click.Path(exists=True, dir_okay=False))
+@click.option("-v", "--verbose", is_flag=True)
+def import_config_cmd(config_g, verbose):
+    try:
+        from .rrf_import import import_rrf
+        click.echo(import_rrf(Path(config_g).read_text(), config_g), nl=False)
+    except (CdprError, OSError) as exc:
+        _fail(exc, verbose)
+    except Exception as exc:  # noqa: BLE001
+        _crash(exc, verbose)
+
+
 @main.command("plot", help="Write PNG figures: MTTS stages per subpath, kinematics and tensions "
                            "against time with limits, the path in 3D and plan view. Needs the "
                            "'plot' extra (matplotlib).\n\n" + EXAMPLE_PLOT)
