@@ -374,6 +374,9 @@ def format_report(rep: dict) -> str:
 def preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     """Print the pre-flight report; exit status 0 if OK (the part fits, or without G-code
     the workspace at the bed is not empty), 1 if not."""
+    if cfg.n_cables != 3:
+        from .frontend.wrench_workspace import wrench_preflight_main
+        return wrench_preflight_main(cfg, gcode_path, stream)
     rep = preflight_report(cfg, gcode_path)
     print(format_report(rep), file=stream if stream is not None else sys.stdout)
     return 0 if rep["ok"] else 1

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 
 from cdpr_slice2traj.mtts import timelaw
-from cdpr_slice2traj.errors import PlanningError, WorkspaceError
+from cdpr_slice2traj.errors import WorkspaceError
 from cdpr_slice2traj.mtts.jcon import jcon
 from cdpr_slice2traj.mtts.planner import STAGES, plan_subpaths
 from cdpr_slice2traj.mtts.profile import duration_s, interp_x, knot_times
@@ -354,13 +354,11 @@ def test_point_above_the_tension_maximum_is_reported_as_such(helpers):
     assert "at (0.0000, 0.0000, 4.0000) m" in str(ei.value)
 
 
-def test_planner_refuses_other_than_three_cables(helpers):
+def test_planner_plans_four_cables_in_both_drivers(helpers):
     four = [*map(tuple, helpers.LAVAL_ANCHORS), (0.0, 0.0, -0.1)]
     cfg = helpers.make_config(LAVAL, anchors=four)
     assert cfg.n_cables == 4
     sub = helpers.subpaths_of([(0.0, 0.0, 5.0), (0.1, 0.0, 5.0)], cfg)
-    for keep in (True, False):
-        with pytest.raises(PlanningError) as ei:
-            plan_subpaths(sub, cfg, keep_stages=keep)
-        assert ei.value.exit_code == 5
-        assert "exactly 3 cables" in str(ei.value) and "has 4" in str(ei.value)
+    readable, compiled = (plan_subpaths(sub, cfg, keep_stages=keep) for keep in (True, False))
+    assert np.all(compiled.duration_s > 0)
+    assert readable.duration_s == pytest.approx(compiled.duration_s)

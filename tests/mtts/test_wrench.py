@@ -278,3 +278,42 @@ def test_outside_the_polygon_tensions_stay_within_limits():
     tau, res = wrench.distribute(p, acc, an, gz, np.full(4, lo), np.full(4, hi), np.full(4, 5.0))
     assert np.all(tau >= lo - 1e-12) and np.all(tau <= hi + 1e-12)
     assert res[0] > 1 and res[1] > 1 and res[2] < 1e-9
+
+
+def test_tension_excess_three_cables_is_the_unique_tensions_against_the_limits():
+    from cdpr_slice2traj.mtts.kinematics import tensions_npkg
+    an = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],
+                   [0.1302, 4.3064, 0.0747]])
+    rng = np.random.default_rng(9)
+    p = rng.uniform((-0.5, -0.5, 4.0), (0.5, 0.5, 6.0), size=(500, 3))
+    acc = rng.normal(size=(500, 3)) * 4
+    ex = wrench.tension_excess(p, acc, an, 9.81, 2.0, 8.0, 6.0)
+    tau = tensions_npkg(p, acc, an)
+    ref = np.maximum((2.0 - tau) / 6.0, (tau - 8.0) / 6.0).max(axis=1)
+    assert np.array_equal(ex, ref)
+
+
+@pytest.mark.parametrize("name", ["hangprinter-4", "five"])
+def test_tension_excess_many_cables_agrees_with_linprog(name):
+    an, gz, lo, hi, blo, bhi = ROBOTS[name]
+    rng = np.random.default_rng(10)
+    p = rng.uniform(blo, bhi, size=(300, 3))
+    acc = rng.normal(size=(300, 3)) * 8
+    ex = wrench.tension_excess(p, acc, an, gz, lo, hi, hi - lo)
+    keep = np.abs(ex) > 1e-7
+    lp = lp_slack_batch([unit_columns(q, an) for q in p[keep]],
+                        [np.array([0, 0, gz]) - a for a in acc[keep]], lo, hi) <= 1e-9
+    assert np.array_equal(lp, ex[keep] <= 0)
+    assert 10 < lp.sum() < len(lp) - 10
+
+
+def test_z_up_frame_is_the_mirror_of_z_down():
+    # mirroring z (anchors and points) with gravity flipped gives the same static tensions
+    an = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],
+                   [0.1302, 4.3064, 0.0747], [0.0, 0.0, -1.0]])
+    mirror = an * np.array([1, 1, -1])
+    p = np.array([[0.1, -0.2, 4.5], [0.3, 0.1, 5.0]])
+    t = (np.full(4, 1.0), np.full(4, 20.0), np.full(4, 5.0))
+    down, _ = wrench.distribute(p, np.zeros_like(p), an, 9.81, *t)
+    up, _ = wrench.distribute(p * np.array([1, 1, -1]), np.zeros_like(p), mirror, -9.81, *t)
+    assert up == pytest.approx(down, abs=1e-10)

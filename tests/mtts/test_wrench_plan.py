@@ -163,3 +163,16 @@ def test_per_cable_limits_in_the_rows():
     lo, hi = cfg.cable_tension_bounds_npkg()
     assert hi[-1] == 12.0 and hi[0] == 30.0 and lo[0] == 1.0
     assert cfg.tension_bounds_npkg() == (1.0, 30.0)
+
+
+def test_check_config_for_four_cables(tmp_path):
+    from click.testing import CliRunner
+    from cdpr_slice2traj.cli import main
+    cfg = str(ROOT / "configs" / "suspended-4.yaml")
+    r = CliRunner().invoke(main, ["check-config", cfg, str(ROOT / "samples" / "cura_part.gcode")])
+    assert r.exit_code == 0, r.output
+    assert "wrench-feasible" in r.output and "fits" in r.output
+    far = tmp_path / "far.gcode"
+    far.write_bytes(b"G90\nG1 X140 Y160 Z0.2 F3000\nG1 X1800 Y160\n")
+    r = CliRunner().invoke(main, ["check-config", cfg, str(far)])
+    assert r.exit_code == 1 and "does NOT fit" in r.output and "lines 3" in r.output

@@ -56,3 +56,62 @@ def check_toolpaths_wrench_workspace(tp: Toolpaths, cfg: Config, name: str = "<g
         f"G-code ({pg[0]:.1f}, {pg[1]:.1f}, {pg[2]:.1f}) mm: {where}; move the part "
         f"(gcode.bed.origin_m) towards the middle of the anchors or widen the tension limits",
         file=name, line=int(tp.line[np.flatnonzero(bad)[0]]))
+
+
+def _section(cfg: Config, z_m: float, h: float) -> str:
+    """One horizontal section of the workspace over the anchors' bounding box."""
+    an = cfg.anchors()
+    xs = np.arange(an[:, 0].min(), an[:, 0].max() + 0.5 * h, h)
+    ys = np.arange(an[:, 1].min(), an[:, 1].max() + 0.5 * h, h)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z_m)])
+    ten = wrench.tension_of(cfg)
+    m = wrench.static_margin_npkg(pts, an, cfg.gravity_z_mps2, ten.tau_min, ten.tau_max)
+    inside = m > 0
+    if not inside.any():
+        return f"  z {z_m:+.3f} m: empty (best margin {np.max(m):.3f} N/kg)"
+    q = pts[inside]
+    return (f"  z {z_m:+.3f} m: x {q[:, 0].min():+.3f} .. {q[:, 0].max():+.3f} m, "
+            f"y {q[:, 1].min():+.3f} .. {q[:, 1].max():+.3f} m, area {inside.sum() * h * h:.3f} m², "
+            f"best margin {m.max():.3f} N/kg")
+
+
+def wrench_preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
+    """check-config for N > 3 cables: the wrench-feasible workspace's sections at the bed
+    and above it, and with G-code whether every point of the part is inside (the lines
+    outside named). Exit status 0 if it fits (or, without G-code, the bed's section is
+    not empty), 1 if not."""
+    import sys
+
+    from ..preflight import PRINT_HEIGHTS_M
+    from .gcode import parse_gcode
+    from .segment import segment
+
+    out = stream if stream is not None else sys.stdout
+    lo, hi = wrench.tension_of(cfg)[:2]
+    up = 1.0 if cfg.robot.frame == "z_up" else -1.0
+    z0 = float(cfg.gcode.bed.origin_m[2])
+    lines = [f"cdpr-plan pre-flight ({cfg.n_cables} cables, wrench-feasible workspace)",
+             f"  tension limits {lo.min() * cfg.robot.mass_kg:g} .. "
+             f"{hi.max() * cfg.robot.mass_kg:g} N, frame {cfg.robot.frame}",
+             "Sections (robot frame) at the bed and above it:"]
+    sec = [_section(cfg, z0 + up * h, 0.01 if h == 0 else 0.02) for h in PRINT_HEIGHTS_M]
+    lines += sec
+    ok = "empty" not in sec[0]
+    if gcode_path is not None:
+        name = str(gcode_path)
+        data = sys.stdin.buffer.read() if name == "-" else open(name, "rb").read()
+        moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
+                            arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
+        tp = segment(moves, cfg, name)
+        try:
+            check_toolpaths_wrench_workspace(tp, cfg, name)
+            pts = np.asarray(tp.points_m, float)
+            margin = wrench_violations(pts, cfg)[1] if len(pts) else np.array([np.inf])
+            lines.append(f"Part {name}: fits, {len(pts)} points, least margin "
+                         f"{margin.min():.3f} N/kg")
+        except WorkspaceError as exc:
+            lines.append(f"Part {name}: does NOT fit: {exc}")
+            ok = False
+    print("\n".join(lines), file=out)
+    return 0 if ok else 1
