@@ -5,7 +5,8 @@ A point is usable only if its static tensions ``f = W g`` (``W = M^-1``) satisfy
 followed at any speed, so it is reported before planning, with the G-code lines, the worst
 cable and how far the whole print would have to move to fit.
 
-Point-mass robots with exactly three cables (as :mod:`.kinematics`).
+Point-mass robots with exactly three cables (as :mod:`.kinematics`); more cables:
+:mod:`.wrench_workspace`.
 """
 from __future__ import annotations
 

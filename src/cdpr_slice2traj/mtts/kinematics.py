@@ -2,6 +2,8 @@
 
 Robot frame: z down, gravity g = (0, 0, +g). e_k = (p - a_k) / |p - a_k| points from
 spool k to the end-effector; M = [e_1 ... e_N] (3, N); Newton: M tau = g - p''.
+The tensions here are three cables' unique ones; with more, the tensions are not unique
+and wrench.py holds their feasible set and the distribution the output commands.
 """
 from __future__ import annotations
 
