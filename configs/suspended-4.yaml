@@ -25,6 +25,7 @@ limits:
   tangential_jerk_mps3: 50.0
   tension_min_n: 1.5
   tension_max_n: 60.0
+  tension_target_n: 6.0       # the distribution's aim; the mover's weight sets the sum
 planner:
   beta_max_deg: 30.0
   segment_length_m: 0.001

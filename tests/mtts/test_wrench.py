@@ -317,3 +317,22 @@ def test_z_up_frame_is_the_mirror_of_z_down():
     down, _ = wrench.distribute(p, np.zeros_like(p), an, 9.81, *t)
     up, _ = wrench.distribute(p * np.array([1, 1, -1]), np.zeros_like(p), mirror, -9.81, *t)
     assert up == pytest.approx(down, abs=1e-10)
+
+
+def test_nearly_parallel_pair_keeps_the_slabs_valid():
+    # anchors 0 and 1 nearly on one line through the point (|e0 x e1| ~ 1e-8): every row
+    # must still hold on states linprog finds feasible
+    an = np.array([[0.0, 0.0, 0.0], [1e-8, 0.0, -1.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0],
+                   [-2.0, -1.0, 0.0]])
+    p = np.array([[0.0, 0.0, 2.0]])
+    rng = np.random.default_rng(4)
+    d1 = np.array([[0.6, 0.8, 0.0]])
+    A, B, C = wrench.zonotope_rows(p, d1, np.zeros((1, 3)), an, 9.81, np.full(5, 1.0),
+                                   np.full(5, 30.0))
+    M = unit_columns(p[0], an)
+    for u in rng.uniform(-30, 30, 200):
+        slack = np.min(C[0] - A[0] * u)
+        if abs(slack) < 1e-6:
+            continue
+        w = np.array([0.0, 0.0, 9.81]) - d1[0] * u
+        assert (lp_slack(M, w, 1.0, 30.0) <= 1e-9) == (slack > 0)

@@ -74,14 +74,14 @@ def _unit_dirs(p, an, e):
 
 
 @nb.njit(cache=True, inline="always")
-def _support(n, e, i, j, tau_min, tau_max):
-    """(h(n), h(-n)) of the box image; the generators i, j are normal to n (n . e = 0
-    exactly, whatever their limits) and left out."""
+def _support(n, e, tau_min, tau_max):
+    """(h(n), h(-n)) of the box image. The generators i, j span the face (n . e = 0 up
+    to rounding, skipped below ZERO_EPS whatever their limits); on a nearly parallel pair
+    the rounding of n is larger and their terms count: the slab stays valid for the n
+    it has."""
     hp = 0.0
     hm = 0.0
     for k in range(e.shape[0]):
-        if k == i or k == j:
-            continue
         ne = n[0] * e[k, 0] + n[1] * e[k, 1] + n[2] * e[k, 2]
         if ne > ZERO_EPS:
             hp += tau_max[k] * ne
@@ -147,7 +147,7 @@ def zonotope_rows(points, d1, d2, anchors, g_z, tau_min, tau_max):
         for i in range(N):
             for j in range(i + 1, N):
                 if _slab(e, i, j, n):
-                    hp, hm = _support(n, e, i, j, tau_min, tau_max)
+                    hp, hm = _support(n, e, tau_min, tau_max)
                     n1 = n[0] * d1[m, 0] + n[1] * d1[m, 1] + n[2] * d1[m, 2]
                     n2 = n[0] * d2[m, 0] + n[1] * d2[m, 1] + n[2] * d2[m, 2]
                     ng = n[2] * g_z
@@ -179,7 +179,7 @@ def wrench_excess(points, acc, anchors, g_z, tau_min, tau_max):
         for i in range(N):
             for j in range(i + 1, N):
                 if _slab(e, i, j, n):
-                    hp, hm = _support(n, e, i, j, tau_min, tau_max)
+                    hp, hm = _support(n, e, tau_min, tau_max)
                     nw = n[0] * wx + n[1] * wy + n[2] * wz
                     worst = max(worst, nw - hp, -nw - hm)
         out[q] = worst
@@ -359,7 +359,7 @@ def _pull_inside(e, w, w0, tau_min, tau_max, out):
         for j in range(i + 1, N):
             if not _slab(e, i, j, n):
                 continue
-            hp, hm = _support(n, e, i, j, tau_min, tau_max)
+            hp, hm = _support(n, e, tau_min, tau_max)
             n0 = n[0] * w0[0] + n[1] * w0[1] + n[2] * w0[2]
             dn = n[0] * (w[0] - w0[0]) + n[1] * (w[1] - w0[1]) + n[2] * (w[2] - w0[2])
             if dn > 0.0 and n0 + t * dn > hp:
