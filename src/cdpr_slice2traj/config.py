@@ -179,6 +179,12 @@ class Config:
         lim, n = self.limits, self.n_cables
         if n > 8:
             raise ConfigError(f"'robot.anchors_m' has {n} anchors; the planner handles 3 to 8")
+        if n >= 3:
+            import numpy as np
+            d = self.anchors() - self.anchors().mean(axis=0)
+            if np.linalg.svd(d, compute_uv=False)[1] <= 1e-9 * max(np.abs(d).max(), 1e-300):
+                raise ConfigError("'robot.anchors_m' are on one line: every point is in a plane "
+                                  "with all of them, no tension can hold it")
         for key in ("cable_tension_min_n", "cable_tension_max_n"):
             v = getattr(lim, key)
             if v is not None and (len(v) != n or min(v) < 0):

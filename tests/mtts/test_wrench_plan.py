@@ -176,3 +176,10 @@ def test_check_config_for_four_cables(tmp_path):
     far.write_bytes(b"G90\nG1 X140 Y160 Z0.2 F3000\nG1 X1800 Y160\n")
     r = CliRunner().invoke(main, ["check-config", cfg, str(far)])
     assert r.exit_code == 1 and "does NOT fit" in r.output and "lines 3" in r.output
+
+
+def test_collinear_anchors_refused():
+    text = BOX8.split("  anchors_m:")[0] + "  anchors_m:\n" + "".join(
+        f"    - [{x}, 0.0, 0.0]\n" for x in (-1.0, 0.0, 1.0, 2.0)) + "  mass_kg: 1.0\n"
+    with pytest.raises(ConfigError, match="robot.anchors_m.*one line"):
+        load_config_text(text)
