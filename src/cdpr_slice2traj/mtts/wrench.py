@@ -55,11 +55,6 @@ class Tension(NamedTuple):
     target: np.ndarray
 
 
-def n_slab_rows(n_cables: int) -> int:
-    """Rows per point of the zonotope polygon: two per pair of cables."""
-    return n_cables * (n_cables - 1)
-
-
 @nb.njit(cache=True, inline="always")
 def _unit_dirs(p, an, e):
     """e[k] = (p - a_k) / |p - a_k| for the N anchors an (N, 3), into e (N, 3)."""
