@@ -337,7 +337,8 @@ def test_encodings_are_named(work, name, data, words):
 @pytest.mark.parametrize("anchors,words", [
     ("    - [1, 1, 0]\n" * 3, ["coincide"]),
     ("    - [1, 0, 0]\n    - [2, 0, 0]\n    - [3, 0, 0]\n", ["on one line"]),
-    (ANCHORS + "    - [0, 0, -1]\n", ["4 anchors", "the planner handles 3 cables"]),
+    ("".join(f"    - [{x}, {y}, 0]\n" for x in (-1, 0, 1) for y in (-1, 0, 1)),
+     ["9 anchors", "the planner handles 3 to 8"]),
 ])
 def test_degenerate_robots_are_config_errors(work, anchors, words):
     line = one_error(cli("p.csv", "-c", config_variant(work, ANCHORS, anchors), "-o", "o.csv"), 2)

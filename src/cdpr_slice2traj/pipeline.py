@@ -19,7 +19,7 @@ from typing import Iterator
 import numpy as np
 
 from . import __version__
-from .output.assemble import Totals, samples as _samples
+from .output.assemble import Totals, cable_tension, motor_radius_m, samples as _samples
 from .config import Config, check_rate_hz
 from .errors import InputError, PlanningError
 from .frontend.encoding import read_input
@@ -269,9 +269,10 @@ def _bounded(plans, rate_hz: float, name: str):
 def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
     """Controller-rate samples of the whole job, streamed in blocks."""
     cfg = job.cfg
-    yield from _samples(_bounded(iter(job.plans), job.rate_hz, job.name), job.toolpaths, job.rate_hz, cfg.anchors(), cfg.robot.mass_kg,
-                        cfg.robot.gravity_mps2, block_size=block_size, totals=job.totals,
-                        motor=cfg.robot.motor, spool_radius_m=cfg.robot.spool_radius_m)
+    yield from _samples(_bounded(iter(job.plans), job.rate_hz, job.name), job.toolpaths, job.rate_hz,
+                        cfg.anchors(), cfg.robot.mass_kg, cfg.gravity_z_mps2,
+                        block_size=block_size, totals=job.totals, motor=cfg.robot.motor,
+                        spool_radius_m=motor_radius_m(cfg), tension=cable_tension(cfg))
 
 
 def metadata(job: Job) -> dict[str, str]:

@@ -47,7 +47,7 @@ def _margins(points_m: np.ndarray, cfg: Config):
 
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
-    g = cfg.robot.gravity_mps2
+    g = cfg.gravity_z_mps2
     m = np.empty(len(points_m))
     cab = np.empty(len(points_m), np.int64)
     for a in range(0, len(points_m), _CHUNK):
@@ -141,7 +141,7 @@ def _gcode_part(cfg: Config, gcode_path: str) -> dict:
         out["outside_line_range_count"] = len(runs)
         an = cfg.anchors()
         lo, hi = cfg.tension_bounds_npkg()
-        g = cfg.robot.gravity_mps2
+        g = cfg.gravity_z_mps2
         for key, vertical in (("move", True), ("move_horizontal", False)):
             t = fitting_translation(pts, an, lo, hi, g, vertical=vertical)
             if t is None:
@@ -178,7 +178,7 @@ def _room(pts: np.ndarray, margin_npkg: np.ndarray, cfg: Config) -> dict:
 
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
-    g = cfg.robot.gravity_mps2
+    g = cfg.gravity_z_mps2
     p = np.ascontiguousarray(pts, float)
     m = margin_npkg
     rep_idx = np.unique(np.concatenate([np.argmax(_fibonacci_dirs(96) @ p.T, axis=1),
@@ -363,6 +363,9 @@ def format_report(rep: dict) -> str:
 def preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     """Print the pre-flight report; exit status 0 if OK (the part fits, or without G-code
     the workspace at the bed is not empty), 1 if not."""
+    if cfg.n_cables != 3:
+        from .frontend.wrench_workspace import wrench_preflight_main
+        return wrench_preflight_main(cfg, gcode_path, stream)
     rep = preflight_report(cfg, gcode_path)
     print(format_report(rep), file=stream if stream is not None else sys.stdout)
     return 0 if rep["ok"] else 1

@@ -281,7 +281,7 @@ class _Checker:
         mo = motion(P, self.dt, self.h)
         ls, la, lj = cable_rates(L, self.dt, self.h)
         p0 = mo.pos_m
-        tau, tau_s = tensions_from_motion(p0, mo.accel_mps2, self.A, self.cfg.robot.gravity_mps2)
+        tau, tau_s = tensions_from_motion(p0, mo.accel_mps2, self.A, self.cfg.gravity_z_mps2)
         gain = position_noise_gain(p0, self.A)
         q = self._q
         up = self._update

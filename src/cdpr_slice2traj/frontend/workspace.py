@@ -5,7 +5,8 @@ A point is usable only if its static tensions ``f = W g`` (``W = M^-1``) satisfy
 followed at any speed, so it is reported before planning, with the G-code lines, the worst
 cable and how far the whole print would have to move to fit.
 
-Point-mass robots with exactly three cables (as :mod:`.kinematics`).
+Point-mass robots with exactly three cables (as :mod:`.kinematics`); more cables:
+:mod:`.wrench_workspace`.
 """
 from __future__ import annotations
 
@@ -263,12 +264,15 @@ def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>",
     ``gcode.bed.origin_m``), or says that none does. The error's ``line`` (``row``) is the
     first failing one.
     """
+    if cfg.n_cables != 3:
+        from .wrench_workspace import check_toolpaths_wrench_workspace
+        return check_toolpaths_wrench_workspace(tp, cfg, name)
     pts = np.asarray(tp.points_m, float)
     if len(pts) == 0:
         return
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
-    g = cfg.robot.gravity_mps2
+    g = cfg.gravity_z_mps2
     bad, cable, tension = static_workspace_violations(pts, an, lo, hi, g)
     if not bad.any():
         return
@@ -312,7 +316,7 @@ def workspace_extent(cfg: Config, z_robot_m: float, resolution_m: float = 0.01) 
     """
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
-    g = cfg.robot.gravity_mps2
+    g = cfg.gravity_z_mps2
     h = float(resolution_m)
     xs = np.arange(an[:, 0].min(), an[:, 0].max() + 0.5 * h, h)
     ys = np.arange(an[:, 1].min(), an[:, 1].max() + 0.5 * h, h)

@@ -78,7 +78,7 @@ def physics_of(cfg: Config, check_tol: float) -> Physics:
     lo, hi = cfg.tension_bounds_npkg()
     lim = cfg.limits
     inf = float(np.inf)
-    return Physics(np.ascontiguousarray(cfg.anchors(), float), float(cfg.robot.gravity_mps2),
+    return Physics(np.ascontiguousarray(cfg.anchors(), float), float(cfg.gravity_z_mps2),
                    float(lo), float(hi),
                    inf if lim.accel_mps2 is None else float(lim.accel_mps2),
                    inf if lim.speed_mps is None else float(lim.speed_mps),

@@ -120,9 +120,6 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     ``check``: the relative slack of the planner's own check; ``repair_rounds``: re-plans
     of a subpath it finds an excess in; ``keep_stages``: fill ``Plan.stages``.
     """
-    if cfg.n_cables != 3:
-        raise PlanningError(f"the planner handles exactly 3 cables (a point-mass end-effector); "
-                            f"the config has {cfg.n_cables}")
     dt = cfg.planner.time_step_s
     geom = fit_geometry(sub.points_m, sub.offsets)
     bounds = build_bounds(geom, sub.speed_cap_mps, cfg)

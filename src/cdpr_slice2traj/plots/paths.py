@@ -67,7 +67,7 @@ def workspace_section(cfg: Config, z_m: float, n: int = 301):
     ys = np.linspace(an[:, 1].min(), an[:, 1].max(), n)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(z_m))])
-    _, ten = tensions_from_motion(pts, np.zeros_like(pts), an, cfg.robot.gravity_mps2)
+    _, ten = tensions_from_motion(pts, np.zeros_like(pts), an, cfg.gravity_z_mps2)
     with np.errstate(invalid="ignore"):
         m = np.minimum(ten - lo, hi - ten).min(axis=0)
     m = np.where(np.isnan(m), -1e3, m)

@@ -106,7 +106,7 @@ class Series:
         self.h = jerk_stride(1.0 / self.dt)
         self.anchors = cfg.anchors()
         self.mass = cfg.robot.mass_kg
-        self.g = cfg.robot.gravity_mps2
+        self.g = cfg.gravity_z_mps2
         self.n_cables = cfg.n_cables
         self.window = None if window is None else (float(window[0]), float(window[1]))
         self.names = ["speed", "accel", "accel_t", "jerk_t"] + \
