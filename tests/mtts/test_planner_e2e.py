@@ -6,7 +6,8 @@ From the positions p_k at t_k = k / 1000 s (pipeline.iter_samples), with dt = 1 
 * speed           |p_{k+1} - p_{k-1}| / (2 dt)                  <= v_max  + 2 %
 * acceleration    |p_{k+1} - 2 p_k + p_{k-1}| / dt^2            <= a_max  + 2 %
 * tangential jerk third differences of the arc length s_k = sum |p_i - p_{i-1}|, and
-                  second differences of the speed |v_k| / dt^2  <= j_max  + 10 %
+                  second differences of the speed |v_k|, both at the stride h = 2
+                  samples of tools/TEAM.md's reading             <= j_max  + 10 %
 * tensions        tau = M(p_k)^-1 (g - a_k), M the cable unit vectors   in [2, 8] N/kg
                   +- 0.05 N/kg
 
@@ -29,6 +30,7 @@ RATE = 1000.0
 DT = 1.0 / RATE
 REL_TOL = 0.02            # speed, acceleration
 JERK_REL_TOL = 0.10       # tangential jerk
+JERK_STRIDE = 2           # samples: TEAM.md's stride at 1 kHz
 TENSION_TOL = 0.05        # N/kg
 
 
@@ -48,8 +50,10 @@ def finite_differences(p):
     acc = (p[2:] - 2 * p[1:-1] + p[:-2]) / DT ** 2
     speed = np.linalg.norm(v, axis=1)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    jerk_s = np.abs(s[3:] - 3 * s[2:-1] + 3 * s[1:-2] - s[:-3]) / DT ** 3
-    jerk_v = np.abs(speed[2:] - 2 * speed[1:-1] + speed[:-2]) / DT ** 2
+    h, H = JERK_STRIDE, JERK_STRIDE * DT
+    jerk_s = np.abs(s[4 * h:] - 2 * s[3 * h:-h] + 2 * s[h:-3 * h] - s[:-4 * h]) / (2 * H ** 3)
+    sp = np.linalg.norm(p[2 * h:] - p[:-2 * h], axis=1) / (2 * H)
+    jerk_v = np.abs(sp[2 * h:] - 2 * sp[h:-h] + sp[:-2 * h]) / H ** 2
     return speed, np.linalg.norm(acc, axis=1), acc, jerk_s, jerk_v
 
 
@@ -144,15 +148,16 @@ def test_tangential_jerk_within_limit_arc_length(paper, cfg):
     _, _, out = paper
     _, _, _, jerk_s, _ = finite_differences(out["position_m"])
     lim = cfg.limits.tangential_jerk_mps3 * (1 + JERK_REL_TOL)
-    # jerk_s[i] spans samples i..i+3: report it at i + 1.5
-    assert jerk_s.max() <= lim, worst(jerk_s, lim, out["t_s"][:-3] + 1.5 * DT)
+    # jerk_s[i] spans samples i..i+4h: report it at i + 2h
+    assert jerk_s.max() <= lim, worst(jerk_s, lim, out["t_s"][:-4 * JERK_STRIDE] + 2 * JERK_STRIDE * DT)
 
 
 def test_tangential_jerk_within_limit_speed(paper, cfg):
     _, _, out = paper
     _, _, _, _, jerk_v = finite_differences(out["position_m"])
     lim = cfg.limits.tangential_jerk_mps3 * (1 + JERK_REL_TOL)
-    assert jerk_v.max() <= lim, worst(jerk_v, lim, out["t_s"][2:-2])
+    h = JERK_STRIDE
+    assert jerk_v.max() <= lim, worst(jerk_v, lim, out["t_s"][2 * h:-2 * h])
 
 
 def test_tensions_within_limits(helpers, paper, cfg):

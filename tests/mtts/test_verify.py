@@ -7,7 +7,7 @@ evaluation of every sample (verify._excess and sampled_jerk.check_reading on all
 positions). On the cruise (3 mm from either end on), with the acceleration limit set so
 that the bend exceeds it, both find the excess, at the same worst value (to 1e-3 of the
 limit), and within the limits neither does; the worst jerk reading agrees to 1 m/s^3;
-and the sparse check evaluated less than 90 % of the samples (1.5 mm/s: 17 %).
+and the sparse check evaluated less than 90 % of the samples.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import pytest
 from cdpr_slice2traj.mtts import verify
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
-from cdpr_slice2traj.mtts.sampled_jerk import PAD, check_reading
+from cdpr_slice2traj.mtts.sampled_jerk import check_reading, pad_rows, stride
 from cdpr_slice2traj.types import Toolpaths
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
@@ -57,12 +57,13 @@ def _both(cfg, plan, amax):
     ss, ex, _ = verify.output_check(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
                                     DT, *args, np.inf)
     K = int(round(t_law[-1] / DT)) + 1
-    P = np.empty((K + 2 * PAD, 3))
+    pad, h = pad_rows(DT), stride(DT)
+    P = np.empty((K + 2 * pad, 3))
     ss_all, ex_all = verify._excess(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law, DT,
-                               K, *args, P, PAD)
-    P[:PAD] = P[PAD]
-    P[PAD + K:] = P[PAD + K - 1]
-    worst_all = check_reading(P, DT)[PAD - 1:PAD + K + 1].max()
+                                    K, *args, P, pad)
+    P[:pad] = P[pad]
+    P[pad + K:] = P[pad + K - 1]
+    worst_all = check_reading(P, DT)[pad - 2 * h:pad + K + 2 * h].max()
     worst, _ = verify.sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
                                    DT, np.inf)
     # the cruise: away from the ends, where the S-curve accelerates (every sample is read)

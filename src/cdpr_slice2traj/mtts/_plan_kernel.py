@@ -14,6 +14,7 @@ from .jcon import (SECONDARY_MAX_EXTRA_S, SECONDARY_MAX_SLOWDOWN, _jcon, chosen_
                    scurve_time, secondary, secondary_choice)
 from .profile import knot_times
 from .vcon import _neighbour_min
+from .sampled_jerk import SAMPLED_JERK_TOL
 from .verify import excess, output_check, sampled_jerk
 
 
@@ -50,7 +51,7 @@ def _shape(A, B, C, Q, R, s_all, a, b, ceiling, dt, jmax, jcon_tol, ceiling_env)
     fs, fv, _ = _sweep(A, B, C, Q, R, s_all, a, b, es, ev * ev, dt, jmax, False, True, tail,
                        20_000_000)
     if jmax < np.inf:
-        js, jv, left = _jcon(fs, fv, dt, jmax, jcon_tol, 12, 4000)
+        js, jv, left = _jcon(fs, fv, dt, jmax, jcon_tol, 12, 4000, (A, B, C, Q, R, s_all, a, b))
         return _use_secondary(A, B, C, Q, R, a, b, L, ceiling_env, jmax, dt, js, jv, left)
     return fs, fv, knot_times(fs, fv), 0
 
@@ -118,9 +119,6 @@ def _use_secondary(A, B, C, Q, R, a, b, L, env, jmax, dt, js, jv, left):
     return js, jv, jt, left
 
 
-# the output check allows the limit x (1 + check.jerk_rel_tol = 0.10) and its readings of
-# 1 nm lengths are noisy by 2-3 m/s^3: the planner's own reading keeps JCON's 5 %
-SAMPLED_JERK_TOL = 0.05
 # the safety net's candidates, fastest first: AREST and JCON again at these fractions of
 # the jerk limit (near rest on a curl of the path the check's |p'''| holds curvature
 # terms that grow with the jerk squared), then the S-curve at these

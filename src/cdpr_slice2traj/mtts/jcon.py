@@ -52,7 +52,26 @@ def _cubic_window(sa, va, aa, sb, vb, ab):
 
 
 @nb.njit(cache=True)
-def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign):
+def _within_bounds(A, B, C, Q, R, s_grid, a, b, sg, x, u):
+    """Whether (u, x) at distance sg from the start of rows a:b (a == b: no bounds) keeps
+    the bounds of the knots on both sides of it (the path's shape between knots is
+    theirs)."""
+    if b - a < 2:
+        return True
+    q = a + np.searchsorted(s_grid[a:b], s_grid[a] + sg, side="right") - 1
+    q = min(max(q, a), b - 2)
+    for i in (q, q + 1):
+        lo, hi = u_interval(A, B, C, Q, R, i, x)
+        if lo > hi:
+            return False
+        tol = 1e-9 * (1.0 + abs(u))
+        if u > hi + tol or u < lo - tol:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign, bnd):
     sa, sb = ss[ka], ss[kb]
     T, A, B, C, D = _cubic_window(sa, vv[ka], acc[ka], sb, vv[kb], acc[kb])
     if T <= 0.0:
@@ -76,8 +95,17 @@ def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign):
     for q in range(n_check):
         if vc[q] > np.sqrt(max(xo[q], 0.0)) * (1.0 + 1e-5) + 1e-6:
             return False, T, A, B, C, D
+    # under the old speed is not within the bounds: a tension row limits s'' as well
+    bA, bB, bC, bQ, bR, s_grid, a, b = bnd
+    for q in range(n_check):
+        u = (B + 2.0 * C * lam[q] + 3.0 * D * lam[q] ** 2) / T
+        if not _within_bounds(bA, bB, bC, bQ, bR, s_grid, a, b, sc[q], vc[q] * vc[q], u):
+            return False, T, A, B, C, D
     return True, T, A, B, C, D
 
+
+# JCON spreads the kinks whose time-law reading exceeds the limit x (1 + this)
+JCON_TOL = 0.05
 
 # samples at each end JCON leaves alone: the sweeps start and stop there at the jerk
 # limit from rest, and a window reaching a resting end cannot be sampled faithfully
@@ -113,7 +141,7 @@ def _same_side(sgn0, a, eps):
 
 
 @nb.njit(cache=True)
-def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign):
+def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign, bnd):
     """Smallest acceptable window around sample k: (ka, kb, T, A, B, C, D) or ka < 0."""
     # the smallest window spans the whole stencil that read the excess at k: the third
     # difference of grid 0 reads samples k-1 .. k+2 and that of the half-step grid the
@@ -128,7 +156,7 @@ def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign):
     left_open = True
     right_open = True
     while kb - ka <= max_window:
-        ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24, allow_sign)
+        ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24, allow_sign, bnd)
         if ok:
             return ka, kb, T, A, B, C, D
         step = max(1, (kb - ka) // 8)
@@ -155,7 +183,9 @@ def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign):
 
 
 @nb.njit(cache=True)
-def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
+def _jcon(s, v, dt, jmax, tol, max_iter, max_window, bnd):
+    """JCON on (s, v); bnd = (A, B, C, Q, R, s_grid, a, b): the bounds of rows a:b, which
+    every window keeps (a == b: none)."""
     unresolved = 0
     eps = 1e-6
     for _ in range(max_iter):
@@ -191,10 +221,10 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
                 k += 1
                 continue
             ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps,
-                                                 False)
+                                                 False, bnd)
             if ka < 0:
                 ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window,
-                                                     eps, True)
+                                                     eps, True, bnd)
             if ka < 0:
                 unresolved += 1
                 k += 1
@@ -240,13 +270,25 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window):
     return s, v, unresolved
 
 
+def no_bounds():
+    """The ``bnd`` argument of _jcon that checks no bounds."""
+    z = np.zeros((0, 1))
+    return (z, z, z, np.zeros((0, 3)), np.zeros(0), np.zeros(0), 0, 0)
+
+
 def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: float | None,
-         tol: float = 0.05, max_iter: int = 12, max_window: int = 4000):
-    """Jerk-spread profile (s, v) and the number of violations left unresolved."""
+         tol: float = JCON_TOL, max_iter: int = 12, max_window: int = 4000, *, bounds=None,
+         s_grid=None, rows=(0, 0)):
+    """Jerk-spread profile (s, v) and the number of violations left unresolved; with
+    ``bounds`` (bounds.Bounds), ``s_grid`` (M,) and ``rows`` (a, b) of the subpath, every
+    window keeps them."""
     if tangential_jerk_mps3 is None:
         return s_m, v_mps, 0
+    bnd = no_bounds() if bounds is None else (
+        bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, np.ascontiguousarray(s_grid, float),
+        int(rows[0]), int(rows[1]))
     return _jcon(np.ascontiguousarray(s_m, float), np.ascontiguousarray(v_mps, float), float(dt_s),
-                 float(tangential_jerk_mps3), float(tol), int(max_iter), int(max_window))
+                 float(tangential_jerk_mps3), float(tol), int(max_iter), int(max_window), bnd)
 
 
 # --- the secondary technique -----------------------------------------------------------

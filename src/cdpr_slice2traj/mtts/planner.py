@@ -24,8 +24,9 @@ from .geometry import Geometry, fit_geometry
 from .pathsplit import Subpaths
 from .profile import knot_times
 from .timelaw import polyline
-from ._plan_kernel import (SAMPLED_JERK_TOL, _checked, _safety_net, _to_quantum,
-                           _unbeatable_secondary, _use_secondary)
+from ._plan_kernel import _checked, _safety_net, _to_quantum, _unbeatable_secondary, _use_secondary
+from .sampled_jerk import SAMPLED_JERK_TOL
+from .verify import CHECK_TOL, planning_bounds
 
 STAGES = ("vcon", "acon", "arest", "jcon")
 
@@ -106,7 +107,7 @@ def _shape(bounds, s_all, a, b, ceiling, dt, jerk, env):
     s = s_all[a:b]
     e_s, e_v, tail = _arest.end_curve(bounds, s_all, a, b, s, np.sqrt(ceiling), dt, jerk)
     ms, mv = _arest.forward_curve(bounds, s_all, a, b, e_s, e_v, dt, jerk, splice_from_s=tail)
-    js, jv, left = _jcon.jcon(ms, mv, dt, jerk)
+    js, jv, left = _jcon.jcon(ms, mv, dt, jerk, bounds=bounds, s_grid=s_all, rows=(a, b))
     if jerk is not None:
         B = bounds
         ss, sv, st, ok = _unbeatable_secondary(B.A, B.B, B.C, B.Q, B.R, s_all, a, b, env,
@@ -160,7 +161,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
         np.asarray(sub.offsets, np.int64), x_env, x_ceil, cfg.planner.time_step_s, quantum, jerk,
         cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
         np.inf if lim.accel_mps2 is None else lim.accel_mps2,
-        np.inf if lim.speed_mps is None else lim.speed_mps, check, repair_rounds, 0.05)
+        np.inf if lim.speed_mps is None else lim.speed_mps, check, repair_rounds, _jcon.JCON_TOL)
     bad = np.flatnonzero(durations <= 0)
     if len(bad):
         j = int(bad[0])
@@ -173,7 +174,7 @@ def _plan_compiled(sub, cfg, geom, bounds, x_env, x_ceil, quantum, repair_rounds
 
 def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
                   quantum_s: float | None = None, repair_rounds: int = 3,
-                  check: float = 0.005) -> Plan:
+                  check: float = CHECK_TOL) -> Plan:
     """Plan every subpath of ``sub`` under the limits of ``cfg``.
 
     Each duration is rounded up to a whole number of ``quantum_s`` (default: the planner
@@ -185,7 +186,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     dt = cfg.planner.time_step_s
     jerk = cfg.limits.tangential_jerk_mps3
     geom = fit_geometry(sub.points_m, sub.offsets)
-    bounds = build_bounds(geom, sub.speed_cap_mps, cfg)
+    bounds = planning_bounds(build_bounds(geom, sub.speed_cap_mps, cfg), cfg.n_cables)
     x_env, bad = _vcon.vcon(bounds, sub.offsets)
     if bad.any():
         raise _workspace_error(sub, bounds, bad, cfg)
@@ -235,7 +236,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
         lim = cfg.limits
         fs, fv, ft, dur, over, fell = _safety_net(
             bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, geom.points_m, geom.u_m, geom.s_m,
-            geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, 0.05,
+            geom.d2u, a, b, env, ceiling, np.inf if jerk is None else float(jerk), dt, q, _jcon.JCON_TOL,
             cfg.anchors(), cfg.robot.gravity_mps2, lo, hi,
             np.inf if lim.accel_mps2 is None else lim.accel_mps2,
             np.inf if lim.speed_mps is None else lim.speed_mps, check, js, sv, st, dur, over)

@@ -9,13 +9,41 @@ is exceeded the planner lowers its ceiling there and plans the subpath again
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numba as nb
 import numpy as np
 
 from .geometry import eval_arcs
 from .kinematics import _tensions3
-from .sampled_jerk import PAD, check_reading
+from .sampled_jerk import check_reading, pad_rows, stride
 from .timelaw import eval_hermite
+
+# what the planner's check allows over a limit: relative for speed and acceleration
+# (the output holds them to 0.1 %), and for the tensions this much (N/kg: the planned
+# tensions hold to 1e-4 N/kg)
+CHECK_TOL = 1e-3
+TENSION_TOL_NPKG = 5e-5
+# the sweeps hold the bounds at the grid's knots; between knots the geometry's
+# derivatives move on, and the tension there differs by up to about 0.006 N/kg (the
+# acceleration norm by 1e-4 relative). The planner plans inside the limits by these
+# margins (the tension's: TENSION_MARGIN_REL of the room a row leaves at rest, at most
+# TENSION_MARGIN_NPKG), so the strict check above finds little to repair
+TENSION_MARGIN_NPKG = 0.01
+TENSION_MARGIN_REL = 0.004
+ACCEL_MARGIN = 2e-4
+
+
+def planning_bounds(bounds, n_cables):
+    """``bounds`` (bounds.Bounds) with the tension rows (its first 2 n_cables columns)
+    inside the band by the margins above (a point feasible at rest stays so), and the
+    acceleration norm ACCEL_MARGIN inside."""
+    C = bounds.C.copy()
+    t = C[:, :2 * n_cables]
+    C[:, :2 * n_cables] = t - np.minimum(TENSION_MARGIN_NPKG,
+                                         TENSION_MARGIN_REL * np.maximum(t, 0.0))
+    R = bounds.R * (1.0 - ACCEL_MARGIN) ** 2
+    return dataclasses.replace(bounds, C=np.ascontiguousarray(C), R=R)
 
 
 @nb.njit(cache=True)
@@ -58,16 +86,19 @@ def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, j
 # jerk reading needs) per CRUISE_CHECK_DS_M of path, and every sample within
 # CRUISE_MARGIN samples of the piece's ends and of the geometry's knots (where the
 # path's third derivative jumps)
-CRUISE_CHECK_DS_M = 50e-6
+CRUISE_CHECK_DS_M = 100e-6
 CRUISE_MARGIN = 6
 
 
 @nb.njit(cache=True)
 def _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K):
     """The sample indices (sorted) the check evaluates among 0 .. K-1: all of them, but
-    on cruise pieces slow enough to take more than 5 samples for CRUISE_CHECK_DS_M (below
-    8 mm/s at 1 kHz) only a sparse subset."""
+    on cruise pieces slow enough to take more than 4h + 1 samples (h: the jerk reading's
+    stride) for CRUISE_CHECK_DS_M (below 8 mm/s at 1 kHz) only a sparse subset: runs of
+    4h + 1 consecutive samples, one jerk reading each."""
     dense = np.ones(K, np.bool_)
+    h = stride(dt)
+    margin = max(CRUISE_MARGIN, 2 * h + 2)
     top = 0.0
     for q in range(len(v_law)):
         top = max(top, v_law[q])
@@ -78,19 +109,19 @@ def _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K):
             continue
         every = int(CRUISE_CHECK_DS_M / (v * dt))
         # the piece's samples, but its first and last CRUISE_MARGIN
-        k0 = int(np.ceil(t_law[p] / dt - 1e-9)) + CRUISE_MARGIN
-        k1 = min(int(np.floor(t_law[p + 1] / dt + 1e-9)) - CRUISE_MARGIN, K - 1)
-        if every <= 5 or k1 - k0 < 2 * every:
+        k0 = int(np.ceil(t_law[p] / dt - 1e-9)) + margin
+        k1 = min(int(np.floor(t_law[p + 1] / dt + 1e-9)) - margin, K - 1)
+        if every <= 4 * h + 1 or k1 - k0 < 2 * every:
             continue
         for k in range(k0, k1 + 1):
             off = (k - k0) % every
-            dense[k] = off <= 2 or off >= every - 2
+            dense[k] = off <= 2 * h or off >= every - 2 * h
         # the geometry's knots on the piece (s linear in t on a cruise)
         while j < b - 1 and s_knots[j] <= s_law[p]:
             j += 1
         while j < b - 1 and s_knots[j] < s_law[p + 1]:
             kc = int((t_law[p] + (s_knots[j] - s_law[p]) / v) / dt)
-            for k in range(max(k0, kc - CRUISE_MARGIN), min(k1, kc + CRUISE_MARGIN) + 1):
+            for k in range(max(k0, kc - margin), min(k1, kc + margin) + 1):
                 dense[k] = True
             j += 1
     return np.flatnonzero(dense)
@@ -120,24 +151,26 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
     tq = np.minimum(idx * dt, t_law[-1])
     sel_s, sel_v, sel_a, _ = eval_hermite(t_law, s_law, v_law, tq)
     m = len(sel_s)
+    h = stride(dt)
+    pad = pad_rows(dt)
     # the evaluated samples one after another, with rest before the first and after the last
-    P = np.empty((m + 2 * PAD, 3))
+    P = np.empty((m + 2 * pad, 3))
     ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors, gravity,
-                    tau_min, tau_max, amax, vmax, rel_tol, P[PAD:PAD + m])
-    for q in range(PAD):
-        P[q] = P[PAD]
-        P[PAD + m + q] = P[PAD + m - 1]
+                    tau_min, tau_max, amax, vmax, rel_tol, P[pad:pad + m])
+    for q in range(pad):
+        P[q] = P[pad]
+        P[pad + m + q] = P[pad + m - 1]
     jt = check_reading(P, dt)
     worst = 0.0
     over = 0
-    for q in range(-1, m + 1):
-        # the reading at a sample needs two neighbours on each side: read where they are
-        # its neighbours among the samples (from the sample before the start to the one
-        # after the end: the resting rows around them)
-        if _sample_of(idx, q + 2) - _sample_of(idx, q - 2) != 4:
+    for q in range(-2 * h, m + 2 * h):
+        # the reading at a sample needs 2h neighbours on each side: read where they are
+        # its neighbours among the samples (the resting rows around them included: the
+        # readings whose stencils reach into the subpath from either side)
+        if _sample_of(idx, q + 2 * h) - _sample_of(idx, q - 2 * h) != 4 * h:
             continue
-        worst = max(worst, jt[PAD + q])
-        if jt[PAD + q] > jerk_limit:
+        worst = max(worst, jt[pad + q])
+        if jt[pad + q] > jerk_limit:
             over += 1
     return sel_s, ex, worst, over
 
@@ -181,8 +214,8 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
             worst = max(worst, an / amax - 1.0 - rel_tol)
         if tension_limited:
             for c in range(3):
-                worst = max(worst, (tau_min - tau[q, c]) / span - rel_tol)
+                worst = max(worst, (tau_min - tau[q, c] - TENSION_TOL_NPKG) / span)
                 if tau_max < np.inf:
-                    worst = max(worst, (tau[q, c] - tau_max) / span - rel_tol)
+                    worst = max(worst, (tau[q, c] - tau_max - TENSION_TOL_NPKG) / span)
         ex[q] = worst
     return ex
