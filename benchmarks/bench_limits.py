@@ -15,7 +15,7 @@ across it: 10.6 m, 12 sharp corners) given as an xyz path; every shared print in
 plans only the first N lines of each).
 
 Figures, read from the samples as written (cable lengths to 9 decimals turned back into
-positions by the checker's forward kinematics), at ``--rate`` (1 kHz default):
+positions), at ``--rate`` (1 kHz default):
 
 * worst tangential jerk / limit, with the stride-h reading of tools/TEAM.md
   (h = max(1, round(0.002 rate)); |p'''| below 1 mm/s);
@@ -149,13 +149,24 @@ except ImportError:     # pragma: no cover
     _zigzag = _zigzag_py
 
 
+def as_written(P, lengths, anchors):
+    """The positions a reader of the file gets: the cable lengths to 9 decimals, solved
+    for the position by Newton from the planned one (the rounding moves it ~1 nm)."""
+    an = np.asarray(anchors, float)
+    L = np.round(lengths, 9)
+    Q = np.array(P, float)
+    for _ in range(3):
+        d = Q[:, None, :] - an[None]
+        r = np.linalg.norm(d, axis=2)
+        Q = Q - np.linalg.solve(d / r[:, :, None], (r - L)[:, :, None])[:, :, 0]
+    return Q
+
+
 class _Reader:
     """Streams the written samples: positions from the 9-decimal lengths, the jerk
     readings with their stencils across block ends."""
 
     def __init__(self, cfg, rate_hz):
-        from cdpr_slice2traj.check.checker import forward_kinematics
-        self.fk = forward_kinematics
         self.anchors = cfg.anchors()
         self.rate = rate_hz
         self.h = stride(rate_hz)
@@ -171,8 +182,7 @@ class _Reader:
         self.k0 = 0
 
     def feed(self, blk, mass):
-        L = np.round(blk.length_m, 9)
-        P, _ = self.fk(L, self.anchors)
+        P = as_written(blk.position_m, blk.length_m, self.anchors)
         tau = blk.tension_n / mass
         if len(tau):
             self.tau_lo = min(self.tau_lo, float(tau.min()))

@@ -94,12 +94,25 @@ def team_reading(P, dt):
     return np.where(np.linalg.norm(v(k), axis=1) < 1e-3, j5, jt)
 
 
+def as_written(P, anchors):
+    """Positions P (K, 3) as a reader of the written file sees them: their cable lengths
+    to 9 decimals, turned back into positions (Newton from P: the rounding moves them by
+    about 1 nm)."""
+    an = np.asarray(anchors, float)
+    L = np.round(np.linalg.norm(P[:, None, :] - an[None], axis=2), 9)
+    Q = np.array(P, float)
+    for _ in range(3):
+        d = Q[:, None, :] - an[None]
+        r = np.linalg.norm(d, axis=2)
+        Q = Q - np.linalg.solve(d / r[:, :, None], (r - L)[:, :, None])[:, :, 0]
+    return Q
+
+
 def written_positions(plan, cfg):
-    """The written samples' positions: lengths to 9 decimals, back through the check's
-    forward kinematics."""
-    from cdpr_slice2traj.check.checker import forward_kinematics
-    _, L = written(plan, cfg)
-    return forward_kinematics(np.round(L, 9), cfg.anchors())[0]
+    """The written samples' positions (1 kHz), as read back from their lengths."""
+    pos = [subpath_samples(plan, j, 1000.0)[1] for j in range(plan.sub.n)]
+    pos.append(plan.sub.points_m[-1][None])
+    return as_written(np.concatenate(pos), cfg.anchors())
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

@@ -38,12 +38,6 @@ def _grid_index(s_grid, a, b, i, sg):
     return i
 
 
-@nb.njit(cache=True, inline="always")
-def _frac(s_grid, i, sg):
-    h = s_grid[i + 1] - s_grid[i]
-    return min(max((sg - s_grid[i]) / h, 0.0), 1.0) if h > 0 else 0.0
-
-
 @nb.njit(cache=True)
 def _ceil(cs, cx, k, sq):
     """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
