@@ -75,10 +75,11 @@ def written(plan, cfg):
     return np.arange(len(P)) / 1000.0, cable_lengths(P, cfg.anchors())
 
 
-def team_reading(P, dt):
+def team_reading(P, dt, h=None):
     """tools/TEAM.md's tangential jerk of positions P (K, 3), written out here on its own:
-    stride h = max(1, round(0.002 / dt)), the 5-point third difference where |v| < 1 mm/s."""
-    h = max(1, round(0.002 / dt))
+    stride h = max(1, round(0.002 / dt)) unless given, the 5-point third difference where
+    |v| < 1 mm/s."""
+    h = max(1, round(0.002 / dt)) if h is None else h
     H = h * dt
     k = np.arange(2 * h, len(P) - 2 * h)
 
@@ -130,15 +131,18 @@ def test_written_samples_keep_the_tangential_jerk_limit(helpers, name):
 
 def test_the_planners_reading_is_the_teams(helpers):
     """sampled_jerk reads a subpath's samples as TEAM.md defines the reading (within the
-    written digits' noise)."""
+    written digits' noise), and holds the 1-sample reading to ONE_SAMPLE_TOL."""
+    from cdpr_slice2traj.mtts.sampled_jerk import ONE_SAMPLE_TOL
     cfg, p = plan(helpers, cura_curl(), 0.025)
-    worst_check = team_reading(written_positions(p, cfg), 0.001).max()
+    P = written_positions(p, cfg)
+    worst_check = max(team_reading(P, 0.001).max(),
+                      team_reading(P, 0.001, h=1).max() / (1 + ONE_SAMPLE_TOL))
     g = p.geom
     a, b = int(p.sub.offsets[0]), int(p.sub.offsets[1])
     t_law, s, v = p.law(0)
     worst, over = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 50.0)
     assert over == 0
-    assert worst == pytest.approx(worst_check, abs=0.3)
+    assert worst == pytest.approx(worst_check, abs=2.0)   # the 1-sample reading: 1 nm noise
 
 
 def test_the_safety_net_costs_little_on_the_curl(helpers):

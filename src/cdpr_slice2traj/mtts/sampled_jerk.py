@@ -29,6 +29,9 @@ STENCIL_S = 0.002   # the stencil's stride in time (TEAM.md)
 # output's 9-decimal lengths add about 0.1 m/s^3 of noise to it, within the 0.5 % the
 # written samples are allowed
 SAMPLED_JERK_TOL = 0.0
+# the planner holds the 1-sample reading (h = 1: the stencil of the check's reading at
+# low rates, which sees a kink the 2 ms stencil spreads) to this much over the limit too
+ONE_SAMPLE_TOL = 0.05
 
 
 @nb.njit(cache=True)
@@ -46,9 +49,20 @@ def pad_rows(dt):
 
 @nb.njit(cache=True)
 def check_reading(P, dt):
-    """The check's tangential jerk at every row 2h .. m-2h-1 of P (m, 3); 0 elsewhere."""
+    """The tangential jerk the planner holds at every row 2h .. m-2h-1 of P (m, 3), 0
+    elsewhere: the larger of the stride-h reading and the 1-sample reading over
+    (1 + ONE_SAMPLE_TOL)."""
+    jt = _reading(P, dt, stride(dt))
+    j1 = _reading(P, dt, 1)
+    for k in range(len(jt)):
+        jt[k] = max(jt[k], j1[k] / (1.0 + ONE_SAMPLE_TOL))
+    return jt
+
+
+@nb.njit(cache=True)
+def _reading(P, dt, h):
+    """TEAM.md's reading at stride h (samples) at every row 2h .. m-2h-1 of P (m, 3)."""
     m = len(P)
-    h = stride(dt)
     H = h * dt
     sig = np.zeros(m)
     at = np.zeros(m)
