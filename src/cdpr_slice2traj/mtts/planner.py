@@ -26,15 +26,15 @@ from .acon import acon
 from .bounds import Bounds, build_bounds
 from .driver import plan_all
 from .geometry import Geometry, fit_geometry
+from .jcon import JCON_TOL
 from .kernel_args import Steps, geom_of, physics_of, rows_of
 from .pathsplit import Subpaths
 from .profile import knot_times
 from .timelaw import polyline
 from .vcon import vcon
+from .verify import CHECK_TOL, planning_bounds
 
 STAGES = ("vcon", "acon", "arest", "jcon")
-# JCON accepts a window whose jerk reads within this fraction above the limit
-JCON_TOL = 0.05
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,7 @@ def _stages(sub, geom, x_env, x_acon, law, arest, dt):
 
 def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
                   quantum_s: float | None = None, repair_rounds: int = 3,
-                  check: float = 0.005) -> Plan:
+                  check: float = CHECK_TOL) -> Plan:
     """Plan every subpath of ``sub`` under the limits of ``cfg``: VCON and ACON on the
     whole chunk here, then every later stage in the compiled driver (driver.plan_all).
 
@@ -122,7 +122,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     """
     dt = cfg.planner.time_step_s
     geom = fit_geometry(sub.points_m, sub.offsets)
-    bounds = build_bounds(geom, sub.speed_cap_mps, cfg)
+    bounds = planning_bounds(build_bounds(geom, sub.speed_cap_mps, cfg))
     x_env, bad = vcon(bounds, sub.offsets)
     if bad.any():
         raise _workspace_error(sub, bounds, bad, cfg)

@@ -10,11 +10,9 @@ import numpy as np
 
 from .jcon import secondary
 from .shape import shape
+from .sampled_jerk import SAMPLED_JERK_TOL
 from .verify import excess, output_check, sampled_jerk
 
-# the output check allows the limit x (1 + check.jerk_rel_tol = 0.10) and its readings of
-# 1 nm lengths are noisy by 2-3 m/s^3: the planner's own reading keeps JCON's 5 %
-SAMPLED_JERK_TOL = 0.05
 # the safety net's candidates, fastest first: AREST and JCON again at these fractions of
 # the jerk limit (near rest on a curl of the path the check's |p'''| holds curvature
 # terms that grow with the jerk squared), then the S-curve at these

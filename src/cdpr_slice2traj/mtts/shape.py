@@ -72,7 +72,7 @@ def shape(rows, s_all, task, jmax, steps, record):
     mv = fv if record else empty
     if jmax < np.inf:
         js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol, JCON_ITERATIONS,
-                             JCON_MAX_WINDOW)
+                             JCON_MAX_WINDOW, (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
         L = s_all[b - 1] - s_all[a]
         rs, rv, rt, left = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
         return rs, rv, rt, left, ms, mv
