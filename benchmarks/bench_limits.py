@@ -269,12 +269,13 @@ def toppra_ratio(cfg):
     TOPP-RA optimum on the same subpaths (benchmarks/toppra_reference.py)."""
     import logging
     from cdpr_slice2traj import pipeline
+    from cdpr_slice2traj.frontend.pathcsv import read_path_csv
     logging.getLogger("toppra").setLevel(logging.ERROR)
     sys.path.insert(0, str(HERE))
     import toppra_reference as tr
     lim = dataclasses.replace(cfg.limits, accel_mps2=None, tangential_jerk_mps3=None)
     cfg_st = dataclasses.replace(cfg, limits=lim)
-    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(pipeline.read_path_csv(PAPER_CSV)),
+    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(read_path_csv(PAPER_CSV)),
                                   cfg_st)
     sub = job.subpaths
     polys = [sub.points_m[sub.offsets[j]:sub.offsets[j + 1]] for j in range(sub.n)]
@@ -299,12 +300,12 @@ def main(argv=None):
     ap.add_argument("--before", help="JSON of stored figures to compare the print times with")
     args = ap.parse_args(argv)
 
-    from cdpr_slice2traj import pipeline
     from cdpr_slice2traj.config import load_config
+    from cdpr_slice2traj.frontend.pathcsv import read_path_csv
     cfg = load_config(CONFIG)
     rows = {}
     if not args.no_paths:
-        rows["paper_path"] = path_case(pipeline.read_path_csv(PAPER_CSV), cfg, args.rate)
+        rows["paper_path"] = path_case(read_path_csv(PAPER_CSV), cfg, args.rate)
         rows["helix"] = path_case(helix_points(), cfg, args.rate)
         rows["12 corners"] = path_case(corner_points(), cfg, args.rate)
     if args.files is None:

@@ -14,6 +14,7 @@ whole vase print about 3) and commit them with the change that caused them::
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -81,6 +82,10 @@ def test_paper_csv_through_the_pipeline_matches_the_reference():
     assert ref.law_digest(ref.plan_paper_csv()) == DIGESTS["paper_csv"]["sha256"]
 
 
+# the whole prints take minutes (the vase alone about 3): asked for, not run by default
+WHOLE_PRINTS_ENV = "CDPR_WHOLE_PRINTS"
+
+
 def _gcode_cases():
     if ref.shared_dir() is None:
         return [pytest.param(None, None, marks=pytest.mark.skip(reason="no shared G-code"))]
@@ -89,6 +94,8 @@ def _gcode_cases():
         for part in sorted(parts):
             marks = [] if (ref.shared_dir() / name).is_file() else \
                 [pytest.mark.skip(reason=f"{name} absent from {ref.shared_dir()}")]
+            if part == "whole" and not os.environ.get(WHOLE_PRINTS_ENV):
+                marks.append(pytest.mark.skip(reason=f"whole print: minutes; set {WHOLE_PRINTS_ENV}=1"))
             out.append(pytest.param(name, part, id=f"{name}-{part}", marks=marks))
     return out
 

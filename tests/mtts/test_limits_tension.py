@@ -14,6 +14,7 @@ import pytest
 
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.config import load_config
+from cdpr_slice2traj.frontend.pathcsv import read_path_csv
 
 TOL_NPKG = 1e-4
 
@@ -41,7 +42,7 @@ def written(points, cfg, rate_hz=1000.0):
 
 @pytest.mark.parametrize("name", ["paper path", "helix"])
 def test_planned_tensions_within_the_band(helpers, cfg, name):
-    pts = (pipeline.read_path_csv(helpers.ROOT / "samples" / "paper_path.csv")
+    pts = (read_path_csv(helpers.ROOT / "samples" / "paper_path.csv")
            if name == "paper path" else helix_points())
     _, tau, speed, P = written(pts, cfg)
     lo, hi = cfg.tension_bounds_npkg()
