@@ -10,8 +10,9 @@ from mcap_protobuf.decoder import DecoderFactory
 
 import cdpr_slice2traj
 from cdpr_slice2traj.errors import OutputError
-from cdpr_slice2traj.output.mcapfile import (TOPICS, _trajectory_layout, sample_times_ns,
-                                             trajectory_message_class, write_mcap)
+from cdpr_slice2traj.output.mcap import (TOPICS, sample_times_ns, trajectory_message_class,
+                                         write_mcap)
+from cdpr_slice2traj.output.mcap.schema import MSG_HEAD_SIZE, file_descriptor_set, trajectory_layout
 from cdpr_slice2traj.types import EventMarker, PathMarker, SampleBlock
 
 ANCHORS = np.array([[5.0655, -1.9978, -0.0652], [-5.1958, -2.3085, -0.0096],
@@ -183,8 +184,8 @@ def test_fast_path_bytes_are_what_protobuf_writes():
         _, data = write([b])
         reader = make_reader(io.BytesIO(data))
         payloads = [m.data for _, c, m in reader.iter_messages(topics=["/cdpr/trajectory"])]
-        dt, _ = _trajectory_layout(3, motors)
-        assert {len(p) for p in payloads} == {dt.itemsize - 31}
+        dt, _ = trajectory_layout(3, motors)
+        assert {len(p) for p in payloads} == {dt.itemsize - MSG_HEAD_SIZE}
         for r, payload in enumerate(payloads[1:], 1):      # row 0 has t = 0: proto3 omits it
             m = cls(t=b.t_s[r], cable_length=b.length_m[r], cable_tension=b.tension_n[r],
                     speed=b.speed_mps[r], e=b.e_mm[r], feature=int(b.feature[r]) + 1,
@@ -243,7 +244,7 @@ def _repeated(field):
 
 
 def test_proto_file_matches_the_runtime_descriptor():
-    text = (Path(cdpr_slice2traj.__file__).parent / "output" / "cdpr.proto").read_text()
+    text = (Path(cdpr_slice2traj.__file__).parent / "output" / "mcap" / "cdpr.proto").read_text()
     fields = re.findall(r"^\s*(repeated )?([\w.]+) (\w+) = (\d+);", text, re.M)
     desc = trajectory_message_class().DESCRIPTOR
     types = {1: "double", 7: "fixed32", 11: desc.fields_by_name["position"].message_type.full_name,
@@ -342,6 +343,36 @@ def test_foxglove_schemas_match_mcap_protobuf():
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
     from mcap_protobuf.schema import build_file_descriptor_set
 
-    from cdpr_slice2traj.output.mcapfile import _file_descriptor_set
-    assert _file_descriptor_set(SceneUpdate) == \
+    assert file_descriptor_set(SceneUpdate) == \
         build_file_descriptor_set(SceneUpdate).SerializeToString()
+
+
+# sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
+# or the writer's output (or of the version string in the header) changes it: the failure
+# message prints the new value to record here
+PLANNED_JOB_SHA256 = "6e4a74f053229489f663bc86c2ea8af2f447d2135f8f3c4221736082e7cb7ef1"
+
+
+def test_planned_job_bytes():
+    """The whole file of a small planned job (real G-code, spline-smoothed fill, motor
+    counts, 100 Hz), byte for byte."""
+    import hashlib
+
+    from cdpr_slice2traj import pipeline
+    from cdpr_slice2traj.config import load_config_text
+
+    data_dir = Path(__file__).resolve().parents[1] / "data"
+    text = (data_dir / "golden-robot.yaml").read_text()
+    for key, extra in (("  mass_kg: 1.0\n", "  spool_radius_m: 0.02\n"
+                        "  motor: {gear_ratio: 5.0, counts_per_rev: 4096.0}\n"),
+                       ("gcode:\n", "  smoothing: {method: spline, tolerance_mm: 0.1}\n")):
+        assert text.count(key) == 1
+        text = text.replace(key, key + extra)
+    cfg = load_config_text(text)
+    job = pipeline.plan_file("cura_excerpt.gcode", cfg, rate_hz=100.0, jobs=1,
+                             data=(data_dir / "cura_excerpt.gcode").read_bytes())
+    buf = io.BytesIO()
+    write_mcap(buf, pipeline.iter_samples(job), n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
+               rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
+    got = hashlib.sha256(buf.getvalue()).hexdigest()
+    assert got == PLANNED_JOB_SHA256, f"MCAP of the planned job changed: sha256 {got}"

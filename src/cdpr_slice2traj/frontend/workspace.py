@@ -1,4 +1,4 @@
-"""Static tension workspace (design.md section 3, paper eq. 22).
+"""Static tension workspace (paper eq. 22).
 
 A point is usable only if its static tensions ``f = W g`` (``W = M^-1``) satisfy
 ``tau_min < f_k < tau_max`` for every cable, strictly. A path point outside cannot be
@@ -30,7 +30,8 @@ _FIT_MARGIN = 1e-6        # N/kg kept inside the bounds by a suggested translati
 def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray:
     try:
         return static_tensions_npkg(points_m, anchors_m, g)
-    except np.linalg.LinAlgError:          # a singular point somewhere: solve by Cramer
+    except (np.linalg.LinAlgError, ZeroDivisionError):
+        # a singular point somewhere (level with the anchors, or on one): solve by Cramer
         return _cramer(np.ascontiguousarray(points_m, float),
                        np.ascontiguousarray(anchors_m, float), g)
 
@@ -39,9 +40,13 @@ def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray
 def _f_at(qx, qy, qz, an, g):
     """Static tensions (3,) at one point, Cramer's rule on M f = (0, 0, g); nan if singular."""
     e = np.empty((3, 3))
+    out = np.empty(3)
     for k in range(3):
         dx, dy, dz = qx - an[k, 0], qy - an[k, 1], qz - an[k, 2]
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not n > 0:                                   # on the anchor: no cable direction
+            out[:] = np.nan
+            return out
         e[k, 0], e[k, 1], e[k, 2] = dx / n, dy / n, dz / n
     c0 = e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]          # (e2 x e3)_z
     c1 = e[2, 0] * e[0, 1] - e[2, 1] * e[0, 0]          # (e3 x e1)_z
@@ -49,7 +54,6 @@ def _f_at(qx, qy, qz, an, g):
     det = (e[0, 0] * (e[1, 1] * e[2, 2] - e[1, 2] * e[2, 1])
            - e[0, 1] * (e[1, 0] * e[2, 2] - e[1, 2] * e[2, 0])
            + e[0, 2] * (e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]))
-    out = np.empty(3)
     if abs(det) < 1e-14:
         out[:] = np.nan
         return out
@@ -242,13 +246,23 @@ def _fix_text(pts, an, lo, hi, g, bed) -> str:
     return fix
 
 
-def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>") -> None:
+def _fix_rows_text(pts, an, lo, hi, g) -> str:
+    """The fix for a path file: the translation in the robot frame (it has no bed)."""
+    t = fitting_translation(pts, an, lo, hi, g)
+    if t is None:
+        return "no translation of the path fits it in the workspace"
+    return f"moving every point by ({t[0]:+.4f}, {t[1]:+.4f}, {t[2]:+.4f}) m fits it"
+
+
+def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>",
+                              rows: bool = False) -> None:
     """Raise :class:`WorkspaceError` if any path point is outside the static workspace.
 
-    The message names how many points fail, their G-code lines, the worst point's cable
-    and tension (N and N/kg) and the smallest translation of the whole print that fits
-    (in the G-code frame, and as the change of ``gcode.bed.origin_m``), or says that none
-    does. The error's ``line`` is the first failing G-code line.
+    The message names how many points fail, their G-code lines (``rows``: the rows of a
+    path file), the worst point's cable and tension (N and N/kg) and the smallest
+    translation of the whole print that fits (in the G-code frame, and as the change of
+    ``gcode.bed.origin_m``), or says that none does. The error's ``line`` (``row``) is the
+    first failing one.
     """
     if cfg.n_cables != 3:
         from .wrench_workspace import check_toolpaths_wrench_workspace
@@ -278,12 +292,16 @@ def check_toolpaths_workspace(tp: Toolpaths, cfg: Config, name: str = "<gcode>")
         side = "below the minimum" if t_w <= lo else "above the maximum"
         worst = (f"cable {k + 1} needs {t_w * mass:.3g} N ({t_w:.3g} N/kg), {side}")
     lim = f"({lo:g}, {hi:g}) N/kg" if math.isfinite(hi) else f"above {lo:g} N/kg"
+    unit = "row" if rows else "line"
+    at = (f"({pts[w, 0]:.4g}, {pts[w, 1]:.4g}, {pts[w, 2]:.4g}) m" if rows else
+          f"G-code ({pg[0]:.1f}, {pg[1]:.1f}, {pg[2]:.1f}) mm")
     head = (f"{int(bad.sum())} of {len(pts)} path points are outside the static workspace "
-            f"(static cable tensions must stay within {lim}): G-code lines "
-            f"{_fmt_runs(_line_runs(bad, np.asarray(tp.line)))}; worst at line {int(tp.line[w])}, "
-            f"G-code ({pg[0]:.1f}, {pg[1]:.1f}, {pg[2]:.1f}) mm: {worst}")
-    fix = _fix_text(pts, an, lo, hi, g, bed)
-    raise WorkspaceError(f"{head}; {fix}", file=name, line=int(tp.line[np.flatnonzero(bad)[0]]))
+            f"(static cable tensions must stay within {lim}): {'' if rows else 'G-code '}{unit}s "
+            f"{_fmt_runs(_line_runs(bad, np.asarray(tp.line)))}; worst at {unit} {int(tp.line[w])}, "
+            f"{at}: {worst}")
+    fix = _fix_text(pts, an, lo, hi, g, bed) if not rows else _fix_rows_text(pts, an, lo, hi, g)
+    first = int(tp.line[np.flatnonzero(bad)[0]])
+    raise WorkspaceError(f"{head}; {fix}", file=name, **({"row": first} if rows else {"line": first}))
 
 
 def workspace_extent(cfg: Config, z_robot_m: float, resolution_m: float = 0.01) -> dict:
