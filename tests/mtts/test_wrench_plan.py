@@ -181,5 +181,5 @@ def test_check_config_for_four_cables(tmp_path):
 def test_collinear_anchors_refused():
     text = BOX8.split("  anchors_m:")[0] + "  anchors_m:\n" + "".join(
         f"    - [{x}, 0.0, 0.0]\n" for x in (-1.0, 0.0, 1.0, 2.0)) + "  mass_kg: 1.0\n"
-    with pytest.raises(ConfigError, match="robot.anchors_m.*one line"):
+    with pytest.raises(ConfigError, match="robot.anchors_m.*on one line"):
         load_config_text(text)

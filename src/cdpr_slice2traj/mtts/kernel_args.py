@@ -36,8 +36,9 @@ class Geom(NamedTuple):
 
 
 class Physics(NamedTuple):
-    """anchors (3, 3) m, gravity m/s^2, tensions tau_min..tau_max N/kg, amax m/s^2, vmax m/s,
-    jerk (tangential jerk limit) m/s^3 (inf: none), check_tol (relative slack of the check)."""
+    """anchors (N, 3) m, gravity (its z component, Config.gravity_z_mps2) m/s^2, tensions
+    tau_min..tau_max N/kg, amax m/s^2, vmax m/s, jerk (tangential jerk limit) m/s^3 (inf:
+    none), check_tol (relative slack of the check)."""
     anchors: np.ndarray
     gravity: float
     tau_min: float
