@@ -16,7 +16,7 @@ G-code segment (kappa ~ 10^5 /m) is larger than the tangential jerk itself. So t
 reads the subpath's own samples at k dt from its start (each subpath starts on a
 sample), padded with rest at both ends (the neighbours meet it at rest), the same way,
 and the planner falls back to a slower profile where it exceeds the limit
-(_plan_kernel._safety_net).
+(safety_net.py).
 """
 from __future__ import annotations
 

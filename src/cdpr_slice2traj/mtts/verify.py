@@ -6,7 +6,7 @@ and cable tensions (wrench.tension_excess: tau = W (g - a) for three cables, the
 exact polygon for more) from scratch; where the step is the output period
 the same evaluation gives the tangential jerk reading of sampled_jerk.py. Where a limit
 is exceeded the planner lowers its ceiling there and plans the subpath again
-(_plan_kernel). This is not the user-facing `check`, which reads the written file.
+(driver._repaired). This is not the user-facing `check`, which reads the written file.
 """
 from __future__ import annotations
 
