@@ -44,7 +44,7 @@ def _versions() -> str:
     for name in ("numpy", "numba", "scipy", "toppra"):
         try:
             mod = __import__(name)
-            out.append(f"{name} {mod.__version__}")
+            out.append(f"{name} {getattr(mod, '__version__', '?')}")
         except ImportError:
             out.append(f"{name} -")
     return ", ".join(out)
