@@ -28,8 +28,8 @@ temporary directory (deleted at the end), so nothing compiled earlier is loaded:
    into each caller's IR and compiled there again; the others no command here calls), and
    the share of compile time the ``plan`` command needs against what only
    check / check-config / plot need.
-3. With ``--pytest``: ``python -m pytest -q -p no:cacheprovider --durations=25`` with an
-   empty cache and the same listener in a plugin: wall time, compile time (in the test
+3. With ``--pytest``: ``python -m pytest -q -p no:cacheprovider [--pytest-args ...]`` with
+   an empty cache and the same listener in a plugin: wall time, compile time (in the test
    process; compiles in pool workers forked by a test are not seen, so this is a lower
    bound), and the slowest tests with their compile share.
 
@@ -313,19 +313,20 @@ def kernel_profile(work: Path, timeout: float, top: int) -> None:
                                          for ph, (n, s, new) in rest.items()))
 
 
-def pytest_cold(work: Path, timeout: float) -> None:
+def pytest_cold(work: Path, timeout: float, extra: list) -> None:
     cache = Path(tempfile.mkdtemp(prefix="numba_cache_", dir=work))
     (work / "_coldstart_plugin.py").write_text(_PLUGIN)
     out = work / "pytest.json"
     env = env_with(cache, BENCH_COLDSTART_DIR=str(work), BENCH_COLDSTART_OUT=str(out))
     env["PYTHONPATH"] += os.pathsep + str(work)
     wall, res = timed([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                       "-p", "_coldstart_plugin", "--durations=0"], env, timeout)
+                       "-p", "_coldstart_plugin", *extra], env, timeout)
     if not out.is_file():
         print(f"pytest run failed (exit {res.returncode}):\n{res.stdout[-2000:]}\n{res.stderr[-2000:]}")
         return
     r = json.loads(out.read_text())
-    tail = [ln for ln in res.stdout.splitlines() if ln.strip()][-1:]
+    tail = [ln for ln in res.stdout.splitlines()
+            if any(w in ln for w in (" passed", " failed", " error", " skipped"))][-1:]
     print(f"\npython -m pytest, empty cache: {wall:.1f} s wall (exit {r['exit']}: "
           f"{tail[0] if tail else ''}); compiling in the test process {r['compile_s']:.1f} s "
           f"({r['compile_s'] / wall * 100:.0f} %), the rest {wall - r['compile_s']:.1f} s; "
@@ -343,6 +344,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-readme", action="store_true", help="no README command runs")
     ap.add_argument("--skip-kernels", action="store_true", help="no per-kernel profile")
     ap.add_argument("--pytest", action="store_true", help="also the test suite, cold cache")
+    ap.add_argument("--pytest-args", nargs="+", default=[],
+                    help="test paths or options for --pytest (default: the whole suite)")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--timeout", type=float, default=1200.0, help="seconds per process")
     args = ap.parse_args(argv)
@@ -359,7 +362,7 @@ def main(argv=None) -> int:
         if not args.skip_kernels:
             kernel_profile(work, args.timeout, args.top)
         if args.pytest:
-            pytest_cold(work, args.timeout)
+            pytest_cold(work, args.timeout, args.pytest_args)
         print(f"load average at the end: {load_average()} (on {os.cpu_count()} CPUs)")
     finally:
         shutil.rmtree(work, ignore_errors=True)
