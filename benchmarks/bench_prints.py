@@ -23,7 +23,8 @@ and writing the 1 kHz CSV) at each -j; peak RSS of each run (``ru_maxrss`` from
 ``os.wait4`` on the CLI process: the largest of the process and its pool workers; this
 parent imports no numpy so the figure is the CLI's own); and the unresolved JCON windows
 (the issue's lead). Below the table: the median of ms per print second over the prints
-and the worst print's ratio to it (goal: median <= 0.5 ms, no print above 2x the median).
+and the worst print's ratio to it (goal: median <= 0.5 ms, no print above 2x the median);
+prints shorter than ``--min-print-s`` (move.gcode) are left out of those two.
 
 Before the table the first ``--warmup-lines`` lines of each file are planned once
 (unreported), so every numba kernel the prints need is compiled and cached and the
@@ -159,6 +160,8 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup-lines", type=int, default=3000,
                     help="lines of each file planned once before measuring (0: no warm-up)")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per CLI run")
+    ap.add_argument("--min-print-s", type=float, default=60.0,
+                    help="prints shorter than this are left out of the median and worst")
     args = ap.parse_args(argv)
     if 1 not in args.jobs:
         ap.error("--jobs must include 1 (planning CPU is read from the -j 1 run)")
@@ -215,14 +218,17 @@ def main(argv=None) -> int:
         rss_h = "".join(f" {'RSS -j' + str(j):>9}" for j in args.jobs)
         print(f"\n{'print':<26} {'lines':>8} {'print s':>8} {'subpaths':>8} {'CPU s':>7} "
               f"{'ms/s':>6}{wall_h}{rss_h} {'unres.':>6}")
-        per_s = []
+        per_s, short = [], []
         for f, n_lines, runs in rows:
             r1 = runs[1]
             rep = r1.get("report")
             ms = None
             if rep and rep["duration_s"] > 0:
                 ms = rep["plan_cpu_s"] * 1e3 / rep["duration_s"]
-                per_s.append((ms, f.name))
+                if rep["duration_s"] >= args.min_print_s:
+                    per_s.append((ms, f.name))
+                else:
+                    short.append(f.name)
             walls = "".join(f" {_cell(runs[j], lambda r: format(r['wall_s'], '.1f')):>11}"
                             for j in args.jobs)
             rss = "".join(f" {_cell(runs[j], lambda r: format(r['maxrss_mib'], '.0f') + ' MiB'):>9}"
@@ -237,6 +243,9 @@ def main(argv=None) -> int:
               "(PATHSPLIT + MTTS, every chunk); ms/s = CPU ms per second of print; wall = the "
               "whole CLI process; RSS = ru_maxrss of the CLI and its workers; unres. = "
               "unresolved JCON windows")
+        if short:
+            print(f"not in the median (print shorter than {args.min_print_s:g} s: start-up "
+                  f"dominates): {', '.join(short)}")
         if per_s:
             med = statistics.median(v for v, _ in per_s)
             worst, name = max(per_s)
