@@ -13,7 +13,7 @@ cubic spline in its chord length, toppra.SplineInterpolator) or any
 toppra.interpolator.AbstractGeometricPath (for instance the exact paper geometry, see
 paper_analytic_subpaths()).
 
-Model (design.md sections 2-3): robot frame z down, g = (0, 0, +g); e_k = (p - a_k)/|p - a_k|,
+Model (docs/model.md): robot frame z down, g = (0, 0, +g); e_k = (p - a_k)/|p - a_k|,
 M = [e1 e2 e3], tau = M^-1 (g - p''), per unit mass. Along a path p(s),
 p'' = p'(s) s_dd + p''(s) s_d^2, so tau = -W p' u - W p'' x + W g with u = s_dd, x = s_d^2:
 TOPP-RA's canonical linear constraint a u + b x + c = v, F v <= h. The speed limit is on the

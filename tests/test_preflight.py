@@ -86,7 +86,7 @@ def test_workspace_at_the_bed(workspace_report):
     s0 = rep["sections"][0]
     assert rep["bed_z_m"] == 5.0 and s0["z_m"] == pytest.approx(5.0)
     assert s0["feasible"] and rep["workspace_ok"] and rep["ok"]
-    # design.md section 6: at least a 2 m x 2 m square around the middle at z = 4 .. 5.5 m
+    # the shared robot holds at least a 2 m x 2 m square around the middle at z = 4 .. 5.5 m
     assert s0["x_min_m"] <= -1.0 and s0["x_max_m"] >= 1.0
     assert s0["y_min_m"] <= -1.0 and s0["y_max_m"] >= 1.0
     assert 4.0 < s0["area_m2"] < 40.0

@@ -17,10 +17,7 @@ from cdpr_slice2traj.frontend.segment import (DWELL, E_ONLY, FLAG_ARC, FLAG_G0, 
                                      segment)
 from cdpr_slice2traj.types import BOUNDARY, FILL, TRAVEL
 
-try:
-    from cdpr_slice2traj.frontend.gcode import Moves, parse_gcode_file
-except ImportError:  # pragma: no cover - the parser is written in parallel
-    Moves = parse_gcode_file = None
+from cdpr_slice2traj.frontend.gcode import Moves, parse_gcode_file
 
 CFG_TEXT = """
 robot:
@@ -35,28 +32,6 @@ gcode:
 def cfg_with(**gcode):
     cfg = load_config_text(CFG_TEXT)
     return dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, **gcode))
-
-
-@dataclasses.dataclass(frozen=True)
-class _LocalMoves:
-    """Same fields as gcode.Moves (used if the parser is not importable)."""
-
-    pos_mm: np.ndarray
-    e_mm: np.ndarray
-    feed_mmps: np.ndarray
-    line: np.ndarray
-    kind: np.ndarray
-    flags: np.ndarray
-    dwell_s: np.ndarray
-    feature: np.ndarray
-    feature_names: tuple
-    start_mm: np.ndarray
-    start_e_mm: float
-    event_before: np.ndarray
-    event_line: np.ndarray
-    event_text: tuple
-    n_lines: int
-    warnings: tuple
 
 
 def make_moves(records, names=(), start=(0.0, 0.0, 0.0), start_e=0.0, events=(), warnings=()):
@@ -78,9 +53,8 @@ def make_moves(records, names=(), start=(0.0, 0.0, 0.0), start_e=0.0, events=(),
         flags.append(r.get("flags", FLAG_VERTEX))
         dwell.append(r.get("dwell", 0.0))
         feat.append(r.get("feat", -1))
-    cls = Moves if Moves is not None else _LocalMoves
     ev = list(events)
-    return cls(
+    return Moves(
         pos_mm=np.array(pos, float).reshape(-1, 3), e_mm=np.array(e, float),
         feed_mmps=np.array(feed, float), line=np.array(line, np.int64),
         kind=np.array(kind, np.int8), flags=np.array(flags, np.uint8),
@@ -317,8 +291,6 @@ EXPECT = {  # file: (boundary, fill, travel) path counts must all be > 0 where T
 
 @pytest.mark.parametrize("fname", sorted(EXPECT))
 def test_real_gcode_files_segment_sanely(fname):
-    if parse_gcode_file is None:
-        pytest.skip("gcode parser not available")
     d = _shared_dir()
     if d is None or not (d / fname).exists():
         pytest.skip("shared G-code samples not present")

@@ -1,7 +1,7 @@
 """PATHSPLIT (pathsplit.py, paper 2.1): split at sharp turns, resample into equal segments.
 
 * A path is split at a vertex where the segment-to-segment angle beta_i exceeds beta_max
-  (the paper's eq. 3 prints "<"; design.md section 4); the split vertex ends one subpath
+  (the paper's eq. 3 prints "<", which would split every gentle turn); the split vertex ends one subpath
   and starts the next.
 * Each subpath is resampled by linear interpolation: between consecutive kept vertices
   (subpath ends and vertices flagged ``exact``) into ceil(L / h) equal pieces, so no piece

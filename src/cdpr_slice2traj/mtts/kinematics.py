@@ -1,4 +1,4 @@
-"""Point-mass CDPR kinematics and statics (design.md section 2-3).
+"""Point-mass CDPR kinematics and statics (docs/model.md, "The mover and its cables").
 
 Robot frame: z down, gravity g = (0, 0, +g). e_k = (p - a_k) / |p - a_k| points from
 spool k to the end-effector; M = [e_1 ... e_N] (3, N); Newton: M tau = g - p''.
