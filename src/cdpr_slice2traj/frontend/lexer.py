@@ -40,6 +40,20 @@ def is_letter(c):
     return (65 <= c <= 90) or (97 <= c <= 122)
 
 
+@njit(cache=True, inline="always")
+def compare_checksum(buf, ls, star, end, given, cks):
+    """XOR the line's bytes from ``ls`` up to the '*' at ``star``; a mismatch with the
+    ``given`` number goes to ``cks`` (1, star, end of the number, computed * 1000 + given)."""
+    x = 0
+    for q in range(ls, star):
+        x ^= np.int64(buf[q])
+    if x != given:
+        cks[0] = 1
+        cks[1] = star
+        cks[2] = end
+        cks[3] = x * 1000 + min(given, 999)
+
+
 @njit(I64(I64), cache=True)
 def upper(c):
     if 97 <= c <= 122:
@@ -191,14 +205,7 @@ def event_end(buf, ls, cs, le, cks):
         given = 0
         for q in range(t, ce):
             given = min(given * 10 + (np.int64(buf[q]) - 48), 100000)
-        x = 0
-        for q in range(ls, star):
-            x ^= np.int64(buf[q])
-        if x != given:
-            cks[0] = 1
-            cks[1] = star
-            cks[2] = ce
-            cks[3] = x * 1000 + min(given, 999)
+        compare_checksum(buf, ls, star, ce, given, cks)
         ce = star
         while ce > cs and is_ws(buf[ce - 1]):
             ce -= 1
@@ -243,14 +250,7 @@ def read_words(buf, ls, t, le, line, value_optional, vals, wstart, oth_s, oth_e,
                 cks[1] = star
                 cks[2] = t
             else:
-                x = 0
-                for r in range(ls, star):
-                    x ^= np.int64(buf[r])
-                if x != given:
-                    cks[0] = 1
-                    cks[1] = star
-                    cks[2] = q
-                    cks[3] = x * 1000 + min(given, 999)
+                compare_checksum(buf, ls, star, q, given, cks)
             t = q
             while t < le and is_ws(buf[t]):
                 t += 1

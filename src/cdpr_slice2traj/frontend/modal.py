@@ -29,6 +29,15 @@ _ABS, _ABSE, _STARTED, _KNOWN, _NREC, _NN = 0, 1, 2, 3, 6, 7
 RecT = nt.Tuple((F2, F2, I1, U2, I2))
 
 
+@njit(cache=True, inline="always")
+def _word_target(absolute, word, units, offset, current):
+    """Where an axis word sends its axis (G-code units times ``units``): from the G92
+    ``offset`` in absolute mode, from ``current`` in relative mode."""
+    if absolute:
+        return word * units + offset
+    return current + word * units
+
+
 @njit(I2(I2, I1, F1, F2, I64, I64, I64, I64), cache=True)
 def _first_motion(notes, sti, stf, P, named, line, ls, le):
     """The first MOTION record is about to be written: axes never set and not ``named``
@@ -66,10 +75,8 @@ def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, seg_mm, max_ang_rad
         p = stf[_POS + ax]
         tgt[ax] = p
         if have & (1 << ax):
-            if sti[_ABS]:
-                tgt[ax] = vals[ax] * units + stf[_OFF + ax]
-            elif sti[_KNOWN + ax]:
-                tgt[ax] = p + vals[ax] * units
+            if sti[_ABS] or sti[_KNOWN + ax]:
+                tgt[ax] = _word_target(sti[_ABS], vals[ax], units, stf[_OFF + ax], p)
             else:
                 err[0] = E_UNKNOWN_POS
                 err[1] = line
@@ -78,10 +85,7 @@ def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, seg_mm, max_ang_rad
     e_pos = stf[_E]
     e_new = e_pos
     if have & (1 << SE):
-        if sti[_ABSE]:
-            e_new = vals[SE] * units + stf[_EOFF]
-        else:
-            e_new = e_pos + vals[SE] * units
+        e_new = _word_target(sti[_ABSE], vals[SE], units, stf[_EOFF], e_pos)
     if code <= 1:
         moved = tgt[0] != stf[_POS] or tgt[1] != stf[_POS + 1] or tgt[2] != stf[_POS + 2]
         if not moved and e_new == e_pos:
@@ -240,17 +244,11 @@ def _fast_move(code, have, line, vals, stf, sti, P, S, L, K, tgt):
         p = stf[_POS + ax]
         tgt[ax] = p
         if have & (1 << ax):
-            if sti[_ABS]:
-                tgt[ax] = vals[ax] * units + stf[_OFF + ax]
-            else:
-                tgt[ax] = p + vals[ax] * units
+            tgt[ax] = _word_target(sti[_ABS], vals[ax], units, stf[_OFF + ax], p)
             moved = moved or tgt[ax] != p
     e_new = stf[_E]
     if have & (1 << SE):
-        if sti[_ABSE]:
-            e_new = vals[SE] * units + stf[_EOFF]
-        else:
-            e_new = e_new + vals[SE] * units
+        e_new = _word_target(sti[_ABSE], vals[SE], units, stf[_EOFF], e_new)
     if moved or e_new != stf[_E]:
         nrec = sti[_NREC]
         if nrec >= L.shape[0]:
