@@ -78,6 +78,15 @@ def _crash(exc: BaseException, verbose: bool) -> None:
     sys.exit(1)
 
 
+def _report(exc: Exception, verbose: bool) -> None:
+    """Exit for what a command let through: a known error (CdprError, OSError) with its exit
+    status, anything else as an internal error."""
+    if isinstance(exc, (CdprError, OSError)):
+        _fail(exc, verbose)
+    else:
+        _crash(exc, verbose)
+
+
 def _say(message: str) -> None:
     """One line on stderr, safe for a terminal whatever the input held (see errors.printable)."""
     try:
@@ -374,10 +383,8 @@ def check_cmd(trajectory, config_path, json_out, overwrite, verbose):
                         raise
                     raise OutputError(f"cannot write output: {exc.strerror}", file=json_out) from None
             sys.exit(code)
-        except (CdprError, OSError) as exc:
-            _fail(exc, verbose)
-        except Exception as exc:  # noqa: BLE001
-            _crash(exc, verbose)
+        except Exception as exc:  # noqa: BLE001 - never a bare traceback
+            _report(exc, verbose)
 
 
 @main.command("check-config", help="Pre-flight: the static workspace at the bed's height and, with a "
@@ -393,10 +400,8 @@ def check_config_cmd(config_path, gcode, verbose):
             from .preflight import preflight_main
             cfg = load_config(config_path)
             sys.exit(preflight_main(cfg, gcode))
-        except (CdprError, OSError) as exc:
-            _fail(exc, verbose)
-        except Exception as exc:  # noqa: BLE001
-            _crash(exc, verbose)
+        except Exception as exc:  # noqa: BLE001 - never a bare traceback
+            _report(exc, verbose)
 
 
 def _subpath_list(ctx, param, value: str) -> list[int]:
@@ -419,10 +424,8 @@ def import_config_cmd(config_g, verbose):
     try:
         from .rrf_import import import_rrf
         click.echo(import_rrf(Path(config_g).read_text(), config_g), nl=False)
-    except (CdprError, OSError) as exc:
-        _fail(exc, verbose)
-    except Exception as exc:  # noqa: BLE001
-        _crash(exc, verbose)
+    except Exception as exc:  # noqa: BLE001 - never a bare traceback
+        _report(exc, verbose)
 
 
 @main.command("plot", help="Write PNG figures: MTTS stages per subpath, kinematics and tensions "
@@ -444,10 +447,8 @@ def plot_cmd(input, config_path, outdir, window, subpaths, overwrite, verbose):
         except ImportError as exc:
             _say(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})")
             sys.exit(1)
-        except (CdprError, OSError) as exc:
-            _fail(exc, verbose)
-        except Exception as exc:  # noqa: BLE001
-            _crash(exc, verbose)
+        except Exception as exc:  # noqa: BLE001 - never a bare traceback
+            _report(exc, verbose)
 
 
 def _plot(input, config_path, outdir, window, subpaths, overwrite) -> list[str]:

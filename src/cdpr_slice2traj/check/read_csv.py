@@ -36,15 +36,20 @@ def _digits(buf, i, n, m, ex, count_exp):
     return m, ex, i, anyd
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sign(buf, i, n):
+    """An optional '+' or '-' at buf[i]: (negative, index after it)."""
+    if i < n and buf[i] == _MINUS:
+        return True, i + 1
+    if i < n and buf[i] == _PLUS:
+        return False, i + 1
+    return False, i
+
+
 @numba.njit(cache=True, nogil=True)
 def _number(buf, i, n):
     """Parse one decimal number at buf[i] (sign, digits, point, exponent): (value, i, ok)."""
-    neg = False
-    if i < n and buf[i] == _MINUS:
-        neg = True
-        i += 1
-    elif i < n and buf[i] == _PLUS:
-        i += 1
+    neg, i = _sign(buf, i, n)
     m, ex, i, anyd = _digits(buf, i, n, 0, 0, False)
     if i < n and buf[i] == _DOT:
         m, ex, i, anyf = _digits(buf, i + 1, n, m, ex, True)
@@ -53,12 +58,7 @@ def _number(buf, i, n):
         return 0.0, i, False
     if i < n and (buf[i] == 101 or buf[i] == 69):           # e, E
         i += 1
-        eneg = False
-        if i < n and buf[i] == _MINUS:
-            eneg = True
-            i += 1
-        elif i < n and buf[i] == _PLUS:
-            i += 1
+        eneg, i = _sign(buf, i, n)
         e = 0
         anye = False
         while i < n and 48 <= buf[i] <= 57:
