@@ -373,10 +373,11 @@ def check_cmd(trajectory, config_path, json_out, overwrite, verbose):
         try:
             cfg = load_config(config_path)
             with Outputs(overwrite=overwrite, inputs=(trajectory, config_path)) as outs:
-                # the checker writes its report to the path given: a temporary file here
+                # the checker writes its report to the path given: a temporary file here,
+                # which Outputs reserved (and so already exists) and renames at the end
                 target = outs.reserve(json_out) if json_out is not None else None
                 try:
-                    code = check_main(trajectory, cfg, json_out=target)
+                    code = check_main(trajectory, cfg, json_out=target, overwrite=True)
                 except OSError as exc:
                     full = exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
                     if target is None or target == "-" or not (full or exc.filename == target):
