@@ -163,6 +163,11 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
     beyond ``splice_r`` on, the ceiling's own knots are taken to the end. Also returns
     the distance r at which the sweep first touched its ceiling (L if never).
+
+    A compiled integrator, one time step per pass of its loop: the state it carries from
+    step to step (r, v, the acceleration, the grid and ceiling cursors, the
+    following-the-ceiling flag, the growing output) is what makes it long; the work of a
+    step is in the helpers it calls (_grid_index, _floor_bounds, the look-ahead).
     """
     jmax = jmax * SWEEP_JERK_MARGIN
     first_touch = -1.0
