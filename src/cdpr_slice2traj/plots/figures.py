@@ -12,7 +12,6 @@ Large prints are streamed: samples are never all held in memory.
 """
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -124,7 +123,8 @@ def plot_main(input, cfg: Config, outdir, window=None, subpaths=(0,)) -> list[st
 
     data = None
     if name == "-":
-        data, name = sys.stdin.buffer.read(), "<stdin>"
+        from ..frontend.encoding import read_input
+        data, name = read_input("-", "G-code")
     job = pipeline.plan_file(name, cfg, keep_stages=True, jobs=pipeline.default_jobs(), data=data)
     out = [plot_stages(job, list(subpaths) if subpaths else [0], outdir / "stages.png")]
     ser = Series(1.0 / job.rate_hz, cfg, window)
