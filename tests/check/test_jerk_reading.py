@@ -1,25 +1,17 @@
 """One reading of the tangential jerk on both sides of the planner/checker wall: the
-planner's own reading of its written samples (``mtts.sampled_jerk.check_reading``) equals
-the checker's (``check.readings.motion``) on random smooth trajectories, at every rate.
-
-The stride-h definition of TEAM.md is the planner's ``check_reading(P, dt, h)`` (P (m, 3)
-rows, the reading at the rows 2h .. m-2h-1); until the planner side of issue 11 lands
-(branch limits) the planner reads at one sample, ``check_reading(P, dt)``, which equals
-the checker's reading at h = 1 (the rates up to 750 Hz).
+planner's own reading of its written samples (``mtts.sampled_jerk.stride_reading(P, dt,
+h)``, which its safety net holds at the limit through ``check_reading``) equals the
+checker's (``check.readings.motion``) on random smooth trajectories, at every rate, and
+both sides choose the same stride h = max(1, round(0.002 rate)).
 """
 from __future__ import annotations
-
-import inspect
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from cdpr_slice2traj.check.readings import SLOW_MPS, jerk_stride, motion
-from cdpr_slice2traj.mtts.sampled_jerk import check_reading
-
-_TAKES_STRIDE = len(inspect.signature(getattr(check_reading, "py_func", check_reading))
-                    .parameters) >= 3
+from cdpr_slice2traj.mtts.sampled_jerk import stride, stride_reading
 
 
 def trajectory(seed: int, rate: float, duration_s: float = 0.8) -> np.ndarray:
@@ -53,26 +45,18 @@ def _compare(P: np.ndarray, rate: float, planner):
     return mine
 
 
-def _planner_one_sample(P, dt, h):
-    assert h == 1
-    return check_reading(P, dt)
-
-
 @settings(max_examples=25, derandomize=True, deadline=None)
 @given(seed=st.integers(0, 2 ** 31), rate=st.sampled_from([250.0, 400.0, 500.0]))
 def test_the_readings_agree_at_one_sample(seed, rate):
-    planner = check_reading if _TAKES_STRIDE else _planner_one_sample
-    _compare(trajectory(seed, rate), rate, planner)
+    assert jerk_stride(rate) == stride(1.0 / rate) == 1
+    _compare(trajectory(seed, rate), rate, stride_reading)
 
 
-@pytest.mark.xfail(not _TAKES_STRIDE, raises=TypeError, strict=True,
-                   reason="needs branch limits: mtts.sampled_jerk.check_reading(P, dt, h), the "
-                          "stride-h reading of TEAM.md")
 @settings(max_examples=25, derandomize=True, deadline=None)
 @given(seed=st.integers(0, 2 ** 31), rate=st.sampled_from([1000.0, 1500.0, 2000.0, 4000.0]))
 def test_the_readings_agree_at_stride_h(seed, rate):
-    assert jerk_stride(rate) >= 2
-    _compare(trajectory(seed, rate), rate, check_reading)
+    assert jerk_stride(rate) == stride(1.0 / rate) >= 2
+    _compare(trajectory(seed, rate), rate, stride_reading)
 
 
 def test_the_checkers_reading_is_exact_on_a_cubic():

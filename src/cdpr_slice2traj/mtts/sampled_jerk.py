@@ -52,15 +52,15 @@ def check_reading(P, dt):
     """The tangential jerk the planner holds at every row 2h .. m-2h-1 of P (m, 3), 0
     elsewhere: the larger of the stride-h reading and the 1-sample reading over
     (1 + ONE_SAMPLE_TOL)."""
-    jt = _reading(P, dt, stride(dt))
-    j1 = _reading(P, dt, 1)
+    jt = stride_reading(P, dt, stride(dt))
+    j1 = stride_reading(P, dt, 1)
     for k in range(len(jt)):
         jt[k] = max(jt[k], j1[k] / (1.0 + ONE_SAMPLE_TOL))
     return jt
 
 
 @nb.njit(cache=True)
-def _reading(P, dt, h):
+def stride_reading(P, dt, h):
     """TEAM.md's reading at stride h (samples) at every row 2h .. m-2h-1 of P (m, 3)."""
     m = len(P)
     H = h * dt
