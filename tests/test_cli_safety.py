@@ -188,6 +188,9 @@ def test_disk_full_on_a_device_is_exit_6(work):
 def test_file_too_large_is_exit_6_naming_the_file(work):
     def small_files():
         resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+    # the same run once without the limit: on a cold numba cache the kernels' cache files
+    # are written on the first run, and they are larger than the limit too
+    assert run(work / "p.csv", "-c", CONFIG, "-o", os.devnull, timeout=900).returncode == 0
     res = run(work / "p.csv", "-c", CONFIG, "-o", work / "o.csv", preexec_fn=small_files)
     err = res.stderr.decode()
     assert res.returncode == 6, err
