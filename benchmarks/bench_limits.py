@@ -17,7 +17,7 @@ plans only the first N lines of each).
 Figures, read from the samples as written (cable lengths to 9 decimals turned back into
 positions), at ``--rate`` (1 kHz default):
 
-* worst tangential jerk / limit, with the stride-h reading of tools/TEAM.md
+* worst tangential jerk / limit, with the stride-h reading of docs/model.md
   (h = max(1, round(0.002 rate)); |p'''| below 1 mm/s);
 * least and peak planned tension (N/kg, from the planned acceleration: the tensions the
   writers report);
@@ -89,7 +89,7 @@ def stride(rate_hz: float) -> int:
 
 
 def tangential_jerk(P: np.ndarray, dt: float, h: int, signed: bool = False) -> np.ndarray:
-    """TEAM.md's reading at rows 2h .. m-2h-1 of P (m, 3) (NaN elsewhere); ``signed``: the
+    """docs/model.md's reading at rows 2h .. m-2h-1 of P (m, 3) (NaN elsewhere); ``signed``: the
     sign of d a_t / dt where |v| >= 1 mm/s (|p'''| below)."""
     m = len(P)
     H = h * dt

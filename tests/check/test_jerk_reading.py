@@ -72,7 +72,7 @@ def test_the_checkers_reading_is_exact_on_a_cubic():
 
 
 def team_definition(P, dt, h):
-    """TEAM.md's definition written out per sample, rows 2h .. m-2h-1 (0 elsewhere)."""
+    """docs/model.md's definition written out per sample, rows 2h .. m-2h-1 (0 elsewhere)."""
     H = h * dt
     m = len(P)
     out = np.zeros(m)

@@ -1,5 +1,5 @@
 """Issue 11: the tangential jerk of the written samples holds the limit to 0.5 %, read as
-tools/TEAM.md defines it (stride h = max(1, round(0.002 rate)), test_sampled_jerk.py's
+docs/model.md defines it (stride h = max(1, round(0.002 rate)), test_sampled_jerk.py's
 team_reading), at 500, 1000 and 2000 Hz.
 
 The cases are subpaths of the shared screw.gcode print (placed as
@@ -65,7 +65,7 @@ def one_subpath(points, exact, cap):
 
 
 def written_jerk(plan, anchors, rate_hz):
-    """The worst TEAM.md reading of the plan's samples at rate_hz as the writers make
+    """The worst docs/model.md reading of the plan's samples at rate_hz as the writers make
     them (each subpath from a whole sample, at rest before and after), read back from
     their 9-decimal lengths."""
     pos = [subpath_samples(plan, j, rate_hz)[1] for j in range(plan.sub.n)]

@@ -1,6 +1,6 @@
 """Issue 11 on real prints: the written samples of shared slicer prints (the prefixes
 tests/test_e2e_shared_gcode.py plans, placed as it places them) keep the tangential jerk
-limit to 0.5 % (tools/TEAM.md's stride-h reading of positions read back from the
+limit to 0.5 % (docs/model.md's stride-h reading of positions read back from the
 9-decimal lengths) and the planned tensions within the band to 1e-4 N/kg, at 1 kHz.
 
 Before: screw.gcode read 56.3 m/s^3 (limit 50) and a least tension of 1.979 N/kg,

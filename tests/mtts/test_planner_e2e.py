@@ -7,7 +7,7 @@ From the positions p_k at t_k = k / 1000 s (pipeline.iter_samples), with dt = 1 
 * acceleration    |p_{k+1} - 2 p_k + p_{k-1}| / dt^2            <= a_max  + 2 %
 * tangential jerk third differences of the arc length s_k = sum |p_i - p_{i-1}|, and
                   second differences of the speed |v_k|, both at the stride h = 2
-                  samples of tools/TEAM.md's reading             <= j_max  + 10 %
+                  samples of docs/model.md's reading             <= j_max  + 10 %
 * tensions        tau = M(p_k)^-1 (g - a_k), M the cable unit vectors   in [2, 8] N/kg
                   +- 0.05 N/kg
 
@@ -31,7 +31,7 @@ RATE = 1000.0
 DT = 1.0 / RATE
 REL_TOL = 0.02            # speed, acceleration
 JERK_REL_TOL = 0.10       # tangential jerk
-JERK_STRIDE = 2           # samples: TEAM.md's stride at 1 kHz
+JERK_STRIDE = 2           # samples: docs/model.md's stride at 1 kHz
 TENSION_TOL = 0.05        # N/kg
 
 

@@ -1,4 +1,4 @@
-"""The tangential jerk of the written samples (issues 5, 11), read as tools/TEAM.md defines it.
+"""The tangential jerk of the written samples (issues 5, 11), read as docs/model.md defines it.
 
 Each case is a subpath that the planner used to write with a sampled tangential jerk
 above the limit (cdpr-plan check: 55 m/s^3 allowed for 50), taken from the Cura print of
@@ -15,7 +15,7 @@ the shared G-code (cura_slicer.gcode, placed by test_e2e_shared_gcode.placed_con
   samples alone); the planner's safety net reads the samples as the check does.
 
 The samples are made as the writers make them (assemble.subpath_samples, each subpath
-from a whole sample, joined at rest); their tangential jerk is read here with TEAM.md's
+from a whole sample, joined at rest); their tangential jerk is read here with docs/model.md's
 stride-h stencil (within 0.5 % of the limit), every other quantity by check.check_arrays.
 """
 from __future__ import annotations
@@ -76,7 +76,7 @@ def written(plan, cfg):
 
 
 def team_reading(P, dt, h=None):
-    """tools/TEAM.md's tangential jerk of positions P (K, 3), written out here on its own:
+    """docs/model.md's tangential jerk of positions P (K, 3), written out here on its own:
     stride h = max(1, round(0.002 / dt)) unless given, the 5-point third difference where
     |v| < 1 mm/s."""
     h = max(1, round(0.002 / dt)) if h is None else h
@@ -130,7 +130,7 @@ def test_written_samples_keep_the_tangential_jerk_limit(helpers, name):
 
 
 def test_the_planners_reading_is_the_teams(helpers):
-    """sampled_jerk reads a subpath's samples as TEAM.md defines the reading (within the
+    """sampled_jerk reads a subpath's samples as docs/model.md defines the reading (within the
     written digits' noise), and holds the 1-sample reading to ONE_SAMPLE_TOL."""
     from cdpr_slice2traj.mtts.sampled_jerk import ONE_SAMPLE_TOL
     cfg, p = plan(helpers, cura_curl(), 0.025)

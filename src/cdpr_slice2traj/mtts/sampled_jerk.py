@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 SLOW_MPS = 1e-3     # as check.SLOW_MPS
-STENCIL_S = 0.002   # the stencil's stride in time (TEAM.md)
+STENCIL_S = 0.002   # the stencil's stride in time (docs/model.md)
 # the planner's own reading, of exact positions, allows the limit x (1 + this): the
 # output's 9-decimal lengths add about 0.1 m/s^3 of noise to it, within the 0.5 % the
 # written samples are allowed
@@ -61,7 +61,7 @@ def check_reading(P, dt):
 
 @nb.njit(cache=True)
 def stride_reading(P, dt, h):
-    """TEAM.md's reading at stride h (samples) at every row 2h .. m-2h-1 of P (m, 3)."""
+    """docs/model.md's reading at stride h (samples) at every row 2h .. m-2h-1 of P (m, 3)."""
     m = len(P)
     H = h * dt
     sig = np.zeros(m)
