@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+import cdpr_slice2traj
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
@@ -37,7 +38,9 @@ def cli(*args, input=None):
     return CliRunner().invoke(main, [str(a) for a in args], input=input)
 
 
-ENV = dict(os.environ, PYTHONPATH=str(ROOT / "src"))     # this checkout, from any directory
+# the package these tests imported (site-packages in CI, src/ when installed editable), so
+# the subprocesses reuse its numba cache instead of compiling a second copy
+ENV = dict(os.environ, PYTHONPATH=str(Path(cdpr_slice2traj.__file__).resolve().parents[1]))
 
 
 def run(*args, timeout=120, **kw):

@@ -86,6 +86,26 @@ def test_progress_bar_on_a_terminal_and_silent_with_q(tmp_path):
     assert code == 0 and tty == "", repr(tty)
 
 
+def test_the_progress_line_says_when_kernels_compile():
+    """A real compile (numba's compile event, fired for no cached kernel) puts the note on
+    the progress line; a call that compiles nothing leaves it alone."""
+    import numba
+    seen = []
+    bar = type("Bar", (), {"status": lambda self, text: seen.append(text)})()
+
+    @numba.njit
+    def fresh(x):
+        return x + 1
+
+    with cli_mod._compile_note(bar):
+        fresh(1)
+        assert seen == [cli_mod.COMPILE_NOTE]
+        fresh(2)
+    assert seen == [cli_mod.COMPILE_NOTE]
+    fresh(3.0)                   # a new signature, but the command is over: no listener
+    assert seen == [cli_mod.COMPILE_NOTE]
+
+
 def test_no_progress_into_a_pipe_or_a_file(tmp_path):
     res = subprocess.run([sys.executable, "-m", "cdpr_slice2traj.cli", str(EXCERPT), "-c",
                           str(GOLDEN_CONFIG), "-o", str(tmp_path / "o.csv")],

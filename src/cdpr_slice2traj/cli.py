@@ -195,18 +195,19 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         n_jobs = _jobs(jobs, pipeline.default_jobs())
         bar = _Progress(enabled=not quiet and _stderr_is_tty())
         bar.status(f"reading {name} ...")
-        # streamed: each chunk is planned, sampled, written and dropped in turn, so memory
-        # does not grow with the print's length (the bar counts chunks)
-        job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
-                                 progress=bar.planning, stream=True)
-        blocks = bar.writing(pipeline.iter_samples(job), job)
-        if fmt == "csv":
-            from .output.csvfile import write_csv
-            write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
-        else:
-            from .output.mcap import write_mcap
-            write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
-                       rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
+        with _compile_note(bar):
+            # streamed: each chunk is planned, sampled, written and dropped in turn, so
+            # memory does not grow with the print's length (the bar counts chunks)
+            job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
+                                     progress=bar.planning, stream=True)
+            blocks = bar.writing(pipeline.iter_samples(job), job)
+            if fmt == "csv":
+                from .output.csvfile import write_csv
+                write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
+            else:
+                from .output.mcap import write_mcap
+                write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
+                           rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
         summ = pipeline.summary(job)
         if rf is not None:
             json.dump(summ, rf, indent=2, default=_json_default)
@@ -255,6 +256,35 @@ def _clear_line():
         sys.stderr.write("\r" + " " * _LINE + "\r")
         sys.stderr.flush()
         _shown[0] = False
+
+
+COMPILE_NOTE = ("compiling the planner's kernels: once after install or upgrade, "
+                "a minute or two ...")
+
+
+@contextlib.contextmanager
+def _compile_note(bar):
+    """While numba compiles a kernel (a first run: nothing cached yet), the progress line
+    says so, so the wait is not silent. Only this process draws it: forked pool workers
+    inherit the listener but not the terminal line."""
+    from numba.core import event
+
+    pid = os.getpid()
+
+    class _Note(event.Listener):
+        def on_start(self, ev):
+            if os.getpid() == pid:
+                bar.status(COMPILE_NOTE)
+
+        def on_end(self, ev):
+            pass
+
+    note = _Note()
+    event.register("numba:compile", note)
+    try:
+        yield
+    finally:
+        event.unregister("numba:compile", note)
 
 
 class _Progress:
