@@ -201,8 +201,8 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
                                  progress=bar.planning, stream=True)
         blocks = bar.writing(pipeline.iter_samples(job), job)
         if fmt == "csv":
-            from .output.csvfile import write_csv
-            write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
+            from .output.csvfile import with_flex_columns, write_csv
+            write_csv(fh, blocks, n_cables=cfg.n_cables, columns=with_flex_columns(extra, cfg))
         else:
             from .output.mcap import write_mcap
             write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
@@ -313,6 +313,8 @@ def format_summary(s: dict) -> str:
         f"{_where(s['peak_tension_at'], 2, src)}",
         f"  least tension   {_n(s['min_tension_n'])} N{_cable(s['min_tension_at'])}"
         f"{_where(s['min_tension_at'], 2, src)}",
+        *([f"  flex correction {s['flex_correction_max_mm']:.3f} mm{_cable(s['flex_correction_at'])}"
+           f"{_where(s['flex_correction_at'], 2, src)}"] if s.get("flex_correction_max_mm") is not None else []),
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
         f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "

@@ -45,16 +45,28 @@ class Robot:
     # set, motor turns = length * mechanical_advantage / (2 pi radius) (RRF M666 R, U, O)
     spool_radii_m: tuple[float, ...] | None = None
     mechanical_advantage: tuple[float, ...] | None = None
+    # flex compensation: EA of one line strand (N; RRF M666 S), one or per cable; the
+    # written lengths are then the unstretched ones, L / (1 + tau / (U EA))
+    line_stiffness_n: float | tuple[float, ...] | None = None
+    # spool buildup (RRF M666 Q times the lines per spool M666 O, in metres): a spool's
+    # radius squared grows by this much per metre of line wound on it; the radii above are
+    # those with the mover at the robot-frame origin (RRF's homed position)
+    spool_buildup_m: float = 0.0
 
     def __post_init__(self):
         if self.frame not in ("z_down", "z_up"):
             raise ConfigError(f"'robot.frame' must be z_down or z_up, got {self.frame!r}")
         n = len(self.anchors_m)
-        for key in ("spool_radii_m", "mechanical_advantage"):
+        for key in ("spool_radii_m", "mechanical_advantage", "line_stiffness_n"):
             v = getattr(self, key)
+            if isinstance(v, float):
+                continue
             if v is not None and (len(v) != n or min(v) <= 0):
                 raise ConfigError(f"'robot.{key}' needs {n} positive entries (one per anchor), "
                                   f"got {list(v)}")
+        if self.spool_buildup_m and self.spool_radius_m is None and self.spool_radii_m is None:
+            raise ConfigError("'robot.spool_buildup_m' needs 'robot.spool_radius_m' or "
+                              "'robot.spool_radii_m'")
 
 
 @dataclass(frozen=True)
@@ -248,7 +260,7 @@ class Config:
         return lo, hi
 
 
-_NOT_NEGATIVE = {"tension_min_n", "tension_min_npkg", "zero_offset_counts"}
+_NOT_NEGATIVE = {"tension_min_n", "tension_min_npkg", "zero_offset_counts", "spool_buildup_m"}
 _ANY_SIGN = {"zero_offset_counts", "rotation_deg"}
 
 
@@ -262,7 +274,10 @@ def _coerce(value, tp, key: str):
     if _is_optional(tp):
         if value is None:
             return None
-        tp = next(a for a in typing.get_args(tp) if a is not type(None))
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        # a number or a list of them (one per cable): the list member for a list
+        is_list = isinstance(value, (list, tuple))
+        tp = next((a for a in args if (typing.get_origin(a) is tuple) == is_list), args[0])
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         return _build(tp, value, key)

@@ -19,7 +19,7 @@ from typing import Iterator
 import numpy as np
 
 from . import __version__
-from .output.assemble import Totals, cable_tension, motor_radius_m, samples as _samples
+from .output.assemble import Totals, cable_tension, lines_of, samples as _samples
 from .config import Config, check_rate_hz
 from .errors import InputError, PlanningError
 from .frontend.encoding import read_input
@@ -271,15 +271,20 @@ def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
     cfg = job.cfg
     yield from _samples(_bounded(iter(job.plans), job.rate_hz, job.name), job.toolpaths, job.rate_hz,
                         cfg.anchors(), cfg.robot.mass_kg, cfg.gravity_z_mps2,
-                        block_size=block_size, totals=job.totals, motor=cfg.robot.motor,
-                        spool_radius_m=motor_radius_m(cfg), tension=cable_tension(cfg))
+                        block_size=block_size, totals=job.totals, lines=lines_of(cfg),
+                        tension=cable_tension(cfg))
 
 
 def metadata(job: Job) -> dict[str, str]:
-    return {"tool": "cdpr-plan", "version": __version__, "input": job.name,
+    rob = job.cfg.robot
+    meta = {"tool": "cdpr-plan", "version": __version__, "input": job.name,
             "input_sha256": job.input_sha256, "rate_hz": repr(job.rate_hz),
-            "units": "m, s, N; extruder mm", "frame": "robot frame, z down",
+            "units": "m, s, N; extruder mm",
+            "frame": "robot frame, z " + ("down" if rob.frame == "z_down" else "up"),
             "config_yaml": job.cfg.source}
+    if rob.line_stiffness_n is not None:
+        meta["cable_length"] = "unstretched: geometric / (1 + tension / (U EA)), flex compensated"
+    return meta
 
 
 def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
@@ -339,6 +344,10 @@ def summary(job: Job) -> dict:
         "peak_tension_n": t.peak_tension_n, "peak_tension_at": t.peak_tension_at,
         "min_tension_n": (t.min_tension_n if math.isfinite(t.min_tension_n) else None),
         "min_tension_at": t.min_tension_at,
+        # flex compensation (robot.line_stiffness_n): the largest stretch taken off a length
+        "flex_correction_max_mm": (t.peak_flex_mm if job.cfg.robot.line_stiffness_n is not None
+                                   else None),
+        "flex_correction_at": t.peak_flex_at,
         "smoothing_deviation_mm": job.toolpaths.smoothing_deviation_m * 1000.0,
         "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
         "unresolved_jerk_windows": job.unresolved_jerk,

@@ -9,11 +9,12 @@ mapped through the path's geometry: positions lie exactly on the planned curve.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import numba as nb
 import numpy as np
 
+from ..errors import PlanningError
 from ..mtts import timelaw
 from ..mtts.geometry import eval_arcs, evaluate
 from ..mtts.kinematics import cable_lengths, tensions_npkg
@@ -27,8 +28,10 @@ from ..types import EventMarker, PathMarker, SampleBlock, Toolpaths
 class Totals:
     """Running figures the summary reports.
 
-    ``peak_speed_at`` = (t, position, gcode_line); ``peak_tension_at`` / ``min_tension_at`` =
-    (t, cable (1-based), position, gcode_line); positions in the robot frame (m)."""
+    ``peak_speed_at`` = (t, position, gcode_line); ``peak_tension_at`` / ``min_tension_at`` /
+    ``peak_flex_at`` = (t, cable (1-based), position, gcode_line); positions in the robot
+    frame (m). ``peak_flex_mm``: the largest flex correction, geometric minus written
+    length (flex compensation only)."""
 
     samples: int = 0
     peak_speed_mps: float = 0.0
@@ -37,6 +40,8 @@ class Totals:
     peak_tension_at: tuple = ()
     min_tension_n: float = np.inf
     min_tension_at: tuple = ()
+    peak_flex_mm: float = 0.0
+    peak_flex_at: tuple = ()
     dwell_s: float = 0.0
     events: int = 0
 
@@ -146,6 +151,36 @@ def cable_tension(cfg) -> Tension | None:
     return tension_of(cfg) if cfg.n_cables > 3 else None
 
 
+class Lines(NamedTuple):
+    """How the geometric cable lengths become the written lengths and motor counts.
+
+    stiffness_n: (N,) U_k EA_k, the force that doubles a cable's length (flex
+    compensation), or None. motor: config.Motor, or None without a spool radius.
+    radius_m: line length per spool radian (N,) or scalar (motor_radius_m). advantage:
+    (N,) U_k. buildup_m: Robot.spool_buildup_m (0: constant radius). ref_length_m: (N,)
+    |a_k|, the cable lengths at the robot-frame origin, where ``radius_m`` holds.
+    """
+
+    stiffness_n: np.ndarray | None
+    motor: object
+    radius_m: object
+    advantage: np.ndarray
+    buildup_m: float
+    ref_length_m: np.ndarray
+
+
+def lines_of(cfg) -> Lines:
+    """The config's line model (Robot: line_stiffness_n, spool radii, mechanical
+    advantage, spool_buildup_m, motor)."""
+    rob, n = cfg.robot, cfg.n_cables
+    u = np.ones(n) if rob.mechanical_advantage is None else np.asarray(rob.mechanical_advantage, float)
+    ea = rob.line_stiffness_n
+    stiff = None if ea is None else u * np.broadcast_to(np.asarray(ea, float), (n,))
+    radius = motor_radius_m(cfg)
+    return Lines(stiff, None if radius is None else rob.motor, radius, u, float(rob.spool_buildup_m),
+                 np.linalg.norm(cfg.anchors(), axis=1))
+
+
 def motor_radius_m(cfg):
     """Line length per spool radian, scalar or (N,): the spool radii (per cable where
     given) over the mechanical advantage; None without a radius."""
@@ -158,16 +193,50 @@ def motor_radius_m(cfg):
     return np.asarray(r, float) / np.asarray(rob.mechanical_advantage, float)
 
 
+def free_lengths(lengths_m: np.ndarray, tension_n: np.ndarray, stiffness_n: np.ndarray) -> np.ndarray:
+    """Unstretched lengths (K, N) of cables of lengths ``lengths_m`` (K, N) under
+    ``tension_n`` (K, N): Hooke's law on the free length, L = l (1 + tau / (U EA))."""
+    return lengths_m / (1.0 + tension_n / stiffness_n)
+
+
+def motor_counts(lengths_m: np.ndarray, lines: Lines) -> np.ndarray:
+    """Motor positions (K, N) for cable lengths (K, N).
+
+    Constant radius: spool turns U L / (2 pi r). With buildup Q the radius squared at
+    length L is r(L)^2 = A - Q U L, A = r^2 + Q U L_ref (the spool takes U metres of line
+    per metre of cable, each adding Q to r^2), and the spool angle is the integral of
+    U dL / r(L) from 0: 2 (sqrt(A) - sqrt(A - Q U L)) / Q = 2 U L / (sqrt(A) + sqrt(A - Q U L)).
+    Zero counts (before ``zero_offset_counts``) at zero length either way.
+    """
+    m = lines.motor
+    if lines.buildup_m == 0.0:
+        turns = lengths_m / (2 * np.pi * lines.radius_m) * m.gear_ratio
+    else:
+        u, q = lines.advantage, lines.buildup_m
+        r = np.broadcast_to(np.asarray(lines.radius_m, float) * u, u.shape)
+        a = r * r + q * u * lines.ref_length_m
+        left = a - q * u * lengths_m
+        if not np.all(left > 0):
+            i, c = np.unravel_index(int(np.argmin(left)), left.shape)
+            raise PlanningError(f"cable {c + 1} at {lengths_m[i, c]:.4f} m would leave its spool "
+                                f"empty ('robot.spool_buildup_m' {q:g} m, radius {r[c]:g} m at "
+                                f"{lines.ref_length_m[c]:.4f} m)")
+        angle = 2 * u * lengths_m / (np.sqrt(a) + np.sqrt(left))
+        turns = angle / (2 * np.pi) * m.gear_ratio
+    return turns * m.counts_per_rev + m.zero_offset_counts
+
+
 def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.ndarray,
             mass_kg: float, gravity_mps2: float, *, block_size: int = 65536,
-            totals: Totals | None = None, motor=None, spool_radius_m=None,
+            totals: Totals | None = None, lines: Lines | None = None,
             tension: Tension | None = None) -> Iterator[SampleBlock]:
     """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``.
 
     ``gravity_mps2``: gravity's z component in the robot frame (Config.gravity_z_mps2).
     Tensions: three cables the unique W (g - a); more the distribution closest to
-    ``tension.target`` (wrench.distribute, needed then). ``spool_radius_m``: scalar or
-    (N,), line length per spool radian (motor_radius_m).
+    ``tension.target`` (wrench.distribute, needed then). ``lines`` (lines_of): with a
+    stiffness the lengths written (and the motor counts) are the free lengths under those
+    tensions; with a motor, motor counts.
     """
     totals = totals if totals is not None else Totals()
     cols = _Columns()
@@ -201,13 +270,16 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                              *tension)[0] * mass_kg
         gline = np.concatenate(cols.line)
         _track(totals, kk, pos, speed, tau, rate_hz, gline)
-        motor_counts = None
-        if motor is not None and spool_radius_m is not None:
-            turns = lengths / (2 * np.pi * spool_radius_m) * motor.gear_ratio
-            motor_counts = turns * motor.counts_per_rev + motor.zero_offset_counts
+        if lines is not None and lines.stiffness_n is not None:
+            free = free_lengths(lengths, tau, lines.stiffness_n)
+            _track_flex(totals, kk, pos, lengths - free, rate_hz, gline)
+            lengths = free
+        counts = None
+        if lines is not None and lines.motor is not None:
+            counts = motor_counts(lengths, lines)
         blk = SampleBlock(kk, kk / rate_hz, pos, lengths, np.concatenate(cols.e),
                           np.concatenate(cols.feat).astype(np.int8), gline,
-                          speed, tau, motor_counts, tuple(pending_events), tuple(pending_paths))
+                          speed, tau, counts, tuple(pending_events), tuple(pending_paths))
         cols = _Columns()
         pending_events = []
         pending_paths = []
@@ -287,3 +359,11 @@ def _track(totals: Totals, kk, pos, speed, tau, rate_hz, gline):
     if tau[i, c] < totals.min_tension_n:
         totals.min_tension_n = float(tau[i, c])
         totals.min_tension_at = (float(kk[i] / rate_hz), int(c) + 1, *where(i))
+
+
+def _track_flex(totals: Totals, kk, pos, stretch_m, rate_hz, gline):
+    i, c = np.unravel_index(int(np.argmax(stretch_m)), stretch_m.shape)
+    if stretch_m[i, c] * 1000.0 > totals.peak_flex_mm:
+        totals.peak_flex_mm = float(stretch_m[i, c] * 1000.0)
+        totals.peak_flex_at = (float(kk[i] / rate_hz), int(c) + 1,
+                               tuple(float(v) for v in pos[i]), int(gline[i]))

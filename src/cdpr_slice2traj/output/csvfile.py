@@ -7,11 +7,16 @@ extra columns asked for, in the order asked:
 name           header                              content
 =============  ==================================  ==========================================
 ``speed``      ``speed_mps``                       end-effector speed, m/s
-``tension``    ``tension1_n .. tensionN_n``        cable tensions, N
+``tension``    ``t1_n .. tN_n``                    cable tensions, N
 ``feature``    ``feature``                         integer code: 0 boundary, 1 fill, 2 travel
 ``gcode_line`` ``gcode_line``                      G-code line of the move (0 = none)
 ``motor``      ``motor1_counts .. motorN_counts``  motor positions (needs motor_counts)
 =============  ==================================  ==========================================
+
+With flex compensation (``robot.line_stiffness_n``) the lengths ``l1_m ..`` are the
+unstretched ones, and the ``tension`` columns are written whether asked for or not
+(:func:`with_flex_columns`): the tensions are what the correction was made with, so a reader
+can undo it (the stretched length is l (1 + tau / (U EA))).
 
 Floats are written in fixed point with 9 decimals (1 nm, 1 ns), the same text as Python's
 ``f"{v:.9f}"`` (correctly rounded, ties to even, ``-`` kept on negative values that round to
@@ -58,8 +63,17 @@ def resolve_columns(columns: Sequence[str] = ()) -> tuple[str, ...]:
     return CSV_DEFAULT + tuple(extra)
 
 
+def with_flex_columns(columns: Sequence[str], cfg) -> tuple[str, ...]:
+    """``columns`` with ``tension`` added at the end when the config compensates flex and
+    it is not asked for already."""
+    columns = tuple(columns)
+    if cfg.robot.line_stiffness_n is None or "tension" in columns:
+        return columns
+    return columns + ("tension",)
+
+
 def _group_names(group: str, n_cables: int) -> list[str]:
-    per_cable = {"l": ("l", "_m"), "tension": ("tension", "_n"), "motor": ("motor", "_counts")}
+    per_cable = {"l": ("l", "_m"), "tension": ("t", "_n"), "motor": ("motor", "_counts")}
     if group in per_cable:
         head, unit = per_cable[group]
         return [f"{head}{i}{unit}" for i in range(1, n_cables + 1)]
