@@ -4,15 +4,17 @@
 #   M669 A0.0:-1610.98:-131.53 B1314.22:1268.14:-121.28 C-1415.73:707.61:-121.82
 #        D-0.00:0.01:2299.83        anchors, mm, relative to the homed mover
 #   M666 R75.546:75.659:76.128:75.192   spool radii incl. buildup when homed, mm
+#   M666 Q0.128181                      spool buildup, mm (r^2 grows Q per mm of line wound)
 #   M666 U2:2:2:4                       mechanical advantage (line ends per mover)
-#   M666 O1:1:1:1                       lines per spool
+#   M666 O1:1:1:1                       lines per spool (spool_buildup_m = Q O = 0.128181 mm)
+#   M666 S20000                         line stiffness EA, N (flex compensation)
 #   M666 L20:20:20:20 H255:255:255:255  motor / spool gear teeth -> 12.75 motor turns/spool turn
 #   M666 J25:25:25:25                   full steps per motor revolution
 #   M666 W1.0                           mover 1 kg
 #   M666 I0 X70 T10                     planned force min 0 N, max 70 N, target 10 N
 #   M203 X36000 (600 mm/s), M204 P2000  print speed cap, printing acceleration
-# Not modelled here: M666 Q0.128181 (spool buildup: the radius changes with the line on the
-# spool), M666 S20000 (line stiffness, flex compensation), M669 S/T (segmentation).
+# Not modelled here: M669 S/T (segmentation). With line_stiffness_n the written lengths are
+# the unstretched ones under the planned tensions, and the tension columns are always written.
 # The minimum force is 2 N, not RRF's 0: a line at 0 N is slack.
 #
 # Frame: RRF's, z up, origin at the homed mover above the bed's centre; gravity (0, 0, -g).
@@ -33,6 +35,8 @@ robot:
   mass_kg: 1.0
   spool_radii_m: [0.075546, 0.075659, 0.076128, 0.075192]
   mechanical_advantage: [2.0, 2.0, 2.0, 4.0]
+  spool_buildup_m: 0.000128181
+  line_stiffness_n: 20000.0
   motor:
     gear_ratio: 12.75
     counts_per_rev: 25.0

@@ -48,10 +48,11 @@ class Robot:
     # flex compensation: EA of one line strand (N; RRF M666 S), one or per cable; the
     # written lengths are then the unstretched ones, L / (1 + tau / (U EA))
     line_stiffness_n: float | tuple[float, ...] | None = None
-    # spool buildup (RRF M666 Q times the lines per spool M666 O, in metres): a spool's
-    # radius squared grows by this much per metre of line wound on it; the radii above are
-    # those with the mover at the robot-frame origin (RRF's homed position)
-    spool_buildup_m: float = 0.0
+    # spool buildup (RRF M666 Q times the lines per spool M666 O, in metres), one or per
+    # cable: a spool's radius squared grows by this much per metre of line (of one of its
+    # lines) wound on it; the radii above are those with the mover at the robot-frame
+    # origin (RRF's homed position). 0: constant radius
+    spool_buildup_m: float | tuple[float, ...] = 0.0
 
     def __post_init__(self):
         if self.frame not in ("z_down", "z_up"):
@@ -59,12 +60,15 @@ class Robot:
         n = len(self.anchors_m)
         for key in ("spool_radii_m", "mechanical_advantage", "line_stiffness_n"):
             v = getattr(self, key)
-            if isinstance(v, float):
-                continue
-            if v is not None and (len(v) != n or min(v) <= 0):
+            if isinstance(v, tuple) and (len(v) != n or min(v) <= 0):
                 raise ConfigError(f"'robot.{key}' needs {n} positive entries (one per anchor), "
                                   f"got {list(v)}")
-        if self.spool_buildup_m and self.spool_radius_m is None and self.spool_radii_m is None:
+        q = self.spool_buildup_m
+        if isinstance(q, tuple) and (len(q) != n or min(q) < 0):
+            raise ConfigError(f"'robot.spool_buildup_m' needs {n} entries >= 0 (one per anchor), "
+                              f"got {list(q)}")
+        if any(q if isinstance(q, tuple) else (q,)) and self.spool_radius_m is None \
+                and self.spool_radii_m is None:
             raise ConfigError("'robot.spool_buildup_m' needs 'robot.spool_radius_m' or "
                               "'robot.spool_radii_m'")
 
@@ -264,15 +268,18 @@ _NOT_NEGATIVE = {"tension_min_n", "tension_min_npkg", "zero_offset_counts", "spo
 _ANY_SIGN = {"zero_offset_counts", "rotation_deg"}
 
 
+def _is_union(tp) -> bool:
+    return typing.get_origin(tp) in (typing.Union, getattr(__import__("types"), "UnionType", ()))
+
+
 def _is_optional(tp) -> bool:
-    return typing.get_origin(tp) in (typing.Union, getattr(__import__("types"), "UnionType", ())) \
-        and type(None) in typing.get_args(tp)
+    return _is_union(tp) and type(None) in typing.get_args(tp)
 
 
 def _coerce(value, tp, key: str):
     """Check ``value`` against the annotation ``tp``; return it converted."""
-    if _is_optional(tp):
-        if value is None:
+    if _is_union(tp):
+        if value is None and _is_optional(tp):
             return None
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         # a number or a list of them (one per cable): the list member for a list

@@ -8,7 +8,9 @@ models and names, in the YAML's comments, every setting it used and every one it
   (mm, X:Y:Z, relative to the homed mover; RRF's frame, z up);
 * ``M666 R`` spool radii, ``U`` mechanical advantage, ``L`` / ``H`` motor / spool gear
   teeth (motor turns per spool turn H / L), ``J`` full steps per motor turn, ``W`` mover
-  mass (kg), ``I`` / ``X`` min / max planned force (N), ``T`` target pretension (N);
+  mass (kg), ``I`` / ``X`` min / max planned force (N), ``T`` target pretension (N),
+  ``Q`` spool buildup (mm) with ``O`` lines per spool (``robot.spool_buildup_m`` = Q O, in
+  metres), ``S`` line stiffness (N: ``robot.line_stiffness_n``, flex compensation);
 * ``M201`` max accelerations and ``M203`` max speeds: the least of X, Y, Z.
 
 A minimum force of 0 N (RRF's default) is raised to MIN_FORCE_N: a line at 0 N is slack.
@@ -22,12 +24,10 @@ from .errors import ConfigError
 MIN_FORCE_N = 2.0
 ANCHOR_LETTERS = "ABCDE"          # RRF: 4 or 5 anchors
 # the M666 / M669 parameters read, and those deliberately not modelled (why)
-USED = {"M669": set("KABCDE"), "M666": set("RULHJWIXT"), "M201": set("XYZ"), "M203": set("XYZ")}
+USED = {"M669": set("KABCDE"), "M666": set("RULHJWIXTQOS"), "M201": set("XYZ"),
+        "M203": set("XYZ")}
 NOT_MODELLED = {
-    ("M666", "Q"): "spool buildup (line thickness on the spool) is not modelled",
-    ("M666", "O"): "lines per spool only matter for the buildup, not modelled",
-    ("M666", "S"): "line stiffness: flex compensation is not modelled",
-    ("M666", "Y"): "guy wire lengths: flex compensation is not modelled",
+    ("M666", "Y"): "guy wire lengths: their stretch is not modelled",
     ("M666", "C"): "motor torque constants: force readout, not planning",
     ("M669", "P"): "printable radius: unused by Hangprinters",
     ("M669", "S"): "segments per second: the planner samples at output.rate_hz",
@@ -126,6 +126,7 @@ def import_rrf(text: str, name: str = "config.g") -> str:
     ma = get("M666", "U", n)
     if ma:
         lines.append(f"  mechanical_advantage: {_yaml_list(ma)}")
+    lines += _line_model(get("M666", "Q"), get("M666", "O", n), get("M666", "S"), n)
     motor = _motor(get("M666", "L", n), get("M666", "H", n), get("M666", "J", n))
     lines += motor
     lines += _limits(get("M666", "I", n), get("M666", "X", n), get("M666", "T"),
@@ -137,6 +138,18 @@ def import_rrf(text: str, name: str = "config.g") -> str:
     lines.append("# ignored:")
     lines += [f"#   line {no}: {t}  ({why})" for no, t, why in r.ignored]
     return "\n".join(lines) + "\n"
+
+
+def _line_model(buildup, per_spool, stiffness, n):
+    """Spool buildup (Q mm per line, O lines per spool: Q O / 1000 m) and line stiffness
+    (S, N); one value where all cables share it."""
+    out = []
+    if buildup and buildup[0] > 0:
+        q = [buildup[0] * o / 1000.0 for o in (per_spool or [1.0] * n)]
+        out.append(f"  spool_buildup_m: {_num(q[0]) if len(set(q)) == 1 else _yaml_list(q)}")
+    if stiffness and stiffness[0] > 0:
+        out.append(f"  line_stiffness_n: {_num(stiffness[0])}")
+    return out
 
 
 def _motor(motor_teeth, spool_teeth, steps):

@@ -37,6 +37,8 @@ def test_import_reads_the_hangprinter_settings(yaml_text):
     assert cfg.robot.motor.gear_ratio == pytest.approx(255 / 20)
     assert cfg.robot.motor.counts_per_rev == 25.0
     assert cfg.robot.mass_kg == 1.0
+    assert cfg.robot.spool_buildup_m == pytest.approx(0.128181e-3 * 1)     # Q (mm) x O
+    assert cfg.robot.line_stiffness_n == 20000.0                           # S
     lim = cfg.limits
     assert (lim.tension_min_n, lim.tension_max_n, lim.tension_target_n) == (2.0, 70.0, 10.0)
     assert lim.accel_mps2 == pytest.approx(10.0) and lim.speed_mps == pytest.approx(0.6)
@@ -47,11 +49,12 @@ def test_import_names_every_setting(yaml_text):
     used = yaml_text.split("# used:")[1].split("# ignored:")[0]
     ignored = yaml_text.split("# ignored:")[1]
     for s in ("M669 A0.0:-1610.98:-131.53", "M666 R75.546", "M666 U2:2:2:4", "M666 W1.0",
-              "M666 I0.0", "M666 X70.0", "M666 T10.0", "M201 X10000", "M203 X36000"):
+              "M666 I0.0", "M666 X70.0", "M666 T10.0", "M201 X10000", "M203 X36000",
+              "M666 Q0.128181", "M666 S20000.0", "M666 O1:1:1:1"):
         assert s in used
-    for s, why in (("M666 Q0.128181", "buildup"), ("M666 S20000.0", "flex"),
-                   ("M666 O1:1:1:1", "buildup"), ("M204 P2000", "one limit"),
-                   ("M669 S430", "rate"), ("M566", "jerk")):
+    for s in ("M666 Q", "M666 S", "M666 O"):
+        assert s not in ignored
+    for s, why in (("M204 P2000", "one limit"), ("M669 S430", "rate"), ("M566", "jerk")):
         line = next(ln for ln in ignored.splitlines() if s in ln)
         assert why in line
     # every non-comment line of config.g is accounted for
@@ -70,6 +73,17 @@ def test_imported_config_plans_the_sample(yaml_text):
     job = pipeline.plan_file(str(ROOT / "samples" / "cura_part.gcode"), cfg)
     tau = np.concatenate([b.tension_n for b in pipeline.iter_samples(job)])
     assert tau.min() >= 2.0 - 1e-9 and tau.max() <= 70.0 + 1e-9
+
+
+def test_import_buildup_per_cable_and_absent():
+    """Q is per line; a spool winding O lines grows O times as fast: Q O / 1000 m per cable,
+    one value when all agree. Q0 and S0 (RRF: off) write no key."""
+    head = "M669 K6 A0:-1000:0 B1000:1000:0 C-1000:1000:0 D0:0:2000\nM666 R50:50:50:50\n"
+    cfg = load_config_text(import_rrf(head + "M666 Q0.2 O1:2:1:3 S1500\n"))
+    assert cfg.robot.spool_buildup_m == pytest.approx((2e-4, 4e-4, 2e-4, 6e-4))
+    assert cfg.robot.line_stiffness_n == 1500.0
+    cfg = load_config_text(import_rrf(head + "M666 Q0 S0\n"))
+    assert cfg.robot.spool_buildup_m == 0.0 and cfg.robot.line_stiffness_n is None
 
 
 def test_not_a_hangprinter_is_refused():

@@ -157,7 +157,7 @@ class Lines(NamedTuple):
     stiffness_n: (N,) U_k EA_k, the force that doubles a cable's length (flex
     compensation), or None. motor: config.Motor, or None without a spool radius.
     radius_m: line length per spool radian (N,) or scalar (motor_radius_m). advantage:
-    (N,) U_k. buildup_m: Robot.spool_buildup_m (0: constant radius). ref_length_m: (N,)
+    (N,) U_k. buildup_m: (N,) Robot.spool_buildup_m (0: constant radius). ref_length_m: (N,)
     |a_k|, the cable lengths at the robot-frame origin, where ``radius_m`` holds.
     """
 
@@ -165,7 +165,7 @@ class Lines(NamedTuple):
     motor: object
     radius_m: object
     advantage: np.ndarray
-    buildup_m: float
+    buildup_m: np.ndarray
     ref_length_m: np.ndarray
 
 
@@ -177,7 +177,8 @@ def lines_of(cfg) -> Lines:
     ea = rob.line_stiffness_n
     stiff = None if ea is None else u * np.broadcast_to(np.asarray(ea, float), (n,))
     radius = motor_radius_m(cfg)
-    return Lines(stiff, None if radius is None else rob.motor, radius, u, float(rob.spool_buildup_m),
+    return Lines(stiff, None if radius is None else rob.motor, radius, u,
+                 np.broadcast_to(np.asarray(rob.spool_buildup_m, float), (n,)),
                  np.linalg.norm(cfg.anchors(), axis=1))
 
 
@@ -209,7 +210,7 @@ def motor_counts(lengths_m: np.ndarray, lines: Lines) -> np.ndarray:
     Zero counts (before ``zero_offset_counts``) at zero length either way.
     """
     m = lines.motor
-    if lines.buildup_m == 0.0:
+    if not lines.buildup_m.any():
         turns = lengths_m / (2 * np.pi * lines.radius_m) * m.gear_ratio
     else:
         u, q = lines.advantage, lines.buildup_m
@@ -219,7 +220,7 @@ def motor_counts(lengths_m: np.ndarray, lines: Lines) -> np.ndarray:
         if not np.all(left > 0):
             i, c = np.unravel_index(int(np.argmin(left)), left.shape)
             raise PlanningError(f"cable {c + 1} at {lengths_m[i, c]:.4f} m would leave its spool "
-                                f"empty ('robot.spool_buildup_m' {q:g} m, radius {r[c]:g} m at "
+                                f"empty ('robot.spool_buildup_m' {q[c]:g} m, radius {r[c]:g} m at "
                                 f"{lines.ref_length_m[c]:.4f} m)")
         angle = 2 * u * lengths_m / (np.sqrt(a) + np.sqrt(left))
         turns = angle / (2 * np.pi) * m.gear_ratio
