@@ -190,7 +190,7 @@ def test_csv_extra_columns(small_csv, tmp_path):
     res = cli(small_csv, "-c", CONFIG, "-o", out, "--columns", "speed,tension,feature,gcode_line")
     assert res.exit_code == 0, res.stderr
     header, rows = read_csv(out.read_bytes())
-    assert header == HEADER + ",speed_mps,tension1_n,tension2_n,tension3_n,feature,gcode_line"
+    assert header == HEADER + ",speed_mps,t1_n,t2_n,t3_n,feature,gcode_line"
     feature = np.array([int(r[12]) for r in rows])
     gline = np.array([int(r[13]) for r in rows])
     # a path CSV is one boundary path; the final hold-at-rest sample is tagged travel (2)

@@ -34,8 +34,8 @@ def render(blocks, **kw):
 def test_header_default_and_extras():
     assert csv_header(3) == "t_s,l1_m,l2_m,l3_m,x_m,y_m,z_m,e_mm\n"
     assert csv_header(4, ALL_EXTRA) == (
-        "t_s,l1_m,l2_m,l3_m,l4_m,x_m,y_m,z_m,e_mm,speed_mps,tension1_n,tension2_n,tension3_n,"
-        "tension4_n,feature,gcode_line,motor1_counts,motor2_counts,motor3_counts,motor4_counts\n")
+        "t_s,l1_m,l2_m,l3_m,l4_m,x_m,y_m,z_m,e_mm,speed_mps,t1_n,t2_n,t3_n,"
+        "t4_n,feature,gcode_line,motor1_counts,motor2_counts,motor3_counts,motor4_counts\n")
     assert csv_header(3, ["gcode_line", "speed"]).endswith("e_mm,gcode_line,speed_mps\n")
     assert resolve_columns(CSV_DEFAULT + ("feature",)) == CSV_DEFAULT + ("feature",)
 
