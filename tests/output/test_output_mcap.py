@@ -376,3 +376,71 @@ def test_planned_job_bytes():
                rate_hz=job.rate_hz, metadata=pipeline.metadata(job))
     got = hashlib.sha256(buf.getvalue()).hexdigest()
     assert got == PLANNED_JOB_SHA256, f"MCAP of the planned job changed: sha256 {got}"
+
+
+def _scene_and_samples(data):
+    reader = make_reader(io.BytesIO(data), validate_crcs=True, decoder_factories=[DecoderFactory()])
+    got = {t: [] for t in TOPICS}
+    for _, channel, message, msg in reader.iter_decoded_messages():
+        got[channel.topic].append((message.log_time, msg))
+    return got
+
+
+@pytest.mark.parametrize("n", [4, 5, 8])
+def test_every_cable_is_drawn(n):
+    """N anchors: the /tf anchors, one LINE_LIST segment anchor_k -> effector per cable, and
+    N lengths and tensions in every trajectory record."""
+    rng = np.random.default_rng(n)
+    anchors = rng.normal(0, 2, (n, 3))
+    k = 400
+    pos = rng.normal(0, 0.3, (k, 3))
+    idx = np.arange(k, dtype=np.int64)
+    blk = SampleBlock(index=idx, t_s=idx / 1000.0, position_m=pos,
+                      length_m=np.linalg.norm(pos[:, None] - anchors[None], axis=2),
+                      e_mm=np.zeros(k), feature=np.zeros(k, np.int8),
+                      gcode_line=np.ones(k, np.int64), speed_mps=np.zeros(k),
+                      tension_n=rng.uniform(1, 50, (k, n)))
+    _, data = write([blk], n_cables=n, anchors_m=anchors)
+    got = _scene_and_samples(data)
+    traj = [m for _, m in got["/cdpr/trajectory"]]
+    np.testing.assert_array_equal([list(m.cable_tension) for m in traj], blk.tension_n)
+    np.testing.assert_array_equal([list(m.cable_length) for m in traj], blk.length_m)
+    assert [tr.child_frame_id for tr in got["/tf"][0][1].transforms] == [
+        f"anchor_{i}" for i in range(1, n + 1)]
+    for j, (_, m) in enumerate(got["/cdpr/cables/markers"]):
+        pts = np.array([(p.x, p.y, p.z) for p in m.entities[0].lines[0].points])
+        np.testing.assert_array_equal(pts[0::2], anchors)
+        np.testing.assert_array_equal(pts[1::2], np.repeat(pos[33 * j][None], n, 0))
+
+
+@pytest.mark.slow
+def test_planned_four_cable_job():
+    """configs/hangprinter-4.yaml (z up, flex compensated) planned on a short line: the
+    decoded records carry the block's four lengths and tensions, the scene draws four
+    cables to the written effector position, the metadata names the frame and the lengths."""
+    from cdpr_slice2traj import pipeline
+    from cdpr_slice2traj.config import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "hangprinter-4.yaml")
+    pts = np.array([[0.0, 0.0, 0.3], [0.05, 0.0, 0.3], [0.05, 0.05, 0.35]])
+    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(pts), cfg, rate_hz=1000.0)
+    blocks = list(pipeline.iter_samples(job))
+    buf = io.BytesIO()
+    write_mcap(buf, iter(blocks), n_cables=4, anchors_m=cfg.anchors(), rate_hz=1000.0,
+               metadata=pipeline.metadata(job))
+    ref = concat(blocks)
+    got = _scene_and_samples(buf.getvalue())
+    traj = [m for _, m in got["/cdpr/trajectory"]]
+    np.testing.assert_array_equal([list(m.cable_tension) for m in traj], ref["tension_n"])
+    np.testing.assert_array_equal([list(m.cable_length) for m in traj], ref["length_m"])
+    assert ref["tension_n"].min() >= 2.0 - 1e-9
+    cables = got["/cdpr/cables/markers"]
+    assert len(cables) == len(range(0, len(traj), 33))
+    for j, (_, m) in enumerate(cables):
+        pts = np.array([(p.x, p.y, p.z) for p in m.entities[0].lines[0].points])
+        assert pts.shape == (8, 3)
+        np.testing.assert_array_equal(pts[0::2], cfg.anchors())
+        np.testing.assert_array_equal(pts[1::2], np.repeat(ref["position_m"][33 * j][None], 4, 0))
+    meta = next(make_reader(io.BytesIO(buf.getvalue())).iter_metadata())
+    assert meta.metadata["frame"] == "robot frame, z up"
+    assert "unstretched" in meta.metadata["cable_length"]
