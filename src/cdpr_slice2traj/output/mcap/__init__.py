@@ -11,7 +11,8 @@ topic                       schema                      rate
                                                         sample, world->end_effector at
                                                         ``viz_rate_hz``
 ``/cdpr/cables/markers``    ``foxglove.SceneUpdate``    ``marker_rate_hz``: entity ``cables``,
-                                                        a LINE_LIST anchor -> effector
+                                                        a LINE_LIST, anchor_k -> effector
+                                                        for each of the N cables
 ``/cdpr/path``              ``foxglove.SceneUpdate``    one entity ``path/<id>`` per
                                                         :class:`PathMarker`, at its start
 ``/cdpr/events``            ``foxglove.Log``            one per :class:`EventMarker`
@@ -20,8 +21,10 @@ topic                       schema                      rate
 Sample k is logged at ``start_time_ns + round(k * 1e9 / rate_hz)`` (integer arithmetic,
 ties to even) as log time, publish time and every in-message timestamp. The low rates are
 decimations: every ``round(rate_hz / viz_rate_hz)``-th sample counted from sample 0.
-Frame ``world`` is the robot frame (z down). A metadata record ``cdpr`` carries the caller's
-dictionary.
+Frame ``world`` is the robot frame (z down, or z up with ``robot.frame: z_up``; the
+pipeline's metadata ``frame`` says which). A metadata record ``cdpr`` carries the caller's
+dictionary. ``cable_length`` and ``cable_tension`` hold N values each; with flex
+compensation the lengths are the unstretched ones (metadata ``cable_length``).
 
 Speed: ``/cdpr/trajectory`` is the bulk of the file, so its records (MCAP Message records
 holding a fixed-length protobuf encoding, every field always present) are built for a whole
