@@ -419,7 +419,7 @@ def _subpath_list(ctx, param, value: str) -> list[int]:
 
 @main.command("import-config", help="Write a robot config (YAML, to standard output) from a "
                                     "RepRapFirmware Hangprinter config.g (M669 anchors, M666 spools, "
-                                    "forces and mass, M201/M203 limits), naming in comments every "
+                                    "buildup, line stiffness, forces and mass, M201/M203 limits), naming in comments every "
                                     "setting used and ignored.")
 @click.argument("config_g", type=click.Path(exists=True, dir_okay=False))
 @click.option("-v", "--verbose", is_flag=True)

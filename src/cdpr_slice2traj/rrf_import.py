@@ -126,7 +126,8 @@ def import_rrf(text: str, name: str = "config.g") -> str:
     ma = get("M666", "U", n)
     if ma:
         lines.append(f"  mechanical_advantage: {_yaml_list(ma)}")
-    lines += _line_model(get("M666", "Q"), get("M666", "O", n), get("M666", "S"), n)
+    flex_on = bool(mass and mass[0] > 0)          # RRF: W0 turns flex compensation off
+    lines += _line_model(get("M666", "Q"), get("M666", "O", n), get("M666", "S"), n, flex_on)
     motor = _motor(get("M666", "L", n), get("M666", "H", n), get("M666", "J", n))
     lines += motor
     lines += _limits(get("M666", "I", n), get("M666", "X", n), get("M666", "T"),
@@ -140,15 +141,16 @@ def import_rrf(text: str, name: str = "config.g") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _line_model(buildup, per_spool, stiffness, n):
+def _line_model(buildup, per_spool, stiffness, n, flex_on):
     """Spool buildup (Q mm per line, O lines per spool: Q O / 1000 m) and line stiffness
-    (S, N); one value where all cables share it."""
+    (S, N; only with a mover mass, as RRF); one value where all cables share it."""
     out = []
     if buildup and buildup[0] > 0:
         q = [buildup[0] * o / 1000.0 for o in (per_spool or [1.0] * n)]
         out.append(f"  spool_buildup_m: {_num(q[0]) if len(set(q)) == 1 else _yaml_list(q)}")
     if stiffness and stiffness[0] > 0:
-        out.append(f"  line_stiffness_n: {_num(stiffness[0])}")
+        out.append(f"  line_stiffness_n: {_num(stiffness[0])}" if flex_on else
+                   "  # M666 S without a mover mass (W0): RRF compensates no flex, nor does this")
     return out
 
 

@@ -77,13 +77,16 @@ def test_imported_config_plans_the_sample(yaml_text):
 
 def test_import_buildup_per_cable_and_absent():
     """Q is per line; a spool winding O lines grows O times as fast: Q O / 1000 m per cable,
-    one value when all agree. Q0 and S0 (RRF: off) write no key."""
+    one value when all agree. Q0 and S0 (RRF: off) write no key, nor S without a mover
+    mass (RRF's W0 turns flex compensation off)."""
     head = "M669 K6 A0:-1000:0 B1000:1000:0 C-1000:1000:0 D0:0:2000\nM666 R50:50:50:50\n"
-    cfg = load_config_text(import_rrf(head + "M666 Q0.2 O1:2:1:3 S1500\n"))
+    cfg = load_config_text(import_rrf(head + "M666 W0.5 Q0.2 O1:2:1:3 S1500\n"))
     assert cfg.robot.spool_buildup_m == pytest.approx((2e-4, 4e-4, 2e-4, 6e-4))
     assert cfg.robot.line_stiffness_n == 1500.0
-    cfg = load_config_text(import_rrf(head + "M666 Q0 S0\n"))
+    cfg = load_config_text(import_rrf(head + "M666 W0.5 Q0 S0\n"))
     assert cfg.robot.spool_buildup_m == 0.0 and cfg.robot.line_stiffness_n is None
+    text = import_rrf(head + "M666 W0 S1500\n")
+    assert load_config_text(text).robot.line_stiffness_n is None and "W0" in text
 
 
 def test_not_a_hangprinter_is_refused():
