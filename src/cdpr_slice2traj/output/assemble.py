@@ -156,14 +156,16 @@ class Lines(NamedTuple):
 
     stiffness_n: (N,) U_k EA_k, the force that doubles a cable's length (flex
     compensation), or None. motor: config.Motor, or None without a spool radius.
-    radius_m: line length per spool radian (N,) or scalar (motor_radius_m). advantage:
-    (N,) U_k. buildup_m: (N,) Robot.spool_buildup_m (0: constant radius). ref_length_m: (N,)
-    |a_k|, the cable lengths at the robot-frame origin, where ``radius_m`` holds.
+    radius_m: line length per spool radian (N,) or scalar (motor_radius_m). spool_radius_m:
+    (N,) the spool radii. advantage: (N,) U_k. buildup_m: (N,) Robot.spool_buildup_m (0:
+    constant radius). ref_length_m: (N,) |a_k|, the cable lengths at the robot-frame
+    origin, where the spool radii hold.
     """
 
     stiffness_n: np.ndarray | None
     motor: object
     radius_m: object
+    spool_radius_m: np.ndarray | None
     advantage: np.ndarray
     buildup_m: np.ndarray
     ref_length_m: np.ndarray
@@ -177,7 +179,9 @@ def lines_of(cfg) -> Lines:
     ea = rob.line_stiffness_n
     stiff = None if ea is None else u * np.broadcast_to(np.asarray(ea, float), (n,))
     radius = motor_radius_m(cfg)
-    return Lines(stiff, None if radius is None else rob.motor, radius, u,
+    r = rob.spool_radii_m if rob.spool_radii_m is not None else rob.spool_radius_m
+    spool = None if r is None else np.broadcast_to(np.asarray(r, float), (n,))
+    return Lines(stiff, None if radius is None else rob.motor, radius, spool, u,
                  np.broadcast_to(np.asarray(rob.spool_buildup_m, float), (n,)),
                  np.linalg.norm(cfg.anchors(), axis=1))
 
@@ -214,7 +218,7 @@ def motor_counts(lengths_m: np.ndarray, lines: Lines) -> np.ndarray:
         turns = lengths_m / (2 * np.pi * lines.radius_m) * m.gear_ratio
     else:
         u, q = lines.advantage, lines.buildup_m
-        r = np.broadcast_to(np.asarray(lines.radius_m, float) * u, u.shape)
+        r = lines.spool_radius_m
         a = r * r + q * u * lines.ref_length_m
         left = a - q * u * lengths_m
         if not np.all(left > 0):
