@@ -224,3 +224,28 @@ def test_planner_bounds_use_the_torque_limit():
                      MINIMAL.replace("mass_kg: 1.0", "mass_kg: 2.0"))))
     assert np.allclose(by_torque.C, by_npkg.C, rtol=0, atol=1e-12)
     assert np.allclose(by_torque.C[:, 3:], 6.0 - by_torque.static_npkg, atol=1e-12)
+
+
+# --------------------------------------------------- line stiffness and spool buildup
+
+def test_line_stiffness_and_buildup_default_off_and_take_one_or_per_cable():
+    rob = load_config_text(MINIMAL).robot
+    assert rob.line_stiffness_n is None and rob.spool_buildup_m == 0.0
+    rob = load_config_text(MINIMAL + "  spool_radius_m: 0.02\n  line_stiffness_n: 20000\n"
+                           "  spool_buildup_m: 1.28e-4\n").robot
+    assert rob.line_stiffness_n == 20000.0 and isinstance(rob.line_stiffness_n, float)
+    assert rob.spool_buildup_m == 1.28e-4
+    rob = load_config_text(MINIMAL + "  spool_radius_m: 0.02\n  line_stiffness_n: [1, 2.5, 3]\n"
+                           "  spool_buildup_m: [0, 1.0e-4, 2.0e-4]\n").robot
+    assert rob.line_stiffness_n == (1.0, 2.5, 3.0) and rob.spool_buildup_m == (0.0, 1e-4, 2e-4)
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("  line_stiffness_n: -5.0\n", "'robot.line_stiffness_n' must be > 0"),
+    ("  line_stiffness_n: [1.0, true, 2.0]\n", "'robot.line_stiffness_n[1]' must be a number"),
+    ("  line_stiffness_n: {a: 1}\n", "'robot.line_stiffness_n' must be a number"),
+    ("  spool_buildup_m: null\n", "'robot.spool_buildup_m' must be a number"),
+    ("  spool_buildup_m: [1.0e-4, -1.0e-4, 0.0]\n", "'robot.spool_buildup_m' needs 3 entries >= 0"),
+])
+def test_bad_line_stiffness_and_buildup_name_the_key(text, expect):
+    assert expect in error_of(MINIMAL + "  spool_radius_m: 0.02\n" + text)
