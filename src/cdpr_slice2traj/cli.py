@@ -202,8 +202,9 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
                                      progress=bar.planning, stream=True)
             blocks = bar.writing(pipeline.iter_samples(job), job)
             if fmt == "csv":
-                from .output.csvfile import write_csv
-                write_csv(fh, blocks, n_cables=cfg.n_cables, columns=extra)
+                from .output.csvfile import with_flex_columns, write_csv
+                write_csv(fh, blocks, n_cables=cfg.n_cables,
+                          columns=with_flex_columns(extra, cfg))
             else:
                 from .output.mcap import write_mcap
                 write_mcap(fh, blocks, n_cables=cfg.n_cables, anchors_m=cfg.anchors(),
@@ -343,6 +344,8 @@ def format_summary(s: dict) -> str:
         f"{_where(s['peak_tension_at'], 2, src)}",
         f"  least tension   {_n(s['min_tension_n'])} N{_cable(s['min_tension_at'])}"
         f"{_where(s['min_tension_at'], 2, src)}",
+        *([f"  flex correction {s['flex_correction_max_mm']:.3f} mm{_cable(s['flex_correction_at'])}"
+           f"{_where(s['flex_correction_at'], 2, src)}"] if s.get("flex_correction_max_mm") is not None else []),
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
         f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "
@@ -447,7 +450,7 @@ def _subpath_list(ctx, param, value: str) -> list[int]:
 
 @main.command("import-config", help="Write a robot config (YAML, to standard output) from a "
                                     "RepRapFirmware Hangprinter config.g (M669 anchors, M666 spools, "
-                                    "forces and mass, M201/M203 limits), naming in comments every "
+                                    "buildup, line stiffness, forces and mass, M201/M203 limits), naming in comments every "
                                     "setting used and ignored.")
 @click.argument("config_g", type=click.Path(exists=True, dir_okay=False))
 @click.option("-v", "--verbose", is_flag=True)
