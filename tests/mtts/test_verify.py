@@ -52,7 +52,7 @@ def _both(cfg, plan, amax):
     g = plan.geom
     t_law, s_law, v_law = plan.law(0)
     a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
-    lo, hi = cfg.tension_bounds_npkg()
+    lo, hi = cfg.cable_tension_bounds_npkg()
     args = (cfg.anchors(), cfg.robot.gravity_mps2, lo, hi, amax, 2.0, 0.0)
     ss, ex, _ = verify.output_check(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
                                     DT, *args, np.inf)

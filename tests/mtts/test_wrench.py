@@ -54,12 +54,14 @@ def lp_slack(M, w, lo, hi):
 
 def lp_slack_batch(Ms, ws, lo, hi):
     """lp_slack of many (M, w) at once: one block-diagonal LP (its blocks are independent,
-    so each block's part of the optimum is that probe's least residual)."""
+    so each block's part of the optimum is that probe's least residual). lo, hi: scalars
+    or per cable (N,)."""
     from scipy.sparse import block_diag, csr_matrix
     n = Ms[0].shape[1]
     A_eq = block_diag([csr_matrix(np.hstack([M, np.eye(3), -np.eye(3)])) for M in Ms])
     c = np.tile(np.concatenate([np.zeros(n), np.ones(6)]), len(Ms))
-    bounds = ([(lo, hi)] * n + [(0, None)] * 6) * len(Ms)
+    box = [*zip(np.broadcast_to(lo, (n,)).tolist(), np.broadcast_to(hi, (n,)).tolist())]
+    bounds = (box + [(0, None)] * 6) * len(Ms)
     r = linprog(c, A_eq=A_eq, b_eq=np.concatenate(ws), bounds=bounds, method="highs")
     assert r.status == 0
     x = r.x.reshape(len(Ms), n + 6)
@@ -287,7 +289,7 @@ def test_tension_excess_three_cables_is_the_unique_tensions_against_the_limits()
     rng = np.random.default_rng(9)
     p = rng.uniform((-0.5, -0.5, 4.0), (0.5, 0.5, 6.0), size=(500, 3))
     acc = rng.normal(size=(500, 3)) * 4
-    ex = wrench.tension_excess(p, acc, an, 9.81, 2.0, 8.0, 6.0)
+    ex = wrench.tension_excess(p, acc, an, 9.81, np.full(3, 2.0), np.full(3, 8.0), 6.0)
     tau = tensions_npkg(p, acc, an)
     ref = np.maximum((2.0 - tau) / 6.0, (tau - 8.0) / 6.0).max(axis=1)
     assert np.array_equal(ex, ref)
@@ -299,12 +301,39 @@ def test_tension_excess_many_cables_agrees_with_linprog(name):
     rng = np.random.default_rng(10)
     p = rng.uniform(blo, bhi, size=(300, 3))
     acc = rng.normal(size=(300, 3)) * 8
-    ex = wrench.tension_excess(p, acc, an, gz, lo, hi, hi - lo)
+    ex = wrench.tension_excess(p, acc, an, gz, np.full(len(an), lo), np.full(len(an), hi),
+                              hi - lo)
     keep = np.abs(ex) > 1e-7
     lp = lp_slack_batch([unit_columns(q, an) for q in p[keep]],
                         [np.array([0, 0, gz]) - a for a in acc[keep]], lo, hi) <= 1e-9
     assert np.array_equal(lp, ex[keep] <= 0)
     assert 10 < lp.sum() < len(lp) - 10
+
+
+def test_tension_excess_holds_each_cable_to_its_own_limits():
+    """Per-cable limits (cable 2 the tightest): three cables against their unique
+    tensions, four against linprog with each cable's box; the states feasible in the
+    envelope of the bands but not in the bands are many, and excess says they are not."""
+    from cdpr_slice2traj.mtts.kinematics import tensions_npkg
+    rng = np.random.default_rng(11)
+    an = ROBOTS["suspended-4"][0][:3] + np.array([0.0, 0.0, 0.1])
+    lo3, hi3 = np.array([2.0, 4.0, 2.0]), np.array([8.0, 6.0, 8.0])
+    p = rng.uniform((-0.5, -0.5, 1.5), (0.5, 0.5, 2.5), size=(500, 3))
+    acc = rng.normal(size=(500, 3)) * 4
+    tau = tensions_npkg(p, acc, an)
+    ref = np.maximum((lo3 - tau) / 6.0, (tau - hi3) / 6.0).max(axis=1)
+    assert np.array_equal(wrench.tension_excess(p, acc, an, 9.81, lo3, hi3, 6.0), ref)
+    an, gz, _, _, blo, bhi = ROBOTS["hangprinter-4"]
+    lo, hi = np.array([2.0, 2.0, 2.0, 5.0]), np.array([70.0, 70.0, 70.0, 12.0])
+    p = rng.uniform(blo, bhi, size=(300, 3))
+    acc = rng.normal(size=(300, 3)) * 8
+    ex = wrench.tension_excess(p, acc, an, gz, lo, hi, 68.0)
+    envelope = wrench.tension_excess(p, acc, an, gz, np.full(4, 2.0), np.full(4, 70.0), 68.0)
+    keep = np.abs(ex) > 1e-7
+    lp = lp_slack_batch([unit_columns(q, an) for q in p[keep]],
+                        [np.array([0, 0, gz]) - a for a in acc[keep]], lo, hi) <= 1e-9
+    assert np.array_equal(lp, ex[keep] <= 0)
+    assert ((envelope <= 0) & (ex > 0)).sum() > 20
 
 
 def test_z_up_frame_is_the_mirror_of_z_down():

@@ -36,13 +36,14 @@ class Geom(NamedTuple):
 
 
 class Physics(NamedTuple):
-    """anchors (N, 3) m, gravity (its z component, Config.gravity_z_mps2) m/s^2, tensions
-    tau_min..tau_max N/kg, amax m/s^2, vmax m/s, jerk (tangential jerk limit) m/s^3 (inf:
-    none), check_tol (relative slack of the check)."""
+    """anchors (N, 3) m, gravity (its z component, Config.gravity_z_mps2) m/s^2, each
+    cable's tension limits tau_min, tau_max (N,) N/kg (the rows' own, so the check holds
+    every cable to its band), amax m/s^2, vmax m/s, jerk (tangential jerk limit) m/s^3
+    (inf: none), check_tol (relative slack of the check)."""
     anchors: np.ndarray
     gravity: float
-    tau_min: float
-    tau_max: float
+    tau_min: np.ndarray
+    tau_max: np.ndarray
     amax: float
     vmax: float
     jerk: float
@@ -76,11 +77,11 @@ def geom_of(geometry) -> Geom:
 
 
 def physics_of(cfg: Config, check_tol: float) -> Physics:
-    lo, hi = cfg.tension_bounds_npkg()
+    lo, hi = cfg.cable_tension_bounds_npkg()
     lim = cfg.limits
     inf = float(np.inf)
     return Physics(np.ascontiguousarray(cfg.anchors(), float), float(cfg.gravity_z_mps2),
-                   float(lo), float(hi),
+                   np.ascontiguousarray(lo, float), np.ascontiguousarray(hi, float),
                    inf if lim.accel_mps2 is None else float(lim.accel_mps2),
                    inf if lim.speed_mps is None else float(lim.speed_mps),
                    inf if lim.tangential_jerk_mps3 is None else float(lim.tangential_jerk_mps3),

@@ -79,9 +79,10 @@ def _workspace_error(sub: Subpaths, bounds: Bounds, bad: np.ndarray, cfg: Config
     idx = np.flatnonzero(bad)
     i = idx[0]
     f = bounds.static_npkg[i]
-    lo, hi = cfg.tension_bounds_npkg()
-    margin = np.minimum(f - lo, hi - f)
+    lo_k, hi_k = cfg.cable_tension_bounds_npkg()
+    margin = np.minimum(f - lo_k, hi_k - f)
     k = int(np.argmin(margin))
+    lo, hi = lo_k[k], hi_k[k]
     side = "below the minimum" if f[k] - lo < hi - f[k] else "above the maximum"
     p = sub.points_m[i]
     lines = np.unique(sub.line[idx])

@@ -2,9 +2,10 @@
 
 Samples the cubic-spline time law of the output profile (stretched to whole samples) at
 the planner step, maps it through the geometry and recomputes speed, total acceleration
-and cable tensions (wrench.tension_excess: tau = W (g - a) for three cables, the
-exact polygon for more) from scratch; where the step is the output period
-the same evaluation gives the tangential jerk reading of sampled_jerk.py. Where a limit
+and cable tensions (wrench.tension_excess, each cable against its own limits: tau =
+W (g - a) for three cables, the exact polygon for more) from scratch; where the step is
+the output period the same evaluation gives the tangential jerk reading of
+sampled_jerk.py. Where a limit
 is exceeded the planner lowers its ceiling there and plans the subpath again
 (driver._repaired). This is not the user-facing `check`, which reads the written file.
 """
@@ -52,7 +53,8 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
            tau_min, tau_max, amax, vmax, rel_tol):
     """Per sample: the largest relative excess over a limit (<= 0: all within).
 
-    Returns (s of each sample (K,), excess (K,)). Limits given as inf are skipped.
+    tau_min, tau_max (N,): each cable's tension limits. Returns (s of each sample (K,),
+    excess (K,)). Limits given as inf are skipped.
     """
     K = int(np.ceil(t_law[-1] / dt)) + 1
     return _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anchors,
@@ -77,8 +79,8 @@ def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, j
     """(worst reading, samples over ``jerk_limit``) of the tangential jerk of the profile's
     output samples, from the sample before its start to the one after its end."""
     _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
-                                      dt, np.zeros((3, 3)), 0.0, -np.inf, np.inf, np.inf, np.inf,
-                                      0.0, jerk_limit)
+                                      dt, np.zeros((3, 3)), 0.0, np.full(3, -np.inf),
+                                      np.full(3, np.inf), np.inf, np.inf, 0.0, jerk_limit)
     return worst, over
 
 
@@ -195,7 +197,8 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
     positions go to ``pos`` (K, 3)."""
     K = len(ss)
     ex = np.zeros(K)
-    span = tau_max - tau_min if tau_max < np.inf else 1.0
+    # the excess's scale: the band's width (common to the cables: their envelope's)
+    span = np.max(tau_max) - np.min(tau_min) if np.max(tau_max) < np.inf else 1.0
     D1 = np.empty((K, 3))
     D2 = np.empty((K, 3))
     eval_arcs(points, u_knots, s_knots, d2u, a, b, ss, pos, D1, D2)
@@ -203,7 +206,7 @@ def _excess_of(points, u_knots, s_knots, d2u, a, b, ss, sd, sdd, anchors, gravit
     for q in range(K):
         for k in range(3):
             acc[q, k] = D1[q, k] * sdd[q] + D2[q, k] * sd[q] * sd[q]
-    tension_limited = tau_min > -np.inf or tau_max < np.inf
+    tension_limited = np.max(tau_min) > -np.inf or np.min(tau_max) < np.inf
     tex = tension_excess(pos, acc, anchors, gravity, tau_min, tau_max, span) if tension_limited \
         else np.empty(0)
     for q in range(K):

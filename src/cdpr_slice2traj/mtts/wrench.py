@@ -198,8 +198,9 @@ def _boxes(anchors_m, tau_min, tau_max):
 @nb.njit(cache=True)
 def tension_excess(points, acc, anchors, g_z, tau_min, tau_max, span):
     """Per sample (K,): the tension limits' largest excess relative to ``span`` (<= 0:
-    within). Three cables: the unique tensions W (g - a) against the limits; more: the
-    distance outside the polygon (wrench_excess). Scalar limits, common to all cables."""
+    within), each cable against its own limits tau_min, tau_max (N,). Three cables: the
+    unique tensions W (g - a) against the limits; more: the distance outside the polygon
+    (wrench_excess)."""
     K = points.shape[0]
     N = anchors.shape[0]
     out = np.full(K, -np.inf)
@@ -207,15 +208,14 @@ def tension_excess(points, acc, anchors, g_z, tau_min, tau_max, span):
         tau = _tensions3(points, acc, anchors, g_z)
         for q in range(K):
             for c in range(3):
-                out[q] = max(out[q], (tau_min - tau[q, c]) / span)
-                if tau_max < np.inf:
-                    out[q] = max(out[q], (tau[q, c] - tau_max) / span)
+                out[q] = max(out[q], (tau_min[c] - tau[q, c]) / span)
+                if tau_max[c] < np.inf:
+                    out[q] = max(out[q], (tau[q, c] - tau_max[c]) / span)
         return out
-    ex = wrench_excess(points, acc, anchors, g_z, np.full(N, tau_min), np.full(N, tau_max))
+    ex = wrench_excess(points, acc, anchors, g_z, tau_min, tau_max)
     for q in range(K):
         out[q] = ex[q] / span
     return out
-
 
 
 @nb.njit(cache=True, inline="always")
