@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
-from cdpr_slice2traj.errors import InputError, WorkspaceError
+from cdpr_slice2traj.errors import ConfigError, InputError, WorkspaceError
 from cdpr_slice2traj.preflight import format_report, preflight_main, preflight_report
 from cdpr_slice2traj.frontend.segment import robot_to_bed_vector
 from cdpr_slice2traj.frontend.workspace import static_workspace_violations
@@ -175,26 +175,33 @@ def tight_config(tmp_path, old, new) -> Path:
 
 
 def test_no_workspace_at_the_bed(tmp_path):
+    """The report says where the workspace is; check-config refuses the config (nothing
+    on the bed can be printed), naming the bed's key and the same heights."""
     # 6..8 N/kg: only high up, where the cables pull more sideways, are the tensions large enough
     cfg = load_config(tight_config(tmp_path, "tension_min_npkg: 2.0", "tension_min_npkg: 6.0"))
-    buf = io.StringIO()
-    assert preflight_main(cfg, None, stream=buf) == 1
-    out = buf.getvalue()
     rep = preflight_report(cfg)
+    out = format_report(rep)
     assert not rep["workspace_ok"] and not any(s["feasible"] for s in rep["sections"])
     vz = rep["vertical"]
     assert 2.0 < vz["z_min_m"] <= vz["z_max_m"] < 4.0
     assert "(empty: no point holds" in out and "NOT OK" in out
     assert f"put the bed between z = {vz['z_min_m']:.2f}" in out
+    with pytest.raises(ConfigError) as exc:
+        preflight_main(cfg, None, stream=io.StringIO())
+    msg = str(exc.value)
+    assert msg.startswith("'gcode.bed.origin_m': no point of the bed's plane (robot z = 5 m")
+    lo, hi = map(float, re.search(r"workspace is at robot z ([-\d.]+) \.\. ([-\d.]+) m", msg).groups())
+    assert abs(lo - vz["z_min_m"]) < 0.4 and abs(hi - vz["z_max_m"]) < 0.4, (lo, hi, vz)
 
 
 def test_no_workspace_anywhere(tmp_path):
     # at most 3 N/kg: even hanging straight down each cable would need g/3 = 3.27 N/kg
     cfg = load_config(tight_config(tmp_path, "tension_max_npkg: 8.0", "tension_max_npkg: 3.0"))
-    buf = io.StringIO()
-    assert preflight_main(cfg, None, stream=buf) == 1
-    out = buf.getvalue()
+    out = format_report(preflight_report(cfg))
     assert "EMPTY at every height" in out and "widen the tension limits" in out
+    with pytest.raises(ConfigError, match="'gcode.bed.origin_m'.*nor any other point.*widen the "
+                                          "tension limits"):
+        preflight_main(cfg, None, stream=io.StringIO())
     an = cfg.anchors()
     bad, _, _ = static_workspace_violations(np.array([[0, 0, 5.0], [0, 0.1, 3.0], [0, 0, 50.0]]),
                                             an, 2.0, 3.0)

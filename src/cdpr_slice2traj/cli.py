@@ -169,7 +169,7 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
             sys.exit(130)
         except (CdprError, click.BadParameter, OSError) as exc:
             _clear_line()
-            _fail(_located(exc, input), verbose)
+            _fail(_located(exc, input, config_path), verbose)
         except Exception as exc:  # noqa: BLE001 - never a bare traceback
             _clear_line()
             _crash(exc, verbose)
@@ -225,9 +225,12 @@ def _jobs(jobs: int | None, cores: int) -> int:
     return jobs
 
 
-def _located(exc: BaseException, input: str) -> BaseException:
-    """A planning error from deep inside names the input; for a path file its ``line``
-    is a row (the planner keeps each point's row in the line column)."""
+def _located(exc: BaseException, input: str, config_path: str) -> BaseException:
+    """A planning error from deep inside names the input (a config error the config); for
+    a path file its ``line`` is a row (the planner keeps each point's row in the line
+    column)."""
+    if isinstance(exc, ConfigError):
+        exc.located(file=str(config_path))
     if isinstance(exc, CdprError) and exc.file is None and not isinstance(exc, (OutputError, ConfigError)):
         if str(input).lower().endswith(".csv") and exc.line is not None and exc.row is None:
             exc.row, exc.line = exc.line, None
@@ -401,6 +404,8 @@ def check_config_cmd(config_path, gcode, verbose):
             from .preflight import preflight_main
             cfg = load_config(config_path)
             sys.exit(preflight_main(cfg, gcode))
+        except ConfigError as exc:
+            _report(exc.located(file=str(config_path)), verbose)
         except Exception as exc:  # noqa: BLE001 - never a bare traceback
             _report(exc, verbose)
 

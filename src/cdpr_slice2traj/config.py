@@ -189,12 +189,6 @@ class Config:
             if v is not None and (len(v) != n or min(v) < 0):
                 raise ConfigError(f"'limits.{key}' needs {n} entries >= 0 (one per anchor), "
                                   f"got {list(v)}")
-        if n >= 3 and (lim.cable_tension_min_n is not None or lim.cable_tension_max_n is not None):
-            lo, hi = self.cable_tension_bounds_npkg()
-            bad = [k + 1 for k in range(n) if not lo[k] < hi[k]]
-            if bad:
-                raise ConfigError(f"'limits.cable_tension_min_n' / 'limits.cable_tension_max_n': "
-                                  f"empty tension limits for cable(s) {bad}")
 
     @property
     def gravity_z_mps2(self) -> float:
@@ -395,6 +389,60 @@ def _check_anchors(anchors) -> None:
                           "the end-effector sideways")
 
 
+def _tension_keys(cfg: Config) -> tuple[list[str], list[str]]:
+    """The keys that set each cable's minimum and maximum tension (N entries each), as
+    Config.cable_tension_bounds_npkg folds them (the motor torque's T / r where it is
+    below the maximum given)."""
+    lim, m, n = cfg.limits, cfg.robot.mass_kg, cfg.n_cables
+    if lim.cable_tension_min_n is not None:
+        lo_keys = [f"limits.cable_tension_min_n[{k}]" for k in range(n)]
+    else:
+        lo_keys = [next((f"limits.{key}" for key in ("tension_min_npkg", "tension_min_n")
+                         if getattr(lim, key) is not None), "the default minimum 0")] * n
+    if lim.cable_tension_max_n is not None:
+        given = [(f"limits.cable_tension_max_n[{k}]", v / m)
+                 for k, v in enumerate(lim.cable_tension_max_n)]
+    elif lim.tension_max_npkg is not None:
+        given = [("limits.tension_max_npkg", lim.tension_max_npkg)] * n
+    elif lim.tension_max_n is not None:
+        given = [("limits.tension_max_n", lim.tension_max_n / m)] * n
+    else:
+        given = [("no maximum", math.inf)] * n
+    cap = cfg._torque_cap_npkg()
+    hi_keys = ["robot.motor_torque_max_nm / robot.spool_radius_m" if cap < v else key
+               for key, v in given]
+    return lo_keys, hi_keys
+
+
+def _force(key: str, npkg: float, mass_kg: float) -> str:
+    return f"{npkg:g} N/kg" if key.endswith("_npkg") else f"{npkg * mass_kg:g} N"
+
+
+def _check_tension_limits(cfg: Config) -> None:
+    """Each cable's band not empty (its minimum below its maximum, the motor torque's
+    limit T / r folded in) and the target pretension inside every band; the error names
+    the keys that contradict each other."""
+    lo, hi = cfg.cable_tension_bounds_npkg()
+    m = cfg.robot.mass_kg
+    lo_keys, hi_keys = _tension_keys(cfg)
+    bad = [k for k in range(cfg.n_cables) if not lo[k] < hi[k]]
+    if bad:
+        k = bad[0]
+        cables = "every cable" if len(bad) == cfg.n_cables else \
+            "cable" + ("s " if len(bad) > 1 else " ") + ", ".join(str(c + 1) for c in bad)
+        raise ConfigError(f"'{lo_keys[k]}' ({_force(lo_keys[k], lo[k], m)}) is not below "
+                          f"'{hi_keys[k]}' ({_force(hi_keys[k], hi[k], m)}): the tension limits "
+                          f"are empty for {cables}")
+    target = cfg.limits.tension_target_n
+    if target is not None:
+        out = [k for k in range(cfg.n_cables) if not lo[k] * m <= target <= hi[k] * m]
+        if out:
+            k = out[0]
+            raise ConfigError(f"'limits.tension_target_n' ({target:g} N) is outside cable "
+                              f"{k + 1}'s limits {lo[k] * m:g} .. {hi[k] * m:g} N "
+                              f"('{lo_keys[k]}', '{hi_keys[k]}')")
+
+
 def _validate(cfg: Config) -> None:
     lim, rob = cfg.limits, cfg.robot
     _check_anchors(rob.anchors_m)
@@ -404,11 +452,9 @@ def _validate(cfg: Config) -> None:
     for a, b in (("tension_min_n", "tension_min_npkg"), ("tension_max_n", "tension_max_npkg")):
         if getattr(lim, a) is not None and getattr(lim, b) is not None:
             raise ConfigError(f"give 'limits.{a}' or 'limits.{b}', not both")
-    lo, hi = cfg.tension_bounds_npkg()
-    if not lo < hi:
-        raise ConfigError(f"tension limits are empty: min {lo:g} N/kg >= max {hi:g} N/kg")
     if (rob.motor_torque_max_nm is None) != (rob.spool_radius_m is None) and rob.motor_torque_max_nm:
         raise ConfigError("'robot.motor_torque_max_nm' needs 'robot.spool_radius_m'")
+    _check_tension_limits(cfg)
     if not 0 < cfg.planner.beta_max_deg < 180:
         raise ConfigError(f"'planner.beta_max_deg' must be in (0, 180), got {cfg.planner.beta_max_deg}")
     if cfg.gcode.feedrate not in ("honour", "scale", "ignore"):

@@ -358,7 +358,8 @@ def default_jobs() -> int:
 
 
 def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths, dict]:
-    """The G-code front end: parse, segment into paths, smooth fill, check the workspace.
+    """The G-code front end: the bed in the workspace (a config error if not), parse,
+    segment into paths, smooth fill, check the workspace.
 
     Returns the toolpaths (robot frame, SI) and a few figures for the summary.
     """
@@ -366,7 +367,9 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
     from .frontend.segment import segment
     from .smooth.fill import smooth_fill
     from .frontend.workspace import check_toolpaths_workspace
+    from .frontend.bed_check import check_bed_workspace
 
+    check_bed_workspace(cfg)
     moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                         arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
     tp = segment(moves, cfg, name)

@@ -362,7 +362,11 @@ def format_report(rep: dict) -> str:
 
 def preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     """Print the pre-flight report; exit status 0 if OK (the part fits, or without G-code
-    the workspace at the bed is not empty), 1 if not."""
+    the workspace at the bed is not empty), 1 if not; a bed where nothing can be held is
+    a config error (frontend/bed_check.py)."""
+    from .frontend.bed_check import check_bed_workspace
+
+    check_bed_workspace(cfg)
     if cfg.n_cables != 3:
         from .frontend.wrench_workspace import wrench_preflight_main
         return wrench_preflight_main(cfg, gcode_path, stream)
