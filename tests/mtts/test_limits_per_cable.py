@@ -102,3 +102,15 @@ def test_the_envelope_would_pass_what_the_band_forbids(helpers, loose, tight):
     n0 = int(round(plan.duration_s[0] * RATE))
     over = ex[:n0] > 1e-3
     assert len(bad_own) >= over.sum() > 100
+
+
+def test_a_band_too_tight_to_hold_the_mover_is_named(helpers):
+    """D at most 11 N cannot hold the mover at rest on the move (11.3 N and more): the
+    planner's workspace error names cable 4 at its own maximum, not the envelope's."""
+    from cdpr_slice2traj.errors import WorkspaceError
+    cfg = config(helpers, 11.0)
+    with pytest.raises(WorkspaceError) as exc:
+        pipeline.plan_toolpaths(pipeline.toolpaths_from_points(up_and_down()), cfg, rate_hz=RATE)
+    msg = str(exc.value)
+    assert "no tensions within the limits hold the mover at rest" in msg, msg
+    assert "cable 4 at its maximum, 11.000 N, 2..11 N/kg" in msg, msg

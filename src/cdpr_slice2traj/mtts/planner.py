@@ -27,6 +27,7 @@ from .bounds import Bounds, build_bounds
 from .driver import plan_all
 from .geometry import Geometry, fit_geometry
 from .jcon import JCON_TOL
+from . import wrench
 from .kernel_args import Steps, geom_of, physics_of, rows_of
 from .pathsplit import Subpaths
 from .profile import knot_times
@@ -87,10 +88,25 @@ def _workspace_error(sub: Subpaths, bounds: Bounds, bad: np.ndarray, cfg: Config
     p = sub.points_m[i]
     lines = np.unique(sub.line[idx])
     shown = ", ".join(str(x) for x in lines[:5]) + (" ..." if len(lines) > 5 else "")
+    mass = cfg.robot.mass_kg
+    if cfg.n_cables > 3:
+        # f is the distribution, within the limits by construction: say how far gravity is
+        # from what the cables can hold, and which cable the nearest tensions hold at a limit
+        ten = wrench.tension_of(cfg)
+        out = -wrench.static_margin_npkg(p[None], cfg.anchors(), cfg.gravity_z_mps2,
+                                         ten.tau_min, ten.tau_max)[0]
+        at = "its minimum" if f[k] - lo <= hi - f[k] else "its maximum"
+        gap = (f"{out:.3g} N/kg outside" if out > 0 else
+               f"only {-out:.3g} N/kg inside (less than the planner's margin)")
+        why = (f"no tensions within the limits hold the mover at rest (gravity {gap} the "
+               f"wrenches the cables can make; the nearest hold cable {k + 1} at {at}, "
+               f"{f[k] * mass:.3f} N, {lo:g}..{hi:g} N/kg)")
+    else:
+        why = (f"cable {k + 1} needs {f[k] * mass:.3f} N ({f[k]:.3f} N/kg) at rest, {side} "
+               f"({lo:g}..{hi:g} N/kg)")
     return WorkspaceError(
         f"{len(idx)} path point(s) outside the static workspace: at ({p[0]:.4f}, {p[1]:.4f}, "
-        f"{p[2]:.4f}) m cable {k + 1} needs {f[k] * cfg.robot.mass_kg:.3f} N ({f[k]:.3f} N/kg) "
-        f"at rest, {side} ({lo:g}..{hi:g} N/kg); lines {shown}",
+        f"{p[2]:.4f}) m {why}; lines {shown}",
         line=int(sub.line[i]), where=f"point {int(i)}")
 
 
