@@ -268,3 +268,14 @@ def test_gcode_the_planner_refuses_is_refused(cfg, tmp_path, data):
         pipeline.plan_file(str(g), cfg)
     assert str(pre.value) == str(plan.value)
     assert str(pre.value).startswith(f"{g}:")
+
+
+def test_check_config_shows_each_cables_band(tmp_path):
+    text = (ROOT / "configs" / "hangprinter-4.yaml").read_text()
+    p = tmp_path / "robot.yaml"
+    p.write_text(text.replace("  tension_target_n: 10.0\n", "  tension_target_n: 10.0\n"
+                              "  cable_tension_max_n: [70, 70, 70, 30]\n"))
+    res = CliRunner().invoke(main, ["check-config", str(p)])
+    assert res.exit_code == 0, res.output
+    assert ("tension limits cable 1 2 .. 70, cable 2 2 .. 70, cable 3 2 .. 70, cable 4 2 .. 30 N"
+            in res.output), res.output

@@ -91,9 +91,12 @@ def wrench_preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     lo, hi = wrench.tension_of(cfg)[:2]
     up = 1.0 if cfg.robot.frame == "z_up" else -1.0
     z0 = float(cfg.gcode.bed.origin_m[2])
+    m = cfg.robot.mass_kg
+    bands = (f"{lo[0] * m:g} .. {hi[0] * m:g} N" if np.all(lo == lo[0]) and np.all(hi == hi[0])
+             else ", ".join(f"cable {k + 1} {lo[k] * m:g} .. {hi[k] * m:g}" for k in range(len(lo)))
+              + " N")
     lines = [f"cdpr-plan pre-flight ({cfg.n_cables} cables, wrench-feasible workspace)",
-             f"  tension limits {lo.min() * cfg.robot.mass_kg:g} .. "
-             f"{hi.max() * cfg.robot.mass_kg:g} N, frame {cfg.robot.frame}",
+             f"  tension limits {bands}, frame {cfg.robot.frame}",
              "Sections (robot frame) at the bed and above it:"]
     sec = [_section(cfg, z0 + up * h, 0.01 if h == 0 else 0.02) for h in PRINT_HEIGHTS_M]
     lines += sec
