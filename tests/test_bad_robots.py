@@ -1,5 +1,5 @@
-"""Robots that cannot work, through the CLI: ``plan`` and ``check-config`` both refuse the
-config with one line naming the key, exit status 2.
+"""Robots that cannot work, through the CLI: ``plan``, ``check-config`` and ``plot`` refuse
+the config with one line naming the key, exit status 2.
 
 What is degenerate for a point mass: M(p) = [e_1 .. e_N] loses rank exactly where p and
 every anchor lie in one plane. Anchors on one line (or coinciding) are in a plane with
@@ -32,17 +32,19 @@ def variant(tmp_path, name, old, new):
 
 
 def refused(cfg_path, tmp_path) -> list[str]:
-    """The one error line of ``plan`` and of ``check-config`` (both exit 2, same line)."""
+    """The one error line of ``plan``, ``check-config`` and ``plot`` (all exit 2, the same
+    line)."""
     r = CliRunner()
     lines = []
     for args in (["plan", str(GCODE), "-c", str(cfg_path), "-o", str(tmp_path / "o.csv")],
-                 ["check-config", str(cfg_path), str(GCODE)], ["check-config", str(cfg_path)]):
+                 ["check-config", str(cfg_path), str(GCODE)], ["check-config", str(cfg_path)],
+                 ["plot", str(GCODE), "-c", str(cfg_path), "-o", str(tmp_path / "figs")]):
         res = r.invoke(main, args)
         assert res.exit_code == 2, (args, res.exit_code, res.output)
         out = [ln for ln in res.stderr.splitlines() if ln.strip()]
         assert len(out) == 1 and out[0].startswith(f"cdpr-plan: error: {cfg_path}"), res.stderr
         lines.append(out[0])
-    assert not (tmp_path / "o.csv").exists()
+    assert not (tmp_path / "o.csv").exists() and not (tmp_path / "figs").exists()
     assert len(set(lines)) == 1, lines
     return lines[0]
 

@@ -453,6 +453,8 @@ def plot_cmd(input, config_path, outdir, window, subpaths, overwrite, verbose):
         except ImportError as exc:
             _say(f"cdpr-plan: error: plotting needs matplotlib: pip install 'cdpr-plan[plot]' ({exc})")
             sys.exit(1)
+        except ConfigError as exc:
+            _report(exc.located(file=str(config_path)), verbose)
         except Exception as exc:  # noqa: BLE001 - never a bare traceback
             _report(exc, verbose)
 
