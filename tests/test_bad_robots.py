@@ -5,8 +5,9 @@ What is degenerate for a point mass: M(p) = [e_1 .. e_N] loses rank exactly wher
 every anchor lie in one plane. Anchors on one line (or coinciding) are in a plane with
 every p: rank-deficient everywhere, refused when the config is read. Coplanar anchors
 (every three-cable robot, the four-post cable-cam) are rank-deficient only in their own
-plane: a bed off it is fine (the paper's robot hangs the mover below its ceiling anchors),
-a bed in it holds nothing. Beside those: fewer than 3 or more than 8 anchors, a bed where
+plane: a bed off it on gravity's side is fine (the paper's robot hangs the mover below
+its ceiling anchors), a bed in it holds nothing, and anchors in a vertical plane hold
+nothing anywhere (off the plane every cable pulls towards it, gravity does not). Beside those: fewer than 3 or more than 8 anchors, a bed where
 no point holds the mover at rest, and tension limits that contradict each other.
 """
 from __future__ import annotations
@@ -66,6 +67,10 @@ T = "  tension_target_n: 10.0\n"
     (SUSP, ANCHORS4, "".join(f"    - [{x}, 0.0, 0.0]\n" for x in (-1.5, -0.5, 0.5, 1.5)),
      ["'robot.anchors_m'", "on one line"]),
     (SUSP, ANCHORS4, "    - [1.0, 1.0, 0.0]\n" * 4, ["'robot.anchors_m'", "coincide"]),
+    # coplanar in a vertical plane: off it every cable pulls towards it, gravity in it
+    (SUSP, ANCHORS4, "    - [1.5, 0.0, 0.0]\n    - [-1.5, 0.0, 0.0]\n    - [0.0, 0.0, -1.0]\n"
+                     "    - [0.5, 0.0, -1.5]\n",
+     ["'robot.anchors_m': the anchors lie in one vertical plane"]),
     # the bed in the anchors' plane: the cables cannot pull out of it
     (SUSP, "origin_m: [-0.14, -0.16, 2.0]", "origin_m: [-0.14, -0.16, 0.0]",
      ["'gcode.bed.origin_m'", "in the plane of the anchors ('robot.anchors_m')"]),
@@ -100,7 +105,8 @@ T = "  tension_target_n: 10.0\n"
      ["'limits.tension_min_npkg' (2 N/kg) is not below 'limits.tension_max_npkg' (1.5 N/kg)"]),
     (LAVAL, "tension_max_npkg: 8.0", "tension_max_npkg: 8.0\n  tension_max_n: 8.0",
      ["give 'limits.tension_max_n' or 'limits.tension_max_npkg', not both"]),
-], ids=["two anchors", "nine anchors", "collinear", "coincident", "bed in the anchors' plane",
+], ids=["two anchors", "nine anchors", "collinear", "coincident", "vertical plane",
+        "bed in the anchors' plane",
         "minimum too high", "bed above the anchors", "maximum below the weight",
         "held nowhere", "min above max", "per-cable min above max", "per-cable band empty",
         "target above max", "target above a cable's max", "torque max below min",

@@ -373,7 +373,8 @@ def _check_range(value: float, rng: tuple[float, float], key: str, unit: str) ->
 def _check_anchors(anchors) -> None:
     """Three to eight cables pulling a point mass, from anchors that do not all lie on one
     line (then every point is in a plane with all of them, and no tension holds it
-    sideways)."""
+    sideways) nor in one vertical plane (M(p) has rank 2 in it, and off it every cable
+    pulls towards it while gravity does not pull away)."""
     import numpy as np
     n = len(anchors)
     if n < 3:
@@ -387,6 +388,11 @@ def _check_anchors(anchors) -> None:
         what = "coincide" if not span > 0 else "are on one line"
         raise ConfigError(f"'robot.anchors_m': the anchors {what}; no tension can hold "
                           "the end-effector sideways")
+    _, sv, vt = np.linalg.svd(d)
+    if sv[-1] <= 1e-9 * span and abs(vt[-1, 2]) <= 1e-9:
+        raise ConfigError("'robot.anchors_m': the anchors lie in one vertical plane; off it "
+                          "every cable pulls towards the plane and nothing pulls away (gravity "
+                          "lies in it), in it the cables cannot pull out of it")
 
 
 def _tension_keys(cfg: Config) -> tuple[list[str], list[str]]:

@@ -36,10 +36,13 @@ def _margins(cfg: Config, pts: np.ndarray, g_z: float) -> np.ndarray:
 
 def _plane(cfg: Config, z_m: float, h: float, g_z: float) -> np.ndarray:
     """_margins on a grid of horizontal spacing h over the anchors' extent at robot
-    height z_m."""
+    height z_m (at least half their span wide each way: anchors in a vertical plane have
+    no extent across it)."""
     an = cfg.anchors()
-    xs = np.arange(an[:, 0].min(), an[:, 0].max() + 0.5 * h, h)
-    ys = np.arange(an[:, 1].min(), an[:, 1].max() + 0.5 * h, h)
+    c = 0.5 * (an[:, :2].min(axis=0) + an[:, :2].max(axis=0))
+    half = np.maximum(0.5 * np.ptp(an[:, :2], axis=0), 0.25 * float(np.ptp(an, axis=0).max()))
+    xs = np.arange(c[0] - half[0], c[0] + half[0] + 0.5 * h, h)
+    ys = np.arange(c[1] - half[1], c[1] + half[1] + 0.5 * h, h)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     return _margins(cfg, np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(z_m))]),
                     g_z)
