@@ -178,6 +178,7 @@ def _limits(fmin, fmax, target, ax, ay, az, vx, vy, vz):
         out.append(f"  speed_mps: {min(spd) / 60000.0:g}")
     out.append("  tangential_jerk_mps3: 50.0   # not in config.g (RRF's M566 is an instant "
                "speed change): choose your own")
+    lo = [MIN_FORCE_N]
     if fmin is not None:
         lo = [max(v, MIN_FORCE_N) for v in fmin]
         note = f"   # M666 I {_yaml_list(fmin)}: raised to {MIN_FORCE_N:g} N, a line at 0 N is slack" \
@@ -190,6 +191,14 @@ def _limits(fmin, fmax, target, ax, ay, az, vx, vy, vz):
         out.append(f"  tension_max_n: {fmax[0]:g}" if len(set(fmax)) == 1 else
                    f"  cable_tension_max_n: {_yaml_list(fmax)}")
     if target is not None:
-        out.append(f"  tension_target_n: {target[0]:g}")
+        out.append(_target_line(target[0], max(lo), min(fmax) if fmax else None))
     return out
+
+
+def _target_line(target_n: float, lo_n: float, hi_n: float | None) -> str:
+    """M666 T, moved into every cable's band (the config refuses a target outside one):
+    a 0 N minimum raised to MIN_FORCE_N can leave RRF's target below it."""
+    t = max(target_n, lo_n) if hi_n is None else min(max(target_n, lo_n), hi_n)
+    note = "" if t == target_n else f"   # M666 T{target_n:g}: moved into the band"
+    return f"  tension_target_n: {t:g}{note}"
 

@@ -94,3 +94,14 @@ def test_not_a_hangprinter_is_refused():
         import_rrf("G21\nM669 K0\nM666 W1\n")
     with pytest.raises(ConfigError, match="anchors"):
         import_rrf("M669 K6\nM669 A0:0:0 B1:0:0 C0:1:0\n")
+
+
+def test_a_target_below_the_raised_minimum_is_moved_into_the_band():
+    """RRF allows M666 T below a 0 N minimum; the import raises the minimum to 2 N, so it
+    moves the target to 2 N (said in a comment) and the YAML loads."""
+    head = "M669 K6 A0:-1000:0 B1000:1000:0 C-1000:1000:0 D0:0:2000\nM666 R50:50:50:50 W1\n"
+    text = import_rrf(head + "M666 I0:0:0:0 X70:70:70:70 T1\n")
+    assert load_config_text(text).limits.tension_target_n == 2.0
+    assert "M666 T1: moved into the band" in text
+    text = import_rrf(head + "M666 I0:0:0:0 X8:8:8:8 T10\n")
+    assert load_config_text(text).limits.tension_target_n == 8.0
