@@ -45,6 +45,10 @@ class Robot:
     # set, motor turns = length * mechanical_advantage / (2 pi radius) (RRF M666 R, U, O)
     spool_radii_m: tuple[float, ...] | None = None
     mechanical_advantage: tuple[float, ...] | None = None
+    # EA of one line strand (N), common or per cable: the written lengths are then the free
+    # lengths L / (1 + tau / (U EA)) under the written tension tau (U = mechanical advantage
+    # strands share it); None = rigid lines, no flex compensation
+    line_stiffness_n: float | tuple[float, ...] | None = None
 
     def __post_init__(self):
         if self.frame not in ("z_down", "z_up"):
@@ -55,6 +59,10 @@ class Robot:
             if v is not None and (len(v) != n or min(v) <= 0):
                 raise ConfigError(f"'robot.{key}' needs {n} positive entries (one per anchor), "
                                   f"got {list(v)}")
+        ea = self.line_stiffness_n
+        if isinstance(ea, tuple) and (len(ea) != n or min(ea) <= 0):
+            raise ConfigError(f"'robot.line_stiffness_n' needs one number > 0 or {n} (one per "
+                              f"anchor), got {list(ea)}")
 
 
 @dataclass(frozen=True)
@@ -262,7 +270,10 @@ def _coerce(value, tp, key: str):
     if _is_optional(tp):
         if value is None:
             return None
-        tp = next(a for a in typing.get_args(tp) if a is not type(None))
+        kinds = [a for a in typing.get_args(tp) if a is not type(None)]
+        # a scalar or a list (float | tuple[...]): the value's own shape picks the kind
+        tp = next((a for a in kinds if (typing.get_origin(a) is tuple)
+                   == isinstance(value, (list, tuple))), kinds[0])
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         return _build(tp, value, key)
