@@ -18,6 +18,7 @@ class Block:
     gcode_line: np.ndarray | None    # (n,) int64
     first: int                       # index of the first sample in the file
     lines: np.ndarray | None = None  # (n,) CSV line numbers (1-based)
+    tensions: np.ndarray | None = None   # (N, n) N, when the file carries them
 
 
 def format_of(path: str) -> str:

@@ -47,9 +47,10 @@ import sys
 import numpy as np
 
 from ..config import Config
-from ..errors import InputError, OutputError
+from ..errors import ConfigError, InputError, OutputError
 from .block import Block, format_of
-from .kinematics import fk_columns, position_noise_gain, tensions_from_motion
+from .kinematics import (fk_columns, geometric_lengths, implied_accel, position_noise_gain,
+                         tension_margins, tensions_from_motion)
 from .noise import length_resolution_m, noise_scale
 from .read_csv import CSV_CHUNK_BYTES, csv_blocks
 from .read_mcap import MCAP_BATCH, mcap_blocks
@@ -62,12 +63,29 @@ _GRID_SAMPLES = 1024         # samples looked at before the time grid is decided
 __all__ = ["check_trajectory", "check_arrays", "check_main", "CheckReport", "format_report"]
 
 
-def _specs(cfg: Config, dt: float):
+def _specs(cfg: Config, dt: float, has_tau: bool):
     """(key, name, unit, kind, limit, tolerance mode) for every checked quantity."""
     lim = cfg.limits
     lo, hi = cfg.tension_bounds_npkg()
     hi = None if math.isinf(hi) else hi
     step = None if lim.speed_mps is None else lim.speed_mps * dt
+    if cfg.n_cables == 3:
+        tension = [
+            ("tension_min", "tension min", "N/kg", "min", lo, "tension"),
+            ("tension_max", "tension max", "N/kg", "max", hi, "tension"),
+            ("static_tension_min", "static tension min (workspace)", "N/kg", "min", lo, "tension"),
+            ("static_tension_max", "static tension max (workspace)", "N/kg", "max", hi, "tension")]
+    else:
+        tension = [
+            ("tension_margin", "tension margin (best tensions)", "N/kg", "min", 0.0, "tension"),
+            ("static_tension_margin", "static tension margin (workspace)", "N/kg", "min", 0.0,
+             "tension")]
+    if has_tau:
+        tension += [
+            ("written_tension_margin", "written tensions in their bands", "N/kg", "min", 0.0,
+             "tension"),
+            ("written_tension_force", "written tensions vs motion |M tau - (g - a)|", "N/kg",
+             "max", 0.0, "tension")]
     return [
         ("speed", "speed |v|", "m/s", "max", lim.speed_mps, "rel"),
         ("accel", "acceleration |a|", "m/s^2", "max", lim.accel_mps2, "rel"),
@@ -77,10 +95,7 @@ def _specs(cfg: Config, dt: float):
         ("cable_speed", "cable speed |l'|", "m/s", "max", lim.cable_speed_mps, "rel"),
         ("cable_accel", "cable acceleration |l''|", "m/s^2", "max", lim.cable_accel_mps2, "rel"),
         ("cable_jerk", "cable jerk |l'''|", "m/s^3", "max", lim.cable_jerk_mps3, "jerk"),
-        ("tension_min", "tension min", "N/kg", "min", lo, "tension"),
-        ("tension_max", "tension max", "N/kg", "max", hi, "tension"),
-        ("static_tension_min", "static tension min (workspace)", "N/kg", "min", lo, "tension"),
-        ("static_tension_max", "static tension max (workspace)", "N/kg", "max", hi, "tension"),
+    ] + tension + [
         ("step", "position step |dp| (jumps)", "m", "max", step, "rel"),
         ("fk_residual", "FK residual (lengths consistent)", "m", "max", FK_RESIDUAL_TOL_M, "abs"),
     ]
@@ -98,7 +113,7 @@ def _slack(cfg: Config, kind: str, limit: float, mode: str, noisy: bool):
         sign = 1.0 if kind == "max" else -1.0
         return limit + sign * tol.tension_tol_npkg, \
             f"limit {'+' if kind == 'max' else '-'} {tol.tension_tol_npkg:g} N/kg{noise}"
-    return limit, "limit, no slack"
+    return limit, "limit" + (noise if noisy else ", no slack")
 
 
 class _Checker:
@@ -111,6 +126,9 @@ class _Checker:
         self.fmt = fmt
         self.A = cfg.anchors()
         self.N = len(self.A)
+        self.down = 1.0 if cfg.gravity_z_mps2 >= 0 else -1.0
+        self.lo_k, self.hi_k = cfg.cable_tension_bounds_npkg()
+        self.has_tau = False
         self.pending: list[Block] = []
         self.n_pending = 0
         self.dt: float | None = None
@@ -120,7 +138,7 @@ class _Checker:
         self.q_m = 0.0               # resolution of the written lengths
         self.n = 0
         self.has_g = False
-        self.buf = None              # halo: (P, L, G, idx, resid) of the last <= 4h samples
+        self.buf = None              # halo: (P, L, T, G, idx, resid) of the last <= 4h samples
         self.q: list[Quantity] = []
         self.scale: dict[str, tuple[float, int]] = {}   # noise floor = scale * G^power
         self.notes: list[str] = []
@@ -157,6 +175,14 @@ class _Checker:
             raise self._err(blk, int(np.flatnonzero(~fin)[0]), "t or a cable length is not finite")
         if blk.gcode_line is not None:
             self.has_g = True
+        if (blk.tensions is not None) != self.has_tau and (self.dt is not None or self.pending):
+            raise self._err(blk, 0, "tension columns in some samples and not in others")
+        self.has_tau = blk.tensions is not None
+        if self.cfg.robot.line_stiffness_n is not None and not self.has_tau:
+            raise ConfigError("'robot.line_stiffness_n' is set (flex compensation: the lengths "
+                              "are free lengths under the written tension), but the file has no "
+                              "tensions (t1_n .. tN_n, MCAP cable_tension) to undo it with",
+                              file=self.path)
         if self.dt is None:
             self.pending.append(blk)
             self.n_pending += len(blk.t)
@@ -187,8 +213,8 @@ class _Checker:
 
     def _init_quantities(self):
         sigma_l = self.q_m / math.sqrt(12.0)
-        for key, name, unit, kind, limit, mode in _specs(self.cfg, self.dt):
-            scale = noise_scale(key, sigma_l, self.dt, self.h)
+        for key, name, unit, kind, limit, mode in _specs(self.cfg, self.dt, self.has_tau):
+            scale = noise_scale(key, sigma_l, self.dt, self.h, self.N)
             if scale is not None:
                 self.scale[key] = scale
             slack, rule = (None, "-") if limit is None else \
@@ -200,49 +226,58 @@ class _Checker:
     def _process(self, blk: Block):
         self._check_grid(blk)
         L = np.ascontiguousarray(blk.lengths)
-        P, resid = fk_columns(L, self.A)
         n = len(blk.t)
+        T = np.zeros((self.N, n)) if blk.tensions is None else blk.tensions
+        rob = self.cfg.robot
+        if rob.line_stiffness_n is not None:
+            L = geometric_lengths(L, T, rob.line_stiffness_n,
+                                  1.0 if rob.mechanical_advantage is None else rob.mechanical_advantage)
+        P, resid = fk_columns(L, self.A, self.down)
+        T = T / rob.mass_kg
         G = blk.gcode_line if blk.gcode_line is not None else np.zeros(n, dtype=np.int64)
         idx = np.arange(blk.first, blk.first + n)
         if self.buf is None:                       # at rest before the first sample
             pad = 2 * self.h
             P = np.concatenate([np.repeat(P[:, :1], pad, axis=1), P], axis=1)
             L = np.concatenate([np.repeat(L[:, :1], pad, axis=1), L], axis=1)
+            T = np.concatenate([np.repeat(T[:, :1], pad, axis=1), T], axis=1)
             G = np.concatenate([np.repeat(G[:1], pad), G])
             idx = np.concatenate([np.arange(-pad, 0), idx])
             resid = np.concatenate([np.zeros(pad), resid])
         else:
-            P0, L0, G0, I0, R0 = self.buf
+            P0, L0, T0, G0, I0, R0 = self.buf
             P, L = np.concatenate([P0, P], axis=1), np.concatenate([L0, L], axis=1)
+            T = np.concatenate([T0, T], axis=1)
             G, idx, resid = np.concatenate([G0, G]), np.concatenate([I0, idx]), np.concatenate([R0, resid])
         self.n = blk.first + n
-        self._window(P, L, G, idx, resid)
+        self._window(P, L, T, G, idx, resid)
 
-    def _window(self, P, L, G, I, R):
+    def _window(self, P, L, T, G, I, R):
         """Evaluate the samples 2h .. m-2h-1 of the window; keep the last 4h as the halo."""
         m = P.shape[1]
         h = self.h
         if m > 4 * h:
             c = slice(2 * h, m - 2 * h)
-            self._evaluate(P, L, G[c], I[c], R[c])
+            self._evaluate(P, L, T, G[c], I[c], R[c])
             s = m - 4 * h
-            self.buf = (P[:, s:].copy(), L[:, s:].copy(), G[s:], I[s:], R[s:])
+            self.buf = (P[:, s:].copy(), L[:, s:].copy(), T[:, s:].copy(), G[s:], I[s:], R[s:])
         else:
-            self.buf = (P, L, G, I, R)
+            self.buf = (P, L, T, G, I, R)
 
     def finish(self) -> CheckReport:
         if self.dt is None:
             if not self.pending:
                 raise InputError("no samples", file=self.path)
             self._flush_pending()
-        P, L, G, I, R = self.buf
+        P, L, T, G, I, R = self.buf
         pad = 2 * self.h                          # at rest after the last sample
         P = np.concatenate([P, np.repeat(P[:, -1:], pad, axis=1)], axis=1)
         L = np.concatenate([L, np.repeat(L[:, -1:], pad, axis=1)], axis=1)
+        T = np.concatenate([T, np.repeat(T[:, -1:], pad, axis=1)], axis=1)
         G = np.concatenate([G, np.repeat(G[-1:], pad)])
         I = np.concatenate([I, np.full(pad, -3)])
         R = np.concatenate([R, np.zeros(pad)])
-        self._window(P, L, G, I, R)
+        self._window(P, L, T, G, I, R)
         return self._report()
 
     def _report(self) -> CheckReport:
@@ -253,8 +288,12 @@ class _Checker:
             self.notes.append("the file was planned with another robot config than the one it "
                               "is checked against (metadata config_yaml differs)")
         if self.N > 3:
-            self.notes.append("more than 3 cables: tensions are the minimum-norm distribution "
-                              "M^T (M M^T)^-1 (g - a), a conservative choice")
+            self.notes.append(f"{self.N} cables: the tension margin is the best over every "
+                              "tension that holds the motion, max_tau min_k min(tau_k - lo_k, "
+                              "hi_k - tau_k), >= 0 where some tension within the bands holds it")
+        if self.cfg.robot.line_stiffness_n is not None:
+            self.notes.append("flex compensation: the written lengths are free lengths, the "
+                              "geometry is l (1 + tau / (U EA)) with the written tensions")
         self.notes.append(f"tangential jerk = rate of the tangential acceleration v.a/|v| "
                           f"(d^3 s/dt^3) read at a stride of {self.h} sample(s), |p'''| below "
                           f"1 mm/s; the machine is taken at rest before and after the file")
@@ -276,12 +315,13 @@ class _Checker:
                         "jerk_stride_samples": self.h},
             quantities=self.q, notes=self.notes)
 
-    def _evaluate(self, P, L, G, I, R):
-        """Every quantity at the window's samples 2h .. m-2h-1 (P (3, m), L (N, m))."""
+    def _evaluate(self, P, L, T, G, I, R):
+        """Every quantity at the window's samples 2h .. m-2h-1 (P (3, m), L (N, m), T (N, m)
+        the written tensions per kg)."""
         mo = motion(P, self.dt, self.h)
         ls, la, lj = cable_rates(L, self.dt, self.h)
         p0 = mo.pos_m
-        tau, tau_s = tensions_from_motion(p0, mo.accel_mps2, self.A, self.cfg.gravity_z_mps2)
+        gz = self.cfg.gravity_z_mps2
         gain = position_noise_gain(p0, self.A)
         q = self._q
         up = self._update
@@ -293,15 +333,51 @@ class _Checker:
         up(q["cable_speed"], ls.max(axis=0), ls, where)
         up(q["cable_accel"], la.max(axis=0), la, where)
         up(q["cable_jerk"], lj.max(axis=0), lj, where)
-        up(q["tension_min"], tau.min(axis=0), tau, where)
-        up(q["tension_max"], tau.max(axis=0), tau, where)
-        up(q["static_tension_min"], tau_s.min(axis=0), tau_s, where)
-        up(q["static_tension_max"], tau_s.max(axis=0), tau_s, where)
+        if self.N == 3:
+            tau, tau_s = tensions_from_motion(p0, mo.accel_mps2, self.A, gz)
+            up(q["tension_min"], tau.min(axis=0), tau, where)
+            up(q["tension_max"], tau.max(axis=0), tau, where)
+            up(q["static_tension_min"], tau_s.min(axis=0), tau_s, where)
+            up(q["static_tension_max"], tau_s.max(axis=0), tau_s, where)
+        else:
+            for key, acc in (("tension_margin", mo.accel_mps2), ("static_tension_margin",
+                                                                  np.zeros_like(p0))):
+                t, per = tension_margins(p0, acc, self.A, gz, self.lo_k, self.hi_k)
+                up(q[key], t, per, where)
+        if self.has_tau:
+            self._written_tensions(P, T, mo.accel_mps2, where)
         up(q["step"], mo.step_m, None, where)
         up(q["fk_residual"], R, None, where)
 
-    def _update(self, q: Quantity, vals, per, where):
-        """Fold one window into the quantity's worst value and count of samples over."""
+    def _written_tensions(self, P, T, acc, where):
+        """The file's tensions: in their bands, and holding the motion read from the
+        positions. The second difference of positions is the acceleration averaged over
+        t_(k-1) .. t_(k+1) with a triangular kernel: for an acceleration linear between
+        samples that is (a_(k-1) + 4 a_k + a_(k+1)) / 6, so that is what it is compared with
+        (a_j = g - M tau_j from the written tensions). A step of the acceleration between
+        two samples (a corner of the path) moves the average by up to a third of the step,
+        seen as the second difference D_k = |a_(k+1) - 2 a_k + a_(k-1)| at both samples
+        beside it: min(D_k, max(D_(k-1), D_(k+1))) / 3 is allowed on top, and ``rel_tol``
+        of |a| (the acceleration's own tolerance). A single wrong tension reads twice the
+        step allowance (2 D / 3 against D / 3) and fails."""
+        c = slice(2 * self.h, P.shape[1] - 2 * self.h)
+        q = self._q
+        Tc = T[:, c]
+        per = np.minimum(Tc - self.lo_k[:, None], self.hi_k[:, None] - Tc)
+        self._update(q["written_tension_margin"], per.min(axis=0), per, where)
+        s = slice(c.start - 2, c.stop + 2)
+        a = implied_accel(P[:, s], self.A, self.cfg.gravity_z_mps2, T[:, s])
+        r = acc - (a[:, 1:-3] + 4.0 * a[:, 2:-2] + a[:, 3:-1]) * (1.0 / 6.0)
+        d2 = a[:, 2:] - 2.0 * a[:, 1:-1] + a[:, :-2]
+        d2 = np.sqrt(np.einsum("ij,ij->j", d2, d2))
+        step = np.minimum(d2[1:-1], np.maximum(d2[:-2], d2[2:])) * (1.0 / 3.0)
+        step += self.cfg.check.rel_tol * np.sqrt(np.einsum("ij,ij->j", acc, acc))
+        self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
+                     where, extra=step)
+
+    def _update(self, q: Quantity, vals, per, where, extra=None):
+        """Fold one window into the quantity's worst value and count of samples over
+        (``extra``: an allowance per sample on top of the slack and the noise)."""
         p0, G, I, gain = where
         hi = q.kind == "max"
         sig = None
@@ -319,6 +395,8 @@ class _Checker:
         if q.slack is not None:
             allow = q.slack if sig is None else \
                 q.slack + (1.0 if hi else -1.0) * self.cfg.check.noise_sigmas * sig
+            if extra is not None:
+                allow = allow + extra
             q.n_over += int(np.count_nonzero(vals > allow if hi else vals < allow))
         v = float(vals[k])
         if q.worst is None or (v > q.worst if hi else v < q.worst):

@@ -156,13 +156,12 @@ def tensions_from_motion(P, acc, A, gravity):
     return tau, tau_s
 
 
-def force_residual(P, acc, A, gravity, tau):
-    """|M tau - (g - a)| per sample (N/kg): tensions per kg tau (N, n) against Newton's law
-    at positions and accelerations (3, n)."""
+def implied_accel(P, A, gravity, tau):
+    """The acceleration tensions per kg tau (N, n) give at positions P (3, n): g - M tau."""
     es, _ = _unit_vectors(P, A)
-    r = -sum(e * t for e, t in zip(es, tau)) - acc
-    r[2] += gravity
-    return np.sqrt(_dot(r, r))
+    a = -sum(e * t for e, t in zip(es, tau))
+    a[2] += gravity
+    return a
 
 
 # A margin above this (N/kg) reads as this: a cable without an upper limit and a null

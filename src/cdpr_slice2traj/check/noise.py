@@ -15,6 +15,10 @@ each reading at sample k is, with H = h dt:
     cable speed, accel,    s_l sqrt(2) / (2 dt),  s_l sqrt(6) / dt^2,  s_l sqrt(10) / (2 H^3)
       jerk
     tension (per kg)       s_l G^2 sqrt(6) / dt^2    (tau = W (g - a), ||W||_F = G)
+      and tension margin     (more than 3 cables: the minimum-norm W = M^T (M M^T)^-1)
+    written tensions vs    s_l G sqrt(6) / dt^2      (the acceleration's)
+      motion
+    FK residual (N > 3)    s_l sqrt(N - 3)
 
 A statistic of the file's own differences (the MAD of a high-pass residual) would measure
 the motion instead wherever its higher derivatives are not small (every jerk step of a
@@ -22,8 +26,11 @@ planned profile puts an impulse 40 times the rounding into a fourth difference a
 and a jerk that reverses every few samples puts one into most samples) and reads zero over
 rests; the resolution of the digits is what the file tells exactly, so it is measured
 (``length_resolution_m``, on the file's first block of samples: 8 MiB of CSV, 65536 MCAP
-messages) and propagated. The static tensions and the FK residual are read
-from single samples and carry no difference noise worth a tolerance (``None``).
+messages) and propagated. The static tensions and the written tensions' bands are read
+from single samples and carry no difference noise worth a tolerance (``None``). The FK
+residual of N > 3 lengths is the part of their rounding errors outside the 3-dimensional
+range of M^T, a projection onto N - 3 dimensions: its norm, which bounds each cable's
+residual, has rms s_l sqrt(N - 3) (three cables: no residual).
 
 Linearised, an error of a stencil on values rounded to q is at most sqrt(3) ||c||_1 /
 ||c||_2 sigma: 3.3 sigma for the jerk stencil, 2.8 for the second difference, 2.4 for the
@@ -48,6 +55,8 @@ _STENCILS = {
     "cable_jerk": (lambda dt, H: math.sqrt(10) / (2 * H ** 3), 0),
     "tension_min": (lambda dt, H: math.sqrt(6) / dt ** 2, 2),
     "tension_max": (lambda dt, H: math.sqrt(6) / dt ** 2, 2),
+    "tension_margin": (lambda dt, H: math.sqrt(6) / dt ** 2, 2),
+    "written_tension_force": (lambda dt, H: math.sqrt(6) / dt ** 2, 1),
     "step": (lambda dt, H: math.sqrt(2), 1),
 }
 
@@ -68,9 +77,11 @@ def length_resolution_m(lengths: np.ndarray) -> float:
     return ulp
 
 
-def noise_scale(key: str, sigma_l: float, dt: float, h: int):
+def noise_scale(key: str, sigma_l: float, dt: float, h: int, n_cables: int = 3):
     """(sigma_l ||c||, power of G) of a quantity: its noise floor is that times G^power;
     None for a quantity without difference noise."""
+    if key == "fk_residual":
+        return None if n_cables <= 3 else (sigma_l * math.sqrt(n_cables - 3), 0)
     if key not in _STENCILS:
         return None
     norm, power = _STENCILS[key]

@@ -1,5 +1,6 @@
 """The CSV reader of ``cdpr-plan check``: a header of column names, columns found by name,
-numbers parsed here (compiled), streamed in blocks of complete lines."""
+numbers parsed here (compiled), streamed in blocks of complete lines. Tension columns are
+read when the header has all of them, ``t1_n .. tN_n`` or ``tension1_n .. tensionN_n``."""
 from __future__ import annotations
 
 import re
@@ -145,7 +146,8 @@ def _parse_csv(buf, nfields, colmap, out, lines, line0):
 
 
 def _header(fh, path: str, n_cables: int):
-    """Read up to the header row: (column names, colmap, has gcode_line, its line number)."""
+    """Read up to the header row: (column names, colmap, has gcode_line, has tensions, its
+    line number). colmap: t -> 0, l_k -> k, gcode_line -> N + 1, tensions -> N + 2 ..."""
     line_no = 0
     while True:
         raw = fh.readline()
@@ -177,14 +179,23 @@ def _header(fh, path: str, n_cables: int):
     has_g = "gcode_line" in seen
     if has_g:
         colmap[seen["gcode_line"]] = 1 + n_cables
-    return names, colmap, has_g, line_no
+    has_tau = False
+    for fmt in ("t{}_n", "tension{}_n"):
+        cols = [fmt.format(k) for k in range(1, n_cables + 1)]
+        if all(c in seen for c in cols):
+            for k, c in enumerate(cols):
+                colmap[seen[c]] = 2 + n_cables + k
+            has_tau = True
+            break
+    return names, colmap, has_g, has_tau, line_no
 
 
 def csv_blocks(path: str, n_cables: int, chunk_bytes: int = CSV_CHUNK_BYTES) -> Iterator[Block]:
-    """Stream the samples of a trajectory CSV (t_s, l1_m .. lN_m, optional gcode_line)."""
+    """Stream the samples of a trajectory CSV (t_s, l1_m .. lN_m, optional gcode_line and
+    tensions)."""
     with open_input(path) as fh:
-        names, colmap, has_g, line_no = _header(fh, path, n_cables)
-        nout = 2 + n_cables if has_g else 1 + n_cables
+        names, colmap, has_g, has_tau, line_no = _header(fh, path, n_cables)
+        nout = 2 + n_cables + (n_cables if has_tau else 0)
         next_line = line_no + 1
         first = 0
         leftover = b""
@@ -219,7 +230,9 @@ def csv_blocks(path: str, n_cables: int, chunk_bytes: int = CSV_CHUNK_BYTES) -> 
             next_line = line_end
             if rows:
                 g = out[1 + n_cables, :rows].astype(np.int64) if has_g else None
-                yield Block(out[0, :rows], out[1:1 + n_cables, :rows], g, first, lines[:rows])
+                tau = out[2 + n_cables:, :rows] if has_tau else None
+                yield Block(out[0, :rows], out[1:1 + n_cables, :rows], g, first, lines[:rows],
+                            tau)
                 first += rows
             if eof:
                 return

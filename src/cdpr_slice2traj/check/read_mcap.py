@@ -46,10 +46,11 @@ def _varint(buf, i, end):
 
 
 @numba.njit(cache=True, nogil=True)
-def _decode_samples(buf, starts, ends, ncab, t_out, l_out, g_out):
+def _decode_samples(buf, starts, ends, ncab, t_out, l_out, g_out, f_out, nf_out):
     """Decode protobuf ``cdpr.TrajectorySample`` messages buf[starts[m]:ends[m]], only the
-    fields t (1, double), cable_length (2, packed or not) and gcode_line (8, fixed32);
-    absent fields are proto3 defaults (0).
+    fields t (1, double), cable_length (2), cable_tension (3; both packed or not) and
+    gcode_line (8, fixed32); absent fields are proto3 defaults (0). nf_out[m]: the number
+    of tensions message m carries (0: none).
 
     Returns (messages, status, value): status 0 ok, 1 malformed, 2 wrong cable count (value).
     """
@@ -61,6 +62,7 @@ def _decode_samples(buf, starts, ends, ncab, t_out, l_out, g_out):
         end = ends[m]
         t = 0.0
         nl = 0
+        nf = 0
         gl = 0
         while i < end:
             key, i, ok = _varint(buf, i, end)
@@ -71,29 +73,38 @@ def _decode_samples(buf, starts, ends, ncab, t_out, l_out, g_out):
             if wt == 1:                                   # 64-bit
                 if i + 8 > end:
                     return m, 1, 0
-                if fno == 1 or fno == 2:
+                if fno == 1 or fno == 2 or fno == 3:
                     for q in range(8):
                         tmp[q] = buf[i + q]
                     if fno == 1:
                         t = ftmp[0]
-                    else:
+                    elif fno == 2:
                         if nl < ncab:
                             l_out[nl, m] = ftmp[0]
                         nl += 1
+                    else:
+                        if nf < ncab:
+                            f_out[nf, m] = ftmp[0]
+                        nf += 1
                 i += 8
             elif wt == 2:                                 # length-delimited
                 ln, i, ok = _varint(buf, i, end)
                 if not ok or i + ln > end:
                     return m, 1, 0
-                if fno == 2:
+                if fno == 2 or fno == 3:
                     if ln % 8:
                         return m, 1, 0
                     for s in range(ln // 8):
                         for q in range(8):
                             tmp[q] = buf[i + 8 * s + q]
-                        if nl < ncab:
-                            l_out[nl, m] = ftmp[0]
-                        nl += 1
+                        if fno == 2:
+                            if nl < ncab:
+                                l_out[nl, m] = ftmp[0]
+                            nl += 1
+                        else:
+                            if nf < ncab:
+                                f_out[nf, m] = ftmp[0]
+                            nf += 1
                 i += ln
             elif wt == 0:                                 # varint
                 _, i, ok = _varint(buf, i, end)
@@ -112,6 +123,7 @@ def _decode_samples(buf, starts, ends, ncab, t_out, l_out, g_out):
             return m, 2, nl
         t_out[m] = t
         g_out[m] = gl
+        nf_out[m] = nf
     return nmsg, 0, 0
 
 
@@ -196,7 +208,7 @@ class _Reader:
         self.info = info
         self.schemas: dict[int, tuple[str, str]] = {}
         self.ours: set[int] = set()
-        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.parts: list[tuple] = []     # (t, L, gcode_line, log_time, tensions or None)
         self.have = 0                # samples in parts
         self.first = 0               # samples already handed out
         self.n_messages = 0          # message records on any channel
@@ -256,14 +268,21 @@ class _Reader:
             lt |= buf[s + 6 + q].astype(np.uint64) << np.uint64(8 * q)
         n = len(s)
         t, L, g = np.empty(n), np.empty((self.n_cables, n)), np.empty(n, dtype=np.int64)
-        done, status, val = _decode_samples(buf, s + 22, e, self.n_cables, t, L, g)
+        F, nf = np.empty((self.n_cables, n)), np.empty(n, dtype=np.int64)
+        done, status, val = _decode_samples(buf, s + 22, e, self.n_cables, t, L, g, F, nf)
         k = self.first + self.have + done
         if status == 1:
             raise InputError(f"message {k} on {TOPIC} is not a valid {SCHEMA_NAME}", file=self.path)
         if status == 2:
             raise InputError(f"message {k} on {TOPIC} has {val} cable lengths, the config "
                              f"has {self.n_cables} cables", file=self.path)
-        self.parts.append((t, L, g, lt.astype(np.int64)))
+        odd = np.flatnonzero(nf != nf[0]) if nf[0] in (0, self.n_cables) else [0]
+        if len(odd):
+            r = int(odd[0])
+            raise InputError(f"message {self.first + self.have + r} on {TOPIC} has {int(nf[r])} "
+                             f"cable tensions, expected none or {self.n_cables} like the others",
+                             file=self.path)
+        self.parts.append((t, L, g, lt.astype(np.int64), F if nf[0] else None))
         self.have += n
 
     def chunk(self, c: bytes):
@@ -290,6 +309,11 @@ class _Reader:
         L = np.concatenate([p[1] for p in self.parts], axis=1)
         g = np.concatenate([p[2] for p in self.parts])
         lt = np.concatenate([p[3] for p in self.parts])
+        has_f = {p[4] is not None for p in self.parts}
+        if len(has_f) > 1:
+            raise InputError(f"some messages on {TOPIC} carry cable tensions and some do not "
+                             f"(near message {self.first})", file=self.path)
+        F = np.concatenate([p[4] for p in self.parts], axis=1) if has_f == {True} else None
         self.parts.clear()
         if self.base is None:
             self._set_base(t, lt)
@@ -306,7 +330,7 @@ class _Reader:
                                  f"t = {t[k]:.9f} s (first message: log_time {lt0} ns, "
                                  f"t = {t0:.9f} s)", file=self.path)
         t = rel * 1e-9 if (no_t or t0 != 0.0) else t
-        blk = Block(t, L, g, self.first)
+        blk = Block(t, L, g, self.first, tensions=F)
         self.first += len(t)
         self.have = 0
         return blk
