@@ -64,6 +64,18 @@ def pulses(p0, u, a1, n1, a2, plateau=0, rate=RATE, rest=100):
     return np.arange(len(p)) / rate, p, acc
 
 
+def held_n(p, anchors=A, cfg=CFG):
+    """The tensions (K, N) N that hold positions p (K, 3) on their second differences (at
+    rest at both ends): the unique ones for three cables, least squares for more."""
+    acc = np.zeros_like(p)
+    acc[1:-1] = (p[2:] - 2 * p[1:-1] + p[:-2]) * RATE ** 2
+    d = p[:, None, :] - anchors[None]
+    M = np.transpose(d / np.linalg.norm(d, axis=2, keepdims=True), (0, 2, 1))
+    w = np.array([0.0, 0.0, cfg.gravity_z_mps2]) - acc
+    return np.stack([np.linalg.lstsq(M[k], w[k], rcond=None)[0] for k in range(len(p))]) \
+        * cfg.robot.mass_kg
+
+
 DEFAULT_COLS = ["t_s", "l1_m", "l2_m", "l3_m", "x_m", "y_m", "z_m", "e_mm"]
 
 
@@ -74,9 +86,11 @@ def write_csv(path, t, L, p=None, gline=None, columns=None):
     cols = {"t_s": t, "x_m": p[:, 0], "y_m": p[:, 1], "z_m": p[:, 2], "e_mm": np.zeros(n),
             "speed_mps": np.zeros(n), "feature": np.ones(n, dtype=np.int64),
             "gcode_line": np.zeros(n, np.int64) if gline is None else np.asarray(gline)}
+    tau = held_n(p) if any(c.startswith("tension") for c in columns or ()) else None
     for k in range(L.shape[1]):
         cols[f"l{k + 1}_m"] = L[:, k]
-        cols[f"tension{k + 1}_n"] = np.full(n, 5.0)
+        if tau is not None:
+            cols[f"tension{k + 1}_n"] = tau[:, k]
         cols[f"motor{k + 1}_counts"] = np.round(L[:, k] * 1e4).astype(np.int64)
     names = columns or (["t_s"] + [f"l{k + 1}_m" for k in range(L.shape[1])] + DEFAULT_COLS[4:])
     fmts = ["%d" if cols[c].dtype.kind == "i" else "%.9f" for c in names]
@@ -132,11 +146,12 @@ def write_mcap(path, t, L, p=None, gline=None, compression=None, topic="/cdpr/tr
 
     cls = cls or sample_class()
     comp = CompressionType.ZSTD if compression is None else compression
+    tau = np.zeros((len(t), 0)) if p is None else held_n(p)
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=1 << 14, compression=comp)
         for k in range(len(t)):
             m = cls(t=float(t[k]), cable_length=[float(x) for x in L[k]],
-                    cable_tension=[5.0] * L.shape[1], speed=0.0, e=0.0, feature=2)
+                    cable_tension=[float(x) for x in tau[k]], speed=0.0, e=0.0, feature=2)
             if p is not None:
                 m.position.x, m.position.y, m.position.z = (float(c) for c in p[k])
             if gline is not None:
@@ -232,7 +247,10 @@ def test_smooth_move_passes_mcap_and_agrees_with_csv(tmp_path, smooth):
                                     columns=DEFAULT_COLS + ["gcode_line"]), CFG)
     rm = check_trajectory(write_mcap(tmp_path / "a.mcap", t, L, p, gl), CFG)
     assert rm.ok and rm.format == "mcap", format_report(rm)
-    for qc, qm in zip(rc.quantities, rm.quantities):
+    assert {q.key for q in rm.quantities} - {q.key for q in rc.quantities} == {
+        "written_tension_margin", "written_tension_force"}        # the MCAP carries tensions
+    for qc in rc.quantities:
+        qm = rm.quantity(qc.key)
         assert qm.worst == pytest.approx(qc.worst, rel=1e-6, abs=1e-9), qc.key
         assert qm.gcode_line == qc.gcode_line
 
@@ -431,7 +449,7 @@ def test_four_cables(tmp_path):
     L = np.round(ik(p, np.array(anchors)), 9)
     r = check_trajectory(write_csv(tmp_path / "4.csv", t, L), cfg)
     assert r.ok and r.n_cables == 4, format_report(r)
-    assert any("minimum-norm" in n for n in r.notes)
+    assert any("tension margin is the best" in n for n in r.notes)
     L[600, 1] += 0.002                               # one cable 2 mm off: no point fits
     bad = check_trajectory(write_csv(tmp_path / "4b.csv", t, L), cfg)
     assert "fk_residual" in failing(bad) and bad.quantity("fk_residual").sample == 600
@@ -557,9 +575,10 @@ def test_reads_what_the_project_writers_write(tmp_path, smooth):
             yield SampleBlock(index=np.arange(s, s + k), t_s=np.arange(s, s + k) / RATE,
                               position_m=p[sl], length_m=ik(p[sl]), e_mm=np.zeros(k),
                               feature=np.ones(k, np.int8), gcode_line=gl[sl],
-                              speed_mps=np.zeros(k), tension_n=np.full((k, 3), 5.0),
+                              speed_mps=np.zeros(k), tension_n=tau[sl],
                               motor_counts=np.round(ik(p[sl]) * 1e4))
-    ref = check_arrays(t, ik(p), CFG, gcode_line=gl)      # the doubles the writers get
+    tau = held_n(p)
+    ref = check_arrays(t, ik(p), CFG, gcode_line=gl, tensions=tau)   # the doubles written
     with open(tmp_path / "w.csv", "wb") as fh:
         out_csv.write_csv(fh, blocks(), n_cables=3,
                           columns=("speed", "tension", "feature", "gcode_line", "motor"))
@@ -567,7 +586,7 @@ def test_reads_what_the_project_writers_write(tmp_path, smooth):
         out_mcap.write_mcap(fh, blocks(), n_cables=3, anchors_m=A, rate_hz=RATE,
                             metadata={"rate_hz": repr(RATE), "config_yaml": CFG.source},
                             start_time_ns=1_700_000_000_000_000_000, chunk_size=1 << 15)
-    rounded = check_arrays(t, np.round(ik(p), 9), CFG, gcode_line=gl)
+    rounded = check_arrays(t, np.round(ik(p), 9), CFG, gcode_line=gl, tensions=np.round(tau, 9))
     for name, src, want, rel in (("w.csv", "config", rounded, 2e-3),
                                  ("w.mcap", "file metadata", ref, 1e-9)):
         r = check_trajectory(tmp_path / name, CFG)
@@ -589,7 +608,7 @@ def _write_mcap_times(path, t_field, log_ns, L, cls=None):
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=1 << 14, compression=CompressionType.ZSTD)
         for k in range(len(L)):
-            m = cls(cable_length=[float(x) for x in L[k]], cable_tension=[5.0] * L.shape[1])
+            m = cls(cable_length=[float(x) for x in L[k]])
             if t_field is not None:
                 m.t = float(t_field[k])
             w.write_message("/cdpr/trajectory", m, log_time=int(log_ns[k]),

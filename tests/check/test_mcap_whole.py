@@ -39,10 +39,12 @@ def project_mcap(tmp_path_factory) -> bytes:
     out_mcap = importlib.import_module("cdpr_slice2traj.output.mcap")
     from cdpr_slice2traj.types import SampleBlock
 
+    from test_check import held_n
+
     t, L, p = lengths()
     blk = SampleBlock(index=np.arange(N), t_s=t, position_m=p, length_m=L, e_mm=np.zeros(N),
                       feature=np.ones(N, np.int8), gcode_line=np.arange(N), speed_mps=np.zeros(N),
-                      tension_n=np.full((N, 3), 5.0), motor_counts=np.round(L * 1e4))
+                      tension_n=held_n(p, A), motor_counts=np.round(L * 1e4))
     path = tmp_path_factory.mktemp("m") / "w.mcap"
     with open(path, "wb") as fh:
         out_mcap.write_mcap(fh, iter([blk]), n_cables=3, anchors_m=A, rate_hz=1000.0,

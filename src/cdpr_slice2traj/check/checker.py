@@ -219,6 +219,9 @@ class _Checker:
                 self.scale[key] = scale
             slack, rule = (None, "-") if limit is None else \
                 _slack(self.cfg, kind, limit, mode, scale is not None)
+            if key == "written_tension_force":
+                rule += (f" + {self.cfg.check.rel_tol:g} |a| + a third of the acceleration's "
+                         "step between samples")
             self.q.append(Quantity(key, name, unit, kind, limit, slack, rule,
                                    newtons_per=self.cfg.robot.mass_kg if unit == "N/kg" else None))
         self._q = {q.key: q for q in self.q}
@@ -415,18 +418,22 @@ class _Checker:
                     int(np.nanargmax(col) if hi else np.nanargmin(col)) + 1
 
 
-def check_arrays(t, lengths, cfg: Config, *, gcode_line=None, name: str = "<arrays>",
-                 block: int = 1 << 18) -> CheckReport:
-    """Check samples held in memory: t (K,) s, lengths (K, N) m, gcode_line (K,) or None."""
+def check_arrays(t, lengths, cfg: Config, *, gcode_line=None, tensions=None,
+                 name: str = "<arrays>", block: int = 1 << 18) -> CheckReport:
+    """Check samples held in memory: t (K,) s, lengths (K, N) m, gcode_line (K,) or None,
+    tensions (K, N) N or None."""
     t = np.asarray(t, dtype=float)
     L = np.asarray(lengths, dtype=float)
     if L.ndim != 2 or L.shape[0] != t.shape[0] or L.shape[1] != cfg.n_cables:
         raise InputError(f"lengths must be ({len(t)}, {cfg.n_cables}), got {L.shape}", file=name)
     L = np.ascontiguousarray(L.T)
     g = None if gcode_line is None else np.asarray(gcode_line, dtype=np.int64)
+    F = None if tensions is None else np.ascontiguousarray(np.asarray(tensions, float).T)
     ch = _Checker(cfg, name, "arrays")
     for s in range(0, len(t), block):
-        ch.feed(Block(t[s:s + block], L[:, s:s + block], None if g is None else g[s:s + block], s))
+        c = slice(s, s + block)
+        ch.feed(Block(t[c], L[:, c], None if g is None else g[c], s,
+                      tensions=None if F is None else F[:, c]))
     return ch.finish()
 
 
