@@ -220,8 +220,7 @@ class _Checker:
             slack, rule = (None, "-") if limit is None else \
                 _slack(self.cfg, kind, limit, mode, scale is not None)
             if key == "written_tension_force":
-                rule += (f" + {self.cfg.check.rel_tol:g} |a| + a third of the acceleration's "
-                         "step between samples")
+                rule += " + |a_(k+1) - a_(k-1)| / 2 (the acceleration's change across the stencil)"
             self.q.append(Quantity(key, name, unit, kind, limit, slack, rule,
                                    newtons_per=self.cfg.robot.mass_kg if unit == "N/kg" else None))
         self._q = {q.key: q for q in self.q}
@@ -357,26 +356,22 @@ class _Checker:
         positions. The second difference of positions is the acceleration averaged over
         t_(k-1) .. t_(k+1) with a triangular kernel: for an acceleration linear between
         samples that is (a_(k-1) + 4 a_k + a_(k+1)) / 6, so that is what it is compared with
-        (a_j = g - M tau_j from the written tensions). A step of the acceleration between
-        two samples (a corner of the path) moves the average by up to a third of the step,
-        seen as the second difference D_k = |a_(k+1) - 2 a_k + a_(k-1)| at both samples
-        beside it: min(D_k, max(D_(k-1), D_(k+1))) / 3 is allowed on top, and ``rel_tol``
-        of |a| (the acceleration's own tolerance). A single wrong tension reads twice the
-        step allowance (2 D / 3 against D / 3) and fails."""
+        (a_j = g - M tau_j from the written tensions). Where the acceleration steps between
+        two samples (a corner of the path) the average moves by up to a third of the step,
+        and tensions timed up to half a sample off the positions read a quarter of
+        |a_(k+1) - a_(k-1)|: half of that change is allowed on top. It leaves a_k itself
+        out, so one wrong tension is not excused by its own jump."""
         c = slice(2 * self.h, P.shape[1] - 2 * self.h)
         q = self._q
         Tc = T[:, c]
         per = np.minimum(Tc - self.lo_k[:, None], self.hi_k[:, None] - Tc)
         self._update(q["written_tension_margin"], per.min(axis=0), per, where)
-        s = slice(c.start - 2, c.stop + 2)
+        s = slice(c.start - 1, c.stop + 1)
         a = implied_accel(P[:, s], self.A, self.cfg.gravity_z_mps2, T[:, s])
-        r = acc - (a[:, 1:-3] + 4.0 * a[:, 2:-2] + a[:, 3:-1]) * (1.0 / 6.0)
-        d2 = a[:, 2:] - 2.0 * a[:, 1:-1] + a[:, :-2]
-        d2 = np.sqrt(np.einsum("ij,ij->j", d2, d2))
-        step = np.minimum(d2[1:-1], np.maximum(d2[:-2], d2[2:])) * (1.0 / 3.0)
-        step += self.cfg.check.rel_tol * np.sqrt(np.einsum("ij,ij->j", acc, acc))
+        r = acc - (a[:, :-2] + 4.0 * a[:, 1:-1] + a[:, 2:]) * (1.0 / 6.0)
+        span = a[:, 2:] - a[:, :-2]
         self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
-                     where, extra=step)
+                     where, extra=0.5 * np.sqrt(np.einsum("ij,ij->j", span, span)))
 
     def _update(self, q: Quantity, vals, per, where, extra=None):
         """Fold one window into the quantity's worst value and count of samples over

@@ -1,0 +1,157 @@
+"""The checker on more than three cables: forward kinematics from N lengths, the best
+tension margin against scipy's linprog, a planned Hangprinter trajectory passing and its
+corruptions failing, z-up gravity and flex compensation."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from cdpr_slice2traj.check.checker import check_arrays, format_report
+from cdpr_slice2traj.check.kinematics import forward_kinematics, tension_margins
+from cdpr_slice2traj.config import load_config, load_config_text
+from cdpr_slice2traj.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+HANG = ROOT / "configs" / "hangprinter-4.yaml"
+
+
+def box_anchors(n, rng):
+    """n anchors around a 3 m room, not coplanar."""
+    a = rng.uniform(-1.5, 1.5, (n, 3))
+    a[:, 2] = np.where(np.arange(n) % 2, 2.5, -0.2) + rng.uniform(-0.1, 0.1, n)
+    return a
+
+
+@pytest.mark.parametrize("n", range(4, 9))
+def test_fk_recovers_the_position_for_n_cables(n):
+    rng = np.random.default_rng(n)
+    A = box_anchors(n, rng)
+    p = rng.uniform(-0.5, 0.5, (3000, 3)) + [0.0, 0.0, 1.0]
+    L = np.linalg.norm(p[:, None] - A[None], axis=2)
+    for down in (1.0, -1.0):
+        q, resid = forward_kinematics(L, A, down)
+        assert np.abs(q - p).max() < 1e-9 and resid.max() < 1e-9
+    dl = np.zeros(n)
+    dl[n - 1] = 1e-4                                 # one cable 0.1 mm long: no point fits
+    resid = forward_kinematics(L + dl, A)[1]
+    d = p[:, None] - A[None]
+    M = np.transpose(d / np.linalg.norm(d, axis=2, keepdims=True), (0, 2, 1))     # (K, 3, N)
+    proj = np.eye(n) - np.transpose(M, (0, 2, 1)) @ np.linalg.solve(M @ np.transpose(M, (0, 2, 1)), M)
+    want = np.abs(proj @ dl).max(axis=1)             # the part of dl no motion explains
+    assert np.allclose(resid, want, rtol=1e-2, atol=5e-8)    # second order: dl^2 / |p - a|
+    assert np.median(resid) > 1e-6
+
+
+def test_fk_three_cables_follows_gravity():
+    A = np.array([[1.0, 0.0, 0.0], [-0.5, 0.9, 0.0], [-0.5, -0.9, 0.0]])
+    p = np.array([[0.1, 0.2, -1.0]])                 # below the anchors in a z-up frame
+    L = np.linalg.norm(p[:, None] - A[None], axis=2)
+    assert np.allclose(forward_kinematics(L, A, -1.0)[0], p, atol=1e-12)
+    assert np.allclose(forward_kinematics(L, A, 1.0)[0], p * [1, 1, -1], atol=1e-12)
+
+
+def lp_margin(M, w, lo, hi):
+    """max t s.t. M tau = w, lo + t <= tau <= hi - t, by linprog (HiGHS)."""
+    n = M.shape[1]
+    eye = np.eye(n)
+    A_ub = np.block([[-eye, np.ones((n, 1))], [eye, np.ones((n, 1))]])
+    r = linprog(np.append(np.zeros(n), -1.0), A_ub=A_ub, b_ub=np.concatenate([-lo, hi]),
+                A_eq=np.hstack([M, np.zeros((3, 1))]), b_eq=w,
+                bounds=[(None, None)] * (n + 1), method="highs")
+    return -r.fun
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, probes", [(4, 10000), (5, 4000), (6, 3000), (8, 3000)])
+def test_margin_against_linprog(n, probes):
+    rng = np.random.default_rng(100 + n)
+    A = box_anchors(n, rng)
+    P = rng.uniform(-0.6, 0.6, (3, probes)) + np.array([[0.0], [0.0], [1.0]])
+    acc = rng.normal(0.0, 4.0, (3, probes))
+    lo = rng.uniform(0.5, 3.0, n)
+    hi = lo + rng.uniform(10.0, 60.0, n)
+    t, per = tension_margins(P, acc.copy(), A, -9.81, lo, hi)
+    ref = np.empty(probes)
+    for k in range(probes):
+        d = P[:, k][None] - A
+        M = (d / np.linalg.norm(d, axis=1, keepdims=True)).T
+        ref[k] = lp_margin(M, np.array([0.0, 0.0, -9.81]) - acc[:, k], lo, hi)
+    assert np.abs(t - ref).max() < 1e-7
+    assert 0.05 < np.mean(ref > 0) < 0.95                  # feasible and infeasible probes
+    if per is not None:
+        assert np.allclose(per.min(axis=0), t)
+
+
+def test_gravity_sign_of_the_frame():
+    """The same geometry mirrored: z down with the mover under the anchors, z up with it
+    over them, hold the same margins only with each frame's gravity."""
+    rng = np.random.default_rng(7)
+    A = box_anchors(4, rng)
+    P = rng.uniform(-0.3, 0.3, (3, 200)) + np.array([[0.0], [0.0], [1.0]])
+    acc = np.zeros_like(P)
+    up, _ = tension_margins(P, acc, A, -9.81, 1.0, 50.0)
+    flip = np.array([[1.0], [1.0], [-1.0]])
+    down, _ = tension_margins(P * flip, acc, A * flip.T, 9.81, 1.0, 50.0)
+    assert np.allclose(up, down)
+    assert not np.allclose(up, tension_margins(P, acc, A, 9.81, 1.0, 50.0)[0])
+
+
+# ---------------------------------------------------------------------------- planned
+
+def helix(centre, radius=0.12, pitch=0.03, turns=1.5, ds=0.001):
+    n = int(2 * np.pi * radius * turns / ds)
+    t = np.linspace(0, 2 * np.pi * turns, n)
+    c = np.asarray(centre, float)
+    return c + np.column_stack([radius * np.cos(t) - radius, radius * np.sin(t),
+                                pitch * t / (2 * np.pi)])
+
+
+@pytest.fixture(scope="module")
+def hang_plan():
+    from cdpr_slice2traj import pipeline
+    cfg = load_config(HANG)
+    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(helix((0.05, 0.0, 0.3))), cfg,
+                                  rate_hz=cfg.output.rate_hz)
+    blocks = list(pipeline.iter_samples(job))
+    out = {k: np.concatenate([getattr(b, k) for b in blocks])
+           for k in ("t_s", "length_m", "tension_n")}
+    return cfg, np.round(out["t_s"], 9), np.round(out["length_m"], 9), np.round(out["tension_n"], 9)
+
+
+@pytest.mark.slow
+def test_hangprinter_plan_passes_and_its_corruptions_fail(hang_plan):
+    cfg, t, L, tau = hang_plan
+    r = check_arrays(t, L, cfg, tensions=tau)
+    assert r.ok, format_report(r)
+    assert r.quantity("tension_margin").worst >= -cfg.check.tension_tol_npkg
+    bad = L.copy()
+    bad[len(t) // 2, 1] += 1e-5                          # one length 10 um off
+    r = check_arrays(t, bad, cfg, tensions=tau)
+    assert "fk_residual" in {q.key for q in r.failures}
+    assert r.quantity("fk_residual").sample == len(t) // 2
+    fast = check_arrays(t / 1.01, L, cfg, tensions=tau)   # played 1 % faster
+    assert not fast.ok
+    wrong = tau.copy()
+    wrong[len(t) // 3, 2] += 0.5                          # one tension 0.5 N off
+    r = check_arrays(t, L, cfg, tensions=wrong)
+    assert {q.key for q in r.failures} == {"written_tension_force"}
+    assert r.quantity("written_tension_force").sample == len(t) // 3
+
+
+@pytest.mark.slow
+def test_flex_compensation_is_undone(hang_plan):
+    cfg, t, L, tau = hang_plan
+    text = HANG.read_text().replace("  mass_kg: 1.0\n", "  mass_kg: 1.0\n  line_stiffness_n: 20000.0\n")
+    flex = load_config_text(text)
+    U = np.asarray(cfg.robot.mechanical_advantage)
+    free = np.round(L / (1.0 + tau / (U * 20000.0)), 9)      # what a compensating writer writes
+    assert check_arrays(t, free, flex, tensions=tau).ok
+    r = check_arrays(t, free, cfg, tensions=tau)            # read as rigid: lengths disagree
+    assert "fk_residual" in {q.key for q in r.failures}
+    with pytest.raises(ConfigError, match="robot.line_stiffness_n"):
+        check_arrays(t, free, flex)
+    assert dataclasses.replace(flex.robot).line_stiffness_n == 20000.0
