@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from ..check.block import format_of
-from ..check.kinematics import forward_kinematics
+from ..check.kinematics import forward_kinematics, geometric_lengths
 from ..check.read_csv import csv_blocks
 from ..check.read_mcap import mcap_blocks
 from ..config import Config
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from .paths import PathSamples, expected_samples, plot_path
 from .series import Series
 from .stages import plot_stages
@@ -69,12 +69,25 @@ def _trajectory_series(path: str, cfg: Config, window) -> Series:
     blocks = mcap_blocks(path, cfg.n_cables) if format_of(path) == "mcap" else \
         csv_blocks(path, cfg.n_cables)
     an = cfg.anchors()
+    rob = cfg.robot
+    down = 1.0 if cfg.gravity_z_mps2 >= 0 else -1.0
     ser = None
     pending: list = []
 
     def feed(b):
-        pos, _ = forward_kinematics(b.lengths.T, an)
-        ser.feed(b.t, pos, b.gcode_line)
+        L = b.lengths
+        if rob.line_stiffness_n is not None:
+            if b.tensions is None:
+                raise ConfigError("'robot.line_stiffness_n' is set (flex compensation), but the "
+                                  "file has no tensions to undo it with", file=path)
+            L = geometric_lengths(L, b.tensions, rob.line_stiffness_n,
+                                  1.0 if rob.mechanical_advantage is None else rob.mechanical_advantage)
+        pos, _ = forward_kinematics(L.T, an, down)
+        ser.feed(b.t, pos, b.gcode_line, None if b.tensions is None else b.tensions.T)
+
+    def series(t, first):
+        return Series(_grid_dt(t, cfg), cfg, window,
+                      written_tensions=cfg.n_cables > 3 and first.tensions is not None)
 
     for blk in blocks:
         if ser is None:
@@ -82,7 +95,7 @@ def _trajectory_series(path: str, cfg: Config, window) -> Series:
             t = np.concatenate([b.t for b in pending])
             if len(t) < 64:
                 continue
-            ser = Series(_grid_dt(t, cfg), cfg, window)
+            ser = series(t, pending[0])
             for b in pending:
                 feed(b)
             pending = []
@@ -92,7 +105,7 @@ def _trajectory_series(path: str, cfg: Config, window) -> Series:
         t = np.concatenate([b.t for b in pending]) if pending else np.zeros(0)
         if not len(t):
             raise InputError("the trajectory has no samples", file=path)
-        ser = Series(_grid_dt(t, cfg), cfg, window)
+        ser = series(t, pending[0])
         for b in pending:
             feed(b)
     ser.finish()
@@ -127,10 +140,11 @@ def plot_main(input, cfg: Config, outdir, window=None, subpaths=(0,)) -> list[st
         data, name = read_input("-", "G-code")
     job = pipeline.plan_file(name, cfg, keep_stages=True, jobs=pipeline.default_jobs(), data=data)
     out = [plot_stages(job, list(subpaths) if subpaths else [0], outdir / "stages.png")]
-    ser = Series(1.0 / job.rate_hz, cfg, window)
+    ser = Series(1.0 / job.rate_hz, cfg, window, written_tensions=cfg.n_cables > 3)
     coll = PathSamples(expected_samples(job))
     for blk in pipeline.iter_samples(job):
-        ser.feed(blk.t_s, blk.position_m, blk.gcode_line)
+        ser.feed(blk.t_s, blk.position_m, blk.gcode_line, blk.tension_n)
+
         coll.add(blk.position_m, blk.speed_mps)
     ser.finish()
     out.append(draw_timeseries(ser, cfg, outdir / "timeseries.png", ts_title(job.name, ser)))

@@ -2,10 +2,11 @@
 workspace boundary at the print's median height) and ``path_speed.png`` (the samples
 coloured by speed).
 
-Views: the robot frame has z down. The 3D axes invert y and z (a rotation by 180° about x,
-so the print is upright and not mirrored) and the plan view inverts y: both show the print
-as seen from above, the way a slicer shows the G-code (with ``flip_z`` and no bed rotation
-the G-code's x and y point right and up on the page). Path lines are thinned by a stride
+Views: in the z-down frame (the paper's) the 3D axes invert y and z (a rotation by 180°
+about x, so the print is upright and not mirrored) and the plan view inverts y: both show
+the print as seen from above, the way a slicer shows the G-code (with ``flip_z`` and no bed
+rotation the G-code's x and y point right and up on the page). In the z-up frame
+(Hangprinter) the axes are drawn as they are, which is already that view. Path lines are thinned by a stride
 to at most ``MAX_LINE_POINTS`` points each.
 """
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..check.kinematics import tensions_from_motion
+from ..check.kinematics import tension_margins
 from ..config import Config
 from ..errors import InputError
 from ..types import BOUNDARY, FILL, TRAVEL, Toolpaths
@@ -59,17 +60,15 @@ def _print_points(tp: Toolpaths) -> np.ndarray:
 
 def workspace_section(cfg: Config, z_m: float, n: int = 301):
     """Static tension margin (N/kg, > 0 inside) on an x-y grid over the anchors' box at
-    robot height ``z_m``: (xs (n,), ys (n,), margin (n, n) indexed [y, x]). The static
-    tensions are the checker's (``check.kinematics.tensions_from_motion`` at rest)."""
+    robot height ``z_m``: (xs (n,), ys (n,), margin (n, n) indexed [y, x]). The margin is
+    the checker's (``check.kinematics.tension_margins`` at rest, each cable's band)."""
     an = cfg.anchors()
-    lo, hi = cfg.tension_bounds_npkg()
+    lo, hi = cfg.cable_tension_bounds_npkg()
     xs = np.linspace(an[:, 0].min(), an[:, 0].max(), n)
     ys = np.linspace(an[:, 1].min(), an[:, 1].max(), n)
     gx, gy = np.meshgrid(xs, ys)
     pts = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, float(z_m))])
-    _, ten = tensions_from_motion(pts, np.zeros_like(pts), an, cfg.gravity_z_mps2)
-    with np.errstate(invalid="ignore"):
-        m = np.minimum(ten - lo, hi - ten).min(axis=0)
+    m, _ = tension_margins(pts, np.zeros_like(pts), an, cfg.gravity_z_mps2, lo, hi)
     m = np.where(np.isnan(m), -1e3, m)
     return xs, ys, m.reshape(gx.shape)
 
@@ -89,33 +88,43 @@ def _few_ticks(ax, *axes, nbins=4):
         a.set_major_formatter(fmt)
 
 
-def _setup_3d(ax, lo, hi):
-    """Equal scale box around lo..hi, y and z inverted (seen from above, upright)."""
+def _setup_3d(ax, lo, hi, z_up: bool):
+    """Equal scale box around lo..hi, seen from above and upright: y and z inverted in the
+    z-down frame, as they are in the z-up one."""
     span = np.maximum(hi - lo, 0.0)
     big = float(span.max()) or 1.0
     span = np.maximum(span, 0.15 * big)          # flat prints: some depth to see
     mid = 0.5 * (lo + hi)
     pad = 0.04 * big
     ax.set_xlim(mid[0] - span[0] / 2 - pad, mid[0] + span[0] / 2 + pad)
-    ax.set_ylim(mid[1] + span[1] / 2 + pad, mid[1] - span[1] / 2 - pad)     # inverted
-    ax.set_zlim(mid[2] + span[2] / 2 + pad, mid[2] - span[2] / 2 - pad)     # inverted (z down)
+    ylim = (mid[1] + span[1] / 2 + pad, mid[1] - span[1] / 2 - pad)
+    zlim = (mid[2] + span[2] / 2 + pad, mid[2] - span[2] / 2 - pad)
+    ax.set_ylim(*(ylim[::-1] if z_up else ylim))
+    ax.set_zlim(*(zlim[::-1] if z_up else zlim))
     ax.set_box_aspect(tuple(span + 2 * pad), zoom=0.85)
     _few_ticks(ax, ax.xaxis, ax.yaxis)
     _few_ticks(ax, ax.zaxis, nbins=3)
     ax.set_xlabel("x [m]", labelpad=8)
     ax.set_ylabel("y [m]", labelpad=8)
-    ax.set_zlabel("z (down) [m]", labelpad=8)
+    ax.set_zlabel("z (up) [m]" if z_up else "z (down) [m]", labelpad=8)
 
 
-def _setup_plan(ax, lo, hi, pad_frac=0.06):
+def _frame_title(cfg: Config) -> str:
+    return f"3D (robot frame, z {'up' if cfg.robot.frame == 'z_up' else 'down'}; seen from above)"
+
+
+def _setup_plan(ax, lo, hi, z_up: bool, pad_frac=0.06):
     span = max(float(hi[0] - lo[0]), float(hi[1] - lo[1]), 1e-6)
     pad = pad_frac * span
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(hi[1] + pad, lo[1] - pad)          # y inverted: seen from above
+    if z_up:
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    else:
+        ax.set_ylim(hi[1] + pad, lo[1] - pad)      # y inverted: seen from above
     ax.set_aspect("equal", adjustable="box")
     _few_ticks(ax, ax.xaxis, ax.yaxis)
     ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m] (inverted)")
+    ax.set_ylabel("y [m]" if z_up else "y [m] (inverted)")
     ax.grid(True, alpha=0.3)
 
 
@@ -195,8 +204,8 @@ def _plot_feature(tp: Toolpaths, cfg: Config, path, name: str) -> str:
     p0 = allp[0]
     for ax, args in ((ax3, (p0[0], p0[1], p0[2])), (ax2, (p0[0], p0[1]))):
         ax.plot(*args, marker="o", color="tab:green", ls="none", ms=6, label="start")
-    _setup_3d(ax3, lo, hi)
-    ax3.set_title("3D (robot frame, z down; seen from above)")
+    _setup_3d(ax3, lo, hi, cfg.robot.frame == "z_up")
+    ax3.set_title(_frame_title(cfg))
     ax3.legend(loc="upper left", fontsize=8)
 
     z_mid = float(np.median(_print_points(tp)[:, 2]))
@@ -212,7 +221,7 @@ def _plot_feature(tp: Toolpaths, cfg: Config, path, name: str) -> str:
             plo, phi = np.minimum(plo, box[0]), np.maximum(phi, box[1])
     else:
         zoomed = False
-    _setup_plan(ax2, plo, phi, pad_frac=0.25 if zoomed else 0.06)
+    _setup_plan(ax2, plo, phi, cfg.robot.frame == "z_up", pad_frac=0.25 if zoomed else 0.06)
     handles, labels = ax2.get_legend_handles_labels()
     if handle is not None:
         handles.append(handle)
@@ -303,9 +312,10 @@ def _plot_speed(pos, speed, cfg: Config, path, name: str) -> str:
     lc2.set_array(vmid)
     ax2.add_collection(lc2)
     lo, hi = _bbox(pos)
-    _setup_3d(ax3, lo, hi)
-    ax3.set_title("3D (robot frame, z down; seen from above)")
-    _setup_plan(ax2, lo[:2], hi[:2])
+    _setup_3d(ax3, lo, hi, cfg.robot.frame == "z_up")
+    ax3.set_title(_frame_title(cfg))
+    _setup_plan(ax2, lo[:2], hi[:2], cfg.robot.frame == "z_up")
+
     ax2.set_title("plan view x-y, seen from above")
     k = int(np.nanargmax(speed))
     ax2.plot(pos[k, 0], pos[k, 1], marker="*", color="tab:red", ms=10, ls="none",

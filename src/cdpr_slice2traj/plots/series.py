@@ -1,6 +1,6 @@
 """Time series of a streamed trajectory for the figures: the checker's readings of each
 sample (``check.readings``: speed, acceleration, tangential acceleration and jerk; the
-tensions of ``check.kinematics``), decimated to the minimum and maximum of each bucket of
+tensions written with the samples, else those of ``check.kinematics``), decimated to the minimum and maximum of each bucket of
 samples, ``TS_BUCKETS`` to 4 x ``TS_BUCKETS`` points per line (peaks and limit violations
 stay visible), samples never all held in memory."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from ..check.kinematics import tensions_from_motion
+from ..check.kinematics import tension_margins, tensions_from_motion
 from ..check.readings import jerk_stride, motion
 from ..config import Config
 from ..errors import InputError
@@ -92,14 +92,18 @@ class _Extreme:
 class Series:
     """Kinematics and tensions of a streamed uniform-time position signal, decimated.
 
-    ``feed(t, p, gcode_line)`` blocks in order; ``finish()`` at the end. The readings are the
-    checker's (the jerk at its stride h): 4h samples are carried across blocks and the ends
-    are padded with 2h copies of the first / last sample (rest before and after). Lines:
-    ``speed``, ``accel`` (|a|), ``accel_t`` (tangential, signed), ``jerk_t`` (tangential,
-    signed; |p'''| below 1 mm/s) and ``tension1`` .. (N).
+    ``feed(t, p, gcode_line, tensions)`` blocks in order; ``finish()`` at the end. The
+    readings are the checker's (the jerk at its stride h): 4h samples are carried across
+    blocks and the ends are padded with 2h copies of the first / last sample (rest before
+    and after). Lines: ``speed``, ``accel`` (|a|), ``accel_t`` (tangential, signed),
+    ``jerk_t`` (tangential, signed; |p'''| below 1 mm/s) and ``tension1`` .. (N): the
+    written tensions (``written_tensions``: every block brings them, (K, N) N), else for
+    three cables the unique ones; more cables without written tensions have no unique
+    tension, and the line is ``tension_margin`` (N), the checker's best margin.
     """
 
-    def __init__(self, dt: float, cfg: Config, window=None, buckets: int = TS_BUCKETS):
+    def __init__(self, dt: float, cfg: Config, window=None, buckets: int = TS_BUCKETS,
+                 written_tensions: bool = False):
         if not (dt > 0 and math.isfinite(dt)):
             raise InputError(f"the time step must be > 0, got {dt!r}")
         self.dt = float(dt)
@@ -108,9 +112,12 @@ class Series:
         self.mass = cfg.robot.mass_kg
         self.g = cfg.gravity_z_mps2
         self.n_cables = cfg.n_cables
+        self.bands = cfg.cable_tension_bounds_npkg()
+        self.written = written_tensions
         self.window = None if window is None else (float(window[0]), float(window[1]))
-        self.names = ["speed", "accel", "accel_t", "jerk_t"] + \
+        self.names = ["speed", "accel", "accel_t", "jerk_t"] + (
             [f"tension{k + 1}" for k in range(self.n_cables)]
+            if written_tensions or self.n_cables == 3 else ["tension_margin"])
         self.dec = {n: _Decimator(buckets) for n in self.names}
         self.ext = {n: _Extreme() for n in self.names}
         self.t_first = None
@@ -128,9 +135,13 @@ class Series:
     def t_last(self) -> float:
         return self.t_first + (self.count - 1) * self.dt if self.count else float("nan")
 
-    def feed(self, t, p, gcode_line=None) -> None:
+    def feed(self, t, p, gcode_line=None, tensions=None) -> None:
         t = np.asarray(t, float).reshape(-1)
         p = np.asarray(p, float).reshape(-1, 3)
+        if self.written:
+            if tensions is None:
+                raise InputError("a block of samples without the tensions of the others")
+            p = np.hstack([p, np.asarray(tensions, float).reshape(len(p), self.n_cables)])
         if len(t) != len(p):
             raise InputError(f"{len(t)} time stamps but {len(p)} positions")
         if not len(t):
@@ -185,13 +196,21 @@ class Series:
 
     def _add(self, q, line, idx, sel) -> None:
         """The readings of the window q (m, 3) at its centre samples ``sel``."""
-        mo = motion(np.ascontiguousarray(q.T), self.dt, self.h)
+        mo = motion(np.ascontiguousarray(q[:, :3].T), self.dt, self.h)
         pos, acc = mo.pos_m[:, sel], mo.accel_mps2[:, sel]
-        tau, _ = tensions_from_motion(pos, acc, self.anchors, self.g)
         vals = {"speed": mo.speed_mps[sel], "accel": np.sqrt(np.einsum("ij,ij->j", acc, acc)),
                 "accel_t": mo.accel_t_mps2[sel], "jerk_t": mo.jerk_t_mps3[sel]}
-        for k in range(self.n_cables):
-            vals[f"tension{k + 1}"] = tau[k] * self.mass
+        if self.written:
+            tau = q[2 * self.h:len(q) - 2 * self.h, 3:][sel].T
+        elif self.n_cables == 3:
+            tau = tensions_from_motion(pos, acc, self.anchors, self.g)[0] * self.mass
+        else:
+            t, _ = tension_margins(pos, acc.copy(), self.anchors, self.g, *self.bands)
+            vals["tension_margin"] = t * self.mass
+        if "tension1" in self.names:
+            for k in range(self.n_cables):
+                vals[f"tension{k + 1}"] = tau[k]
+
         ii, ll = idx[sel], line[sel]
         for name, val in vals.items():
             self.dec[name].add(ii, val)
