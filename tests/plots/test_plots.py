@@ -295,3 +295,56 @@ def test_cli_plot_bad_subpath(tmp_path):
                                     "--subpaths", "5"])
     assert res.exit_code == InputError.exit_code
     assert "subpath 5 does not exist" in res.output
+
+
+# ------------------------------------------------------------------ four cables, z up
+
+HANG = str(ROOT / "configs" / "hangprinter-4.yaml")
+
+
+@pytest.fixture(scope="module")
+def hang():
+    cfg = load_config(HANG)
+    s = np.linspace(0.0, 2 * np.pi, 400)
+    pts = np.column_stack([0.05 * np.cos(s) - 0.05, 0.05 * np.sin(s), 0.3 + 0.01 * s])
+    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(pts), cfg, rate_hz=1000.0)
+    blocks = list(pipeline.iter_samples(job))
+    return cfg, {k: np.concatenate([getattr(b, k) for b in blocks])
+                 for k in ("t_s", "position_m", "length_m", "tension_n")}
+
+
+def test_four_cable_series_shows_each_written_tension(hang):
+    cfg, out = hang
+    ser = series.Series(1e-3, cfg, written_tensions=True)
+    ser.feed(out["t_s"], out["position_m"], None, out["tension_n"])
+    ser.finish()
+    assert [n for n in ser.names if n.startswith("tension")] == [f"tension{k}" for k in range(1, 5)]
+    for k in range(4):
+        assert ser.ext[f"tension{k + 1}"].lo[0] == pytest.approx(out["tension_n"][:, k].min())
+    rebuilt = series.Series(1e-3, cfg)                      # no tensions: the margin
+    rebuilt.feed(out["t_s"], out["position_m"])
+    rebuilt.finish()
+    lo = cfg.cable_tension_bounds_npkg()[0] * cfg.robot.mass_kg
+    least = min(out["tension_n"][:, k].min() - lo[k] for k in range(4))
+    assert rebuilt.names[-1] == "tension_margin"
+    assert 0.0 < least <= rebuilt.ext["tension_margin"].lo[0] + 0.05   # the best >= the written
+
+
+def test_z_up_workspace_and_views(hang, tmp_path):
+    cfg, out = hang
+    xs, ys, m = paths.workspace_section(cfg, 0.3, n=81)
+    j, i = np.argmin(np.abs(ys)), np.argmin(np.abs(xs))
+    assert m[j, i] > 0 and not (m[0, 0] > 0)               # the axis inside, a corner out
+    traj = tmp_path / "hang.csv"
+    head = ",".join(["t_s"] + [f"l{k}_m" for k in range(1, 5)] + [f"t{k}_n" for k in range(1, 5)])
+    np.savetxt(traj, np.column_stack([out["t_s"], out["length_m"], out["tension_n"]]),
+               fmt="%.9f", delimiter=",", header=head, comments="")
+    ser = figures._trajectory_series(str(traj), cfg, None)
+    assert ser.written
+    assert ser.ext["tension4"].hi[0] == pytest.approx(out["tension_n"][:, 3].max(), abs=1e-8)
+    # the speed of the positions rebuilt from the four lengths is the planned one
+    assert ser.ext["speed"].hi[0] == pytest.approx(
+        np.linalg.norm(np.diff(out["position_m"], axis=0), axis=1).max() * 1e3, rel=0.02)
+    p = timeseries.plot_timeseries(out["t_s"], out["position_m"], cfg, tmp_path / "ts.png",
+                                   tension_n=out["tension_n"])
+    assert_png(p)
