@@ -1,18 +1,29 @@
 """``cdpr-plan check``: an independent verifier of a written trajectory file.
 
 It trusts nothing but the samples the controller will play: the time column and the cable
-lengths (plus ``gcode_line``, only to say where a problem comes from). It shares no code with
-the planner, its kinematics or its writers: the readers (read_csv, read_mcap), the forward
-kinematics (kinematics) and the finite differences (readings) are written again from the
-file formats and the model.
+lengths (plus ``gcode_line``, only to say where a problem comes from, and the tensions when
+the file has them). It shares no code with the planner, its kinematics or its writers: the
+readers (read_csv, read_mcap), the forward kinematics (kinematics) and the finite
+differences (readings) are written again from the file formats and the model.
 
 Per sample k of the file the checker reads (readings.py has the definitions) speed,
 acceleration, tangential jerk, jerk, cable speed / acceleration / jerk (worst cable), the
-tensions tau_k = M_k^-1 (g - a_k) per kg (M_k = [e_1 e_2 e_3] at p_k, more than three
-cables: the minimum-norm distribution M^T (M M^T)^-1 (g - a), conservative), the static
-tensions M_k^-1 g (the static workspace), the position step |p_k - p_{k-1}| against
+tensions per kg: three cables tau_k = M_k^-1 (g - a_k) (M_k = [e_1 e_2 e_3] at p_k) and the
+static M_k^-1 g (the static workspace); more cables the best tension margin over every
+tension that holds the motion, and at rest (kinematics.tension_margins), each cable against
+its own band (Config.cable_tension_bounds_npkg); the position step |p_k - p_{k-1}| against
 ``v_max dt`` (|∫v dt| <= v_max dt) and the FK residual ``max_i | |p_k - a_i| - l_{k,i} |``
-(cable lengths that no point fits: slack or over-stretched cables, a corrupted sample).
+(cable lengths that no point fits: slack or over-stretched cables, a corrupted sample; its
+noise floor for N > 3 cables is noise.py's). Gravity is ``cfg.gravity_z_mps2`` (its sign
+from ``robot.frame``). A file with tension columns has them checked too: each in its band,
+and Newton's law against the motion read from the positions (``_written_tensions``).
+
+The tension limits bound tau_k, the force cable k exerts on the mover, all of its U_k strands
+together (U = ``robot.mechanical_advantage``); spool radii and reeving otherwise only turn
+lengths into motor positions, which the checker does not read. With
+``robot.line_stiffness_n`` (EA of one strand, N) the written lengths are free lengths: the
+checker needs the written tensions and reads the geometry as l (1 + tau / (U EA)).
+
 
 Before the first sample and after the last the machine holds still: the samples are padded
 with copies of the first and of the last, so a trajectory that does not start and end at
