@@ -155,3 +155,66 @@ def test_flex_compensation_is_undone(hang_plan):
     with pytest.raises(ConfigError, match="robot.line_stiffness_n"):
         check_arrays(t, free, flex)
     assert dataclasses.replace(flex.robot).line_stiffness_n == 20000.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["csv", "mcap"])
+def test_hangprinter_file_from_the_writers_passes(hang_plan, tmp_path, fmt):
+    """The project's CSV (tension1_n ..) and MCAP (cable_tension) writers: the tensions are
+    read and checked, and one message with a tension missing is refused."""
+    import importlib
+
+    from cdpr_slice2traj.check.checker import check_trajectory
+    from cdpr_slice2traj.errors import InputError
+    from cdpr_slice2traj.types import SampleBlock
+
+    cfg, t, L, tau = hang_plan
+    A = cfg.anchors()
+    k = len(t)
+    p = forward_kinematics(L, A, -1.0)[0]
+    blk = SampleBlock(index=np.arange(k), t_s=t, position_m=p, length_m=L, e_mm=np.zeros(k),
+                      feature=np.ones(k, np.int8), gcode_line=np.zeros(k, np.int64),
+                      speed_mps=np.zeros(k), tension_n=tau, motor_counts=None)
+    path = tmp_path / f"h.{fmt}"
+    with open(path, "wb") as fh:
+        if fmt == "csv":
+            importlib.import_module("cdpr_slice2traj.output.csvfile").write_csv(
+                fh, iter([blk]), n_cables=4, columns=("tension",))
+        else:
+            importlib.import_module("cdpr_slice2traj.output.mcap").write_mcap(
+                fh, iter([blk]), n_cables=4, anchors_m=A, rate_hz=1000.0,
+                metadata={"rate_hz": "1000.0"})
+    r = check_trajectory(path, cfg)
+    assert r.ok, format_report(r)
+    assert r.quantity("written_tension_margin").worst == pytest.approx(
+        (tau - cfg.cable_tension_bounds_npkg()[0] * cfg.robot.mass_kg).min(), abs=1e-6)
+    if fmt == "csv":
+        text = path.read_text().splitlines()
+        head = text[0].split(",")
+        drop = head.index("tension4_n")
+        cut = [",".join(c for j, c in enumerate(line.split(",")) if j != drop) for line in text]
+        part = tmp_path / "part.csv"
+        part.write_text("\n".join(cut) + "\n")
+        r = check_trajectory(part, cfg)                   # three of four: no tensions read
+        assert "written_tension_margin" not in {q.key for q in r.quantities}
+        flex = load_config_text(HANG.read_text().replace(
+            "  mass_kg: 1.0\n", "  mass_kg: 1.0\n  line_stiffness_n: 20000.0\n"))
+        with pytest.raises(ConfigError, match="line_stiffness_n"):
+            check_trajectory(part, flex)
+    else:
+        from mcap.writer import CompressionType
+        from mcap_protobuf.writer import Writer
+        from test_check import sample_class
+
+        cls = sample_class()
+        odd = tmp_path / "odd.mcap"
+        with open(odd, "wb") as fh:
+            w = Writer(fh, chunk_size=1 << 14, compression=CompressionType.ZSTD)
+            for j in range(200):
+                m = cls(t=float(t[j]), cable_length=[float(x) for x in L[j]],
+                        cable_tension=[float(x) for x in tau[j, :3 if j == 150 else 4]])
+                ns = int(round(t[j] * 1e9))
+                w.write_message("/cdpr/trajectory", m, log_time=ns, publish_time=ns)
+            w.finish()
+        with pytest.raises(InputError, match="message 150 .* 3 cable tensions"):
+            check_trajectory(odd, cfg)
