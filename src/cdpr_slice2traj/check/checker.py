@@ -231,7 +231,9 @@ class _Checker:
             slack, rule = (None, "-") if limit is None else \
                 _slack(self.cfg, kind, limit, mode, scale is not None)
             if key == "written_tension_force":
-                rule += " + |a_(k+1) - a_(k-1)| / 2 (the acceleration's change across the stencil)"
+                rule += (" + |a_(k+1) - a_(k-1)| / 2 + |p'''| dt / 2 (the acceleration's "
+                         "change across the stencil)")
+
             self.q.append(Quantity(key, name, unit, kind, limit, slack, rule,
                                    newtons_per=self.cfg.robot.mass_kg if unit == "N/kg" else None))
         self._q = {q.key: q for q in self.q}
@@ -358,11 +360,11 @@ class _Checker:
                 t, per = tension_margins(p0, acc, self.A, gz, self.lo_k, self.hi_k)
                 up(q[key], t, per, where)
         if self.has_tau:
-            self._written_tensions(P, T, mo.accel_mps2, where)
+            self._written_tensions(P, T, mo.accel_mps2, mo.jerk_mps3, where)
         up(q["step"], mo.step_m, None, where)
         up(q["fk_residual"], R, None, where)
 
-    def _written_tensions(self, P, T, acc, where):
+    def _written_tensions(self, P, T, acc, jerk, where):
         """The file's tensions: in their bands, and holding the motion read from the
         positions. The second difference of positions is the acceleration averaged over
         t_(k-1) .. t_(k+1) with a triangular kernel: for an acceleration linear between
@@ -371,7 +373,9 @@ class _Checker:
         two samples (a corner of the path) the average moves by up to a third of the step,
         and tensions timed up to half a sample off the positions read a quarter of
         |a_(k+1) - a_(k-1)|: half of that change is allowed on top. It leaves a_k itself
-        out, so one wrong tension is not excused by its own jump."""
+        out, so one wrong tension is not excused by its own jump. A jerk j that turns within
+        an interval bends the acceleration off the line by up to |dj| dt / 4 <= j dt / 2:
+        that is allowed too, j the checker's jerk reading |p'''| at the sample."""
         c = slice(2 * self.h, P.shape[1] - 2 * self.h)
         q = self._q
         Tc = T[:, c]
@@ -381,8 +385,9 @@ class _Checker:
         a = implied_accel(P[:, s], self.A, self.cfg.gravity_z_mps2, T[:, s])
         r = acc - (a[:, :-2] + 4.0 * a[:, 1:-1] + a[:, 2:]) * (1.0 / 6.0)
         span = a[:, 2:] - a[:, :-2]
+        extra = 0.5 * (np.sqrt(np.einsum("ij,ij->j", span, span)) + self.dt * jerk)
         self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
-                     where, extra=0.5 * np.sqrt(np.einsum("ij,ij->j", span, span)))
+                     where, extra=extra)
 
     def _update(self, q: Quantity, vals, per, where, extra=None):
         """Fold one window into the quantity's worst value and count of samples over
