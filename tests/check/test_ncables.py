@@ -74,7 +74,7 @@ def test_margin_against_linprog(n, probes):
     acc = rng.normal(0.0, 4.0, (3, probes))
     lo = rng.uniform(0.5, 3.0, n)
     hi = lo + rng.uniform(10.0, 60.0, n)
-    t, per = tension_margins(P, acc.copy(), A, -9.81, lo, hi)
+    t, per = tension_margins(P, acc, A, -9.81, lo, hi)
     ref = np.empty(probes)
     for k in range(probes):
         d = P[:, k][None] - A
@@ -218,3 +218,15 @@ def test_hangprinter_file_from_the_writers_passes(hang_plan, tmp_path, fmt):
             w.finish()
         with pytest.raises(InputError, match="message 150 .* 3 cable tensions"):
             check_trajectory(odd, cfg)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["hangprinter-4", "suspended-4"])
+def test_bundled_configs_sample_print_passes(name):
+    from cdpr_slice2traj import pipeline
+    cfg = load_config(ROOT / "configs" / f"{name}.yaml")
+    job = pipeline.plan_file(str(ROOT / "samples" / "cura_part.gcode"), cfg)
+    blocks = list(pipeline.iter_samples(job))
+    cat = lambda k: np.round(np.concatenate([getattr(b, k) for b in blocks]), 9)  # noqa: E731
+    r = check_arrays(cat("t_s"), cat("length_m"), cfg, tensions=cat("tension_n"))
+    assert r.ok, format_report(r)

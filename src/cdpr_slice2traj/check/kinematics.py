@@ -193,7 +193,7 @@ def tension_margins(P, acc, A, gravity, lo, hi):
     b = -acc
     b[2] += gravity
     if N == 3:
-        tau, _ = tensions_from_motion(P, acc.copy(), A, gravity)
+        tau, _ = tensions_from_motion(P, acc, A, gravity)
     elif N == 4:
         tau = _best_tau4(es, b, lo, hi)
     else:

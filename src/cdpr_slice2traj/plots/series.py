@@ -205,7 +205,7 @@ class Series:
         elif self.n_cables == 3:
             tau = tensions_from_motion(pos, acc, self.anchors, self.g)[0] * self.mass
         else:
-            t, _ = tension_margins(pos, acc.copy(), self.anchors, self.g, *self.bands)
+            t, _ = tension_margins(pos, acc, self.anchors, self.g, *self.bands)
             vals["tension_margin"] = t * self.mass
         if "tension1" in self.names:
             for k in range(self.n_cables):
