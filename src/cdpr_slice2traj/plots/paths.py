@@ -247,7 +247,9 @@ def _inset_workspace(ax, cfg, z_m, lo, hi, box):
     ins.add_patch(Rectangle((lo[0], lo[1]), w, h, color="tab:red"))
     pad = 0.05 * float(max(box[1] - box[0]))
     ins.set_xlim(min(box[0][0], lo[0]) - pad, max(box[1][0], hi[0]) + pad)
-    ins.set_ylim(max(box[1][1], hi[1]) + pad, min(box[0][1], lo[1]) - pad)
+    ylim = (max(box[1][1], hi[1]) + pad, min(box[0][1], lo[1]) - pad)
+    ins.set_ylim(*(ylim[::-1] if cfg.robot.frame == "z_up" else ylim))   # as the plan view
+
     ins.set_aspect("equal", adjustable="box")
     ins.set_title("part (red) in the workspace", fontsize=7)
     ins.tick_params(labelsize=6)
