@@ -205,9 +205,10 @@ def tension_margins(P, acc, A, gravity, lo, hi):
 def _best_tau4(es, b, lo, hi):
     """Four cables: tau = tau0 + lam n (tau0 the minimum-norm solution, n spanning the null
     space of M, n_k the signed 3x3 minors). Each cable's two margins are lines in lam,
-    tau0_k - lo_k + n_k lam and hi_k - tau0_k - n_k lam; the best margin, the maximum of
-    their lower envelope (concave), is where a rising and a falling line cross: every
-    such crossing is evaluated and the best taken. (N, n) best tau."""
+    tau0_k - lo_k + n_k lam and hi_k - tau0_k - n_k lam; the best margin, the top of their
+    lower envelope (concave), is the lowest crossing of a rising and a falling line (any
+    line under that crossing would cross one of the two lower), or a flat line's value if
+    lower. (N, n) best tau, at the lowest crossing."""
     cols = [sum(e * e[c] for e in es) for c in range(3)]
     y = _solve3(cols[0], cols[1], cols[2], b)
     tau0 = np.stack([_dot(e, y) for e in es])
@@ -221,12 +222,11 @@ def _best_tau4(es, b, lo, hi):
     i, j = np.triu_indices(8, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = (c[j] - c[i]) / (s[i] - s[j])                          # (28, n) crossings
-        ok = (s[i] * s[j] < 0) & np.isfinite(lam)
-        f = np.min(c[:, None, :] + s[:, None, :] * lam[None], axis=0)
-    f = np.where(ok, f, -np.inf)
-    k = np.argmax(f, axis=0)
-    best = np.where(np.isfinite(f.max(axis=0)), lam[k, np.arange(lam.shape[1])], 0.0)
-    return tau0 + best[None] * nv
+        y = np.where((s[i] * s[j] < 0) & np.isfinite(lam), c[i] + s[i] * lam, np.inf)
+    k = np.argmin(y, axis=0)
+    best = lam[k, np.arange(lam.shape[1])]
+    return tau0 + np.where(np.isfinite(best), best, 0.0)[None] * nv
+
 
 
 def _margin_support(es, b, lo, hi):
