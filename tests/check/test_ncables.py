@@ -230,3 +230,22 @@ def test_bundled_configs_sample_print_passes(name):
     cat = lambda k: np.round(np.concatenate([getattr(b, k) for b in blocks]), 9)  # noqa: E731
     r = check_arrays(cat("t_s"), cat("length_m"), cfg, tensions=cat("tension_n"))
     assert r.ok, format_report(r)
+
+
+def test_cli_flex_without_tensions_is_exit_2(tmp_path):
+    from click.testing import CliRunner
+
+    from cdpr_slice2traj.cli import main
+
+    cfg_path = tmp_path / "flex.yaml"
+    cfg_path.write_text(HANG.read_text().replace(
+        "  mass_kg: 1.0\n", "  mass_kg: 1.0\n  line_stiffness_n: [2.0e+4, 2.0e+4, 2.0e+4, 3.0e+4]\n"))
+    cfg = load_config(cfg_path)
+    A = cfg.anchors()
+    p = np.array([0.0, 0.0, 0.3]) + np.zeros((50, 3))
+    L = np.linalg.norm(p[:, None] - A[None], axis=2)
+    traj = tmp_path / "rest.csv"
+    np.savetxt(traj, np.column_stack([np.arange(50) / 1000.0, L]), fmt="%.9f", delimiter=",",
+               header="t_s,l1_m,l2_m,l3_m,l4_m", comments="")
+    res = CliRunner().invoke(main, ["check", str(traj), "-c", str(cfg_path)])
+    assert res.exit_code == 2 and "robot.line_stiffness_n" in res.output, res.output
