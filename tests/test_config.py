@@ -224,3 +224,17 @@ def test_planner_bounds_use_the_torque_limit():
                      MINIMAL.replace("mass_kg: 1.0", "mass_kg: 2.0"))))
     assert np.allclose(by_torque.C, by_npkg.C, rtol=0, atol=1e-12)
     assert np.allclose(by_torque.C[:, 3:], 6.0 - by_torque.static_npkg, atol=1e-12)
+
+
+@pytest.mark.parametrize("value, want", [
+    ("20000.0", 20000.0), ("[1.0e+4, 2.0e+4, 3.0e+4]", (1.0e4, 2.0e4, 3.0e4)), ("null", None)])
+def test_line_stiffness_common_or_per_cable(value, want):
+    text = MINIMAL.replace("robot:\n", f"robot:\n  line_stiffness_n: {value}\n", 1)
+    assert load_config_text(text).robot.line_stiffness_n == want
+
+
+@pytest.mark.parametrize("value", ["-5.0", "0.0", "[1.0, 2.0]", "[1.0, -2.0, 3.0]", "stiff"])
+def test_bad_line_stiffness_names_the_key(value):
+    text = MINIMAL.replace("robot:\n", f"robot:\n  line_stiffness_n: {value}\n", 1)
+    with pytest.raises(ConfigError, match="robot.line_stiffness_n"):
+        load_config_text(text)
