@@ -242,6 +242,7 @@ def test_line_stiffness_and_buildup_default_off_and_take_one_or_per_cable():
 
 @pytest.mark.parametrize("text, expect", [
     ("  line_stiffness_n: -5.0\n", "'robot.line_stiffness_n' must be > 0"),
+    ("  line_stiffness_n: [1.0, 2.0]\n", "'robot.line_stiffness_n' needs 3 positive entries"),
     ("  line_stiffness_n: [1.0, true, 2.0]\n", "'robot.line_stiffness_n[1]' must be a number"),
     ("  line_stiffness_n: {a: 1}\n", "'robot.line_stiffness_n' must be a number"),
     ("  spool_buildup_m: null\n", "'robot.spool_buildup_m' must be a number"),
