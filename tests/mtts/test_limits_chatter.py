@@ -6,7 +6,9 @@ A reversal (benchmarks/bench_limits.py): a turn of the zigzag filter of threshol
 1 mm/s the magnitude of the 5-point third difference: a rest-to-rest S-curve starts and
 ends at +jerk). A straight rest-to-rest S-curve has 5. The goal is at most 15 per second
 of motion on the issue's helix, where the tension and acceleration limits bind along
-most of its 7.7 s.
+most of its 7.7 s, and on samples/paper_path.csv, and about 8 per subpath on a print.
+
+Before AREST followed the binding limits: 17 (helix) and 56 (paper path) per second.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import pytest
 
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.config import load_config
+from cdpr_slice2traj.frontend.pathcsv import read_path_csv
 from test_limits_tension import helix_points
 
 SWING = 10.0
@@ -66,12 +69,30 @@ def test_the_counter_reads_five_on_a_straight_s_curve():
     assert reversals(signed_jerk(P)) >= 5 + 45
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 part 2 (chatter) is not solved yet: "
-                   "AREST's time-step bang-bang against a bound that moves with speed")
-def test_helix_jerk_reverses_at_most_15_times_a_second(helpers):
-    cfg = load_config(helpers.ROOT / "configs" / "laval-3dof.yaml")
-    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(helix_points()), cfg,
-                                  rate_hz=1000.0)
+def _reversals_per_s(job):
+    P = np.concatenate([b.position_m for b in pipeline.iter_samples(job)])
+    return reversals(signed_jerk(P)) / job.duration_s
+
+
+@pytest.fixture(scope="module")
+def cfg(helpers):
+    return load_config(helpers.ROOT / "configs" / "laval-3dof.yaml")
+
+
+@pytest.mark.parametrize("name", ["helix", "paper path"])
+def test_jerk_reverses_at_most_15_times_a_second(helpers, cfg, name):
+    pts = (helix_points() if name == "helix"
+           else read_path_csv(helpers.ROOT / "samples" / "paper_path.csv"))
+    job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(pts), cfg, rate_hz=1000.0)
+    assert _reversals_per_s(job) <= 15.0, (name, _reversals_per_s(job), job.duration_s)
+
+
+@pytest.mark.parametrize("name", ["cura_excerpt.gcode", "puzzle_excerpt.gcode"])
+def test_print_excerpt_reverses_at_most_8_times_a_subpath(helpers, name):
+    cfg = load_config(helpers.ROOT / "tests" / "data" / "golden-robot.yaml")
+    path = helpers.ROOT / "tests" / "data" / name
+    tp, _ = pipeline.toolpaths_from_gcode(path.read_bytes(), cfg, name)
+    job = pipeline.plan_toolpaths(tp, cfg, rate_hz=1000.0)
     P = np.concatenate([b.position_m for b in pipeline.iter_samples(job)])
     n = reversals(signed_jerk(P))
-    assert n / job.duration_s <= 15.0, (n, job.duration_s)
+    assert n / job.subpaths.n <= 8.0, (name, n, job.subpaths.n)

@@ -14,6 +14,19 @@ to the ceiling's own slope would overshoot the ceiling, it starts ramping down n
 the sweeps meet their ceilings tangentially (no jerk spike where an acceleration ends
 at a speed limit, or where braking begins) and follow them where they must. Kinks that
 remain are JCON's work.
+
+Where a limit binds over a stretch the sweep follows it instead of switching between
+full jerk up and down:
+
+* its own bounds are read linear between the grid's knots along the stretch a step
+  covers (_step_interval: no stairs at the grid spacing), at the speed the step itself
+  reaches (_held_at_end), so the acceleration rides the limit's own curve and its jerk
+  is that curve's rate of change; a bound falling faster than the jerk limit allows
+  within the next AHEAD_STEPS steps is met on a jerk-limited ramp (_bound_ahead);
+* under the ceiling (the reverse sweep's curve, or ACON's: themselves riding a limit), a
+  step the look-ahead refuses at full jerk takes the ceiling's own acceleration with
+  the gap below it closed over TRACK_TAU_S (_track), where the look-ahead accepts that,
+  and ramps down at full jerk only where it does not.
 """
 from __future__ import annotations
 
@@ -82,10 +95,11 @@ def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt
             floor = -hi if reverse else lo
             if not (floor <= 20.0 and floor >= -20.0):
                 floor = -20.0 if floor < -20.0 else 0.0
-            if aq <= floor and held * h > 0.02:
-                # braking as hard as allowed for a while and still under: safe
+            if a2 <= floor and held * h > 0.02:
+                # braking as hard as allowed for a while and still under: safe (the floor
+                # may fall along the path: the ramp is held at it, not above it)
                 return False
-            if aq <= floor:
+            if a2 <= floor:
                 held += 1
             a2 = max(a2, floor)
         v2 = vq + 0.5 * (aq + a2) * h
@@ -155,6 +169,107 @@ def _next_knot(cs, r, L, reverse):
     return q if q < len(cs) else -1
 
 
+# following the ceiling: the gap below it closes with this time constant, and the step is
+# taken only if braking at this fraction of the jerk limit keeps under it (near a kink of
+# the ceiling the full ramp down must stay available)
+TRACK_TAU_S = 0.02
+TRACK_BRAKE = 0.8
+
+
+@nb.njit(cache=True)
+def _track(cs, cx, kc, r, v, acc, dt, L, reverse):
+    """The acceleration that follows the ceiling: its own acceleration where this step
+    ends, and the gap below it closed over TRACK_TAU_S."""
+    x_here, _, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
+    r_end = r + v * dt + 0.5 * acc * dt * dt
+    _, slope, kc = _ceil(cs, cx, kc, (L - r_end) if reverse else r_end)
+    a_c = 0.5 * slope * (-1.0 if reverse else 1.0)
+    return a_c + (x_here - v * v) / (2.0 * v * TRACK_TAU_S)
+
+
+@nb.njit(cache=True, inline="always")
+def _blend(A, B, C, Q, R, s_grid, k, sq, x):
+    """The u-interval at distance sq between knots k and k + 1, linear between theirs (the
+    stricter of the two where either is empty or unbounded)."""
+    l0, h0 = u_interval(A, B, C, Q, R, k, x)
+    l1, h1 = u_interval(A, B, C, Q, R, k + 1, x)
+    lo = max(l0, l1)
+    hi = min(h0, h1)
+    if l0 <= h0 and l1 <= h1:
+        h = s_grid[k + 1] - s_grid[k]
+        f = min(max((sq - s_grid[k]) / h, 0.0), 1.0) if h > 0.0 else 0.0
+        if np.isfinite(l0) and np.isfinite(l1):
+            lo = l0 + f * (l1 - l0)
+        if np.isfinite(h0) and np.isfinite(h1):
+            hi = h0 + f * (h1 - h0)
+    return lo, hi
+
+
+@nb.njit(cache=True)
+def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
+    """u-interval valid along s0..s1 (s0 <= s1) at x: the bounds linear between knots,
+    read at both ends and at every knot between, so that it moves continuously with the
+    step (a knot counts as an end reaches it: no stairs at the grid's spacing). Empty:
+    span_interval's hardest braking over the knots around. ``i``: a grid search hint."""
+    k0 = _grid_index(s_grid, a, b, i, s0)
+    k1 = _grid_index(s_grid, a, b, k0, s1)
+    lo, hi = _blend(A, B, C, Q, R, s_grid, k0, s0, x)
+    l2, h2 = _blend(A, B, C, Q, R, s_grid, k1, s1, x)
+    lo = max(lo, l2)
+    hi = min(hi, h2)
+    for k in range(k0 + 1, k1 + 1):
+        l3, h3 = u_interval(A, B, C, Q, R, k, x)
+        lo = max(lo, l3)
+        hi = min(hi, h3)
+    if lo <= hi:
+        return lo, hi
+    return span_interval(A, B, C, Q, R, k0, min(k1 + 1, b - 1), x)
+
+
+# steps ahead over which a fall of the bound is met by ramping down at the jerk limit
+AHEAD_STEPS = 12
+
+
+@nb.njit(cache=True)
+def _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax, reverse):
+    """The largest end acceleration of this step from which ramping down at ``jmax`` meets
+    the upper bound (the sweep's direction) over the next AHEAD_STEPS steps, read where
+    the motion at today's speed and acceleration would be: so the sweep enters a bound that
+    falls faster than the jerk limit allows on a jerk-limited ramp, not on a step."""
+    top = INF
+    for k in range(1, AHEAD_STEPS + 1):
+        tau = k * dt
+        d = v * tau + 0.5 * acc * tau * tau
+        vk = v + acc * tau
+        if d <= 0.0 or vk <= 0.0:
+            break
+        sk = sg - d if reverse else sg + d
+        if sk <= s_grid[a] or sk >= s_grid[b - 1]:
+            break
+        lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, sk, sk, vk * vk)
+        if lo > hi:
+            break
+        up = -lo if reverse else hi
+        top = min(top, up + jmax * (tau - dt))
+    return top
+
+
+@nb.njit(cache=True)
+def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt, reverse):
+    """The largest u in [a_lo, a_hi] within the bounds on s0..s1 (_step_interval) at the
+    speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held)."""
+    for _ in range(14):
+        mid = 0.5 * (a_lo + a_hi)
+        ve = max(v + 0.5 * (acc + mid) * dt, 0.0)
+        lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, ve * ve)
+        top = -lo if reverse else hi
+        if mid <= top:
+            a_lo = mid
+        else:
+            a_hi = mid
+    return a_lo
+
+
 @nb.njit(cache=True)
 def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_r, max_steps):
     """One time-domain sweep from rest. Returns (s, v), s increasing along the path.
@@ -195,15 +310,15 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             out_v = _grown(out_v, n)
         sg = s_grid[a] + (L - r if reverse else r)
         i = _grid_index(s_grid, a, b, i, sg)
-        # knots this step may cross (ahead by up to 1.5 v dt plus the next knot)
-        reach = 1.5 * v * dt + 0.5 * 4.0 * dt * dt + 1e-9
+        # the stretch this step covers (ahead by a little more than it can reach)
+        reach = v * dt + 0.5 * (abs(acc) + 4.0) * dt * dt + 1e-12
         if reverse:
-            j0 = _grid_index(s_grid, a, b, i, max(sg - reach, s_grid[a]))
-            j1 = min(i + 1, b - 1)
+            j0 = max(sg - reach, s_grid[a])
+            j1 = sg
         else:
-            j0 = i
-            j1 = min(_grid_index(s_grid, a, b, i, min(sg + reach, s_grid[b - 1])) + 1, b - 1)
-        lo, hi = span_interval(A, B, C, Q, R, j0, j1, v * v)
+            j0 = sg
+            j1 = min(sg + reach, s_grid[b - 1])
+        lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v * v)
         amax = -lo if reverse else hi
         amin = -hi if reverse else lo
         a_new = min(acc + jmax * dt, amax) if jmax < INF else amax
@@ -217,9 +332,14 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         # the bounds depend on the speed too (centripetal terms): hold the step's
         # acceleration to what is allowed at its predicted end speed as well
         v_end = max(v + 0.5 * (acc + a_new) * dt, 0.0)
-        lo2, hi2 = span_interval(A, B, C, Q, R, j0, j1, v_end * v_end)
+        lo2, hi2 = _step_interval(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v_end * v_end)
         amax2 = -lo2 if reverse else hi2
         amin2 = -hi2 if reverse else lo2
+        if amin2 <= amax2 and a_new > amax2:
+            # the bound falls with the speed this step reaches: the largest a_new held
+            # at its own end speed (one evaluation alone alternates above and below it)
+            amax2 = _held_at_end(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, acc, amax2, a_new, dt,
+                                 reverse)
         if amin2 <= amax2:
             amax = min(amax, amax2)
             amin = max(amin, amin2)
@@ -227,6 +347,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 amin = amax
             if a_new > amax:
                 a_new = amax
+        if jmax < INF and a_new > amin:
+            a_new = min(a_new, _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax,
+                                            reverse))
         if a_new < amin:
             # acceleration and tension come before jerk: leave a braking the bounds
             # no longer allow faster than the jerk ramp would
@@ -235,7 +358,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
             x_here, slope_here, kc = _ceil(cs, cx, kc, (L - r) if reverse else r)
             a_here = 0.5 * slope_here * (-1.0 if reverse else 1.0)
             close = v * v >= (1.0 - 1e-3) * x_here
-            matched = jmax == INF or abs(acc - a_here) <= 0.25 * jmax * dt
+            # matched to a small part of a jerk step: a mismatch on the splice reads as a
+            # jerk step that the ramps at the limit on both sides leave JCON no room for
+            matched = jmax == INF or abs(acc - a_here) <= 0.01 * jmax * dt
             if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
                 # at the end curve's pure stop: take it from here
                 first_touch = r if first_touch < 0.0 else first_touch
@@ -243,7 +368,16 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
                                                        v, acc, a_new, r, dt, jmax, L, reverse,
                                                        floor_max, x_top):
-            a_new = max(acc - jmax * dt, amin)
+            lower = max(acc - jmax * dt, amin)
+            a_trk = _track(cs, cx, kc, r, v, acc, dt, L, reverse) if v > 0.0 else lower
+            # on a binding ceiling: follow it where that is safe, not full jerk down
+            if lower < a_trk < a_new and not _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx,
+                                                         kc, v, acc, a_trk, r, dt,
+                                                         TRACK_BRAKE * jmax, L, reverse,
+                                                         floor_max, x_top):
+                a_new = a_trk
+            else:
+                a_new = lower
         if jmax == INF:
             acc = a_new     # no jerk limit: the acceleration jumps at the knot
         v_new = v + 0.5 * (acc + a_new) * dt
@@ -267,9 +401,10 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                     v_new = np.sqrt(max(cx[q], 0.0))
                     dtq = 2.0 * (r_new - r) / (v + v_new) if v + v_new > 0 else dt
                     a_new = (v_new - v) / dtq if dtq > 0 else 0.0
-                    # a cliff in the ceiling (a slope no motion could have) carries no
-                    # acceleration forward: the ramp restarts from zero after it
-                    if a_new < amin:
+                    # a cliff in the ceiling (a slope no motion could have: below the
+                    # floor by more than a jerk step) carries no acceleration forward: the
+                    # ramp restarts from zero after it
+                    if a_new < amin - (jmax * dt if jmax < INF else 0.0):
                         a_new = 0.0
                     elif a_new > amax:
                         a_new = amax
