@@ -58,7 +58,7 @@ WHOLE = GCODE
 # a check tolerance below zero: the planner's check finds excesses, the repair loop
 # lowers the envelope (Plan.repaired > 0) and the safety net replaces a subpath
 REPAIR_CHECK = -0.005
-LONG_PATH_M = 8.0
+LONG_PATH_M = 12.0
 
 
 def helix(r=0.15, pitch=0.05, turns=1.5, centre=(0.0, -0.9, 4.8), chord=0.001):

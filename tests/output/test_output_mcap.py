@@ -350,7 +350,7 @@ def test_foxglove_schemas_match_mcap_protobuf():
 # sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
 # or the writer's output (or of the version string in the header) changes it: the failure
 # message prints the new value to record here
-PLANNED_JOB_SHA256 = "b4778d35df3fdd739e2966c732f53c2195fb85a32d11c78d11e80a0af5f46004"
+PLANNED_JOB_SHA256 = "092cd997b3a4a62a2f0ed369d57c9f1b6d8f5af2460e955b00ce27559b2be206"
 
 
 def test_planned_job_bytes():
