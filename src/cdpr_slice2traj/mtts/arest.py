@@ -226,6 +226,25 @@ def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
     return span_interval(A, B, C, Q, R, k0, min(k1 + 1, b - 1), x)
 
 
+@nb.njit(cache=True)
+def _bounds_on(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, dt, jmax, reverse, x):
+    """The u-interval a step over s0..s1 from speed v keeps at x: with a jerk limit
+    _step_interval's (continuous along the path, so a binding bound is followed without
+    stairs); without one, where the acceleration jumps at every knot anyway, every knot
+    the step may cross and the next one (ahead by up to 1.5 v dt)."""
+    if jmax < INF:
+        return _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x)
+    reach = 1.5 * v * dt + 0.5 * 4.0 * dt * dt + 1e-9
+    sg = s1 if reverse else s0
+    if reverse:
+        j0 = _grid_index(s_grid, a, b, i, max(sg - reach, s_grid[a]))
+        j1 = min(i + 1, b - 1)
+    else:
+        j0 = i
+        j1 = min(_grid_index(s_grid, a, b, i, min(sg + reach, s_grid[b - 1])) + 1, b - 1)
+    return span_interval(A, B, C, Q, R, j0, j1, x)
+
+
 # steps ahead over which a fall of the bound is met by ramping down at the jerk limit
 AHEAD_STEPS = 12
 
@@ -318,7 +337,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         else:
             j0 = sg
             j1 = min(sg + reach, s_grid[b - 1])
-        lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v * v)
+        lo, hi = _bounds_on(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, dt, jmax, reverse, v * v)
         amax = -lo if reverse else hi
         amin = -hi if reverse else lo
         a_new = min(acc + jmax * dt, amax) if jmax < INF else amax
@@ -332,10 +351,11 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         # the bounds depend on the speed too (centripetal terms): hold the step's
         # acceleration to what is allowed at its predicted end speed as well
         v_end = max(v + 0.5 * (acc + a_new) * dt, 0.0)
-        lo2, hi2 = _step_interval(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v_end * v_end)
+        lo2, hi2 = _bounds_on(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, dt, jmax, reverse,
+                              v_end * v_end)
         amax2 = -lo2 if reverse else hi2
         amin2 = -hi2 if reverse else lo2
-        if amin2 <= amax2 and a_new > amax2:
+        if jmax < INF and amin2 <= amax2 and a_new > amax2:
             # the bound falls with the speed this step reaches: the largest a_new held
             # at its own end speed (one evaluation alone alternates above and below it)
             amax2 = _held_at_end(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, acc, amax2, a_new, dt,
