@@ -114,6 +114,9 @@ def helix(centre, radius=0.12, pitch=0.03, turns=1.5, ds=0.001):
 def hang_plan():
     from cdpr_slice2traj import pipeline
     cfg = load_config(HANG)
+    # rigid lines: with flex compensation a wrong tension also moves the geometry check
+    # recovers (test_flex_compensation_is_undone covers that)
+    cfg = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, line_stiffness_n=None))
     job = pipeline.plan_toolpaths(pipeline.toolpaths_from_points(helix((0.05, 0.0, 0.3))), cfg,
                                   rate_hz=cfg.output.rate_hz)
     blocks = list(pipeline.iter_samples(job))
@@ -160,7 +163,7 @@ def test_flex_compensation_is_undone(hang_plan):
 @pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["csv", "mcap"])
 def test_hangprinter_file_from_the_writers_passes(hang_plan, tmp_path, fmt):
-    """The project's CSV (tension1_n ..) and MCAP (cable_tension) writers: the tensions are
+    """The project's CSV (t1_n ..) and MCAP (cable_tension) writers: the tensions are
     read and checked, and one message with a tension missing is refused."""
     import importlib
 
@@ -191,7 +194,7 @@ def test_hangprinter_file_from_the_writers_passes(hang_plan, tmp_path, fmt):
     if fmt == "csv":
         text = path.read_text().splitlines()
         head = text[0].split(",")
-        drop = head.index("tension4_n")
+        drop = head.index("t4_n")
         cut = [",".join(c for j, c in enumerate(line.split(",")) if j != drop) for line in text]
         part = tmp_path / "part.csv"
         part.write_text("\n".join(cut) + "\n")

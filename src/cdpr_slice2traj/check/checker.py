@@ -231,8 +231,8 @@ class _Checker:
             slack, rule = (None, "-") if limit is None else \
                 _slack(self.cfg, kind, limit, mode, scale is not None)
             if key == "written_tension_force":
-                rule += (" + |a_(k+1) - a_(k-1)| / 2 + |p'''| dt / 2 (the acceleration's "
-                         "change across the stencil)")
+                rule += (" + |a_(k+1) - a_(k-1)| / 2 + max |p'''| of k-1..k+1 dt / 2 "
+                         "(the acceleration's change across the stencil)")
 
             self.q.append(Quantity(key, name, unit, kind, limit, slack, rule,
                                    newtons_per=self.cfg.robot.mass_kg if unit == "N/kg" else None))
@@ -375,7 +375,9 @@ class _Checker:
         |a_(k+1) - a_(k-1)|: half of that change is allowed on top. It leaves a_k itself
         out, so one wrong tension is not excused by its own jump. A jerk j that turns within
         an interval bends the acceleration off the line by up to |dj| dt / 4 <= j dt / 2:
-        that is allowed too, j the checker's jerk reading |p'''| at the sample."""
+        that is allowed too, j the largest of the checker's jerk readings |p'''| at the
+        sample and its two neighbours (a jerk that turns within an interval, a short bend
+        of the path passed at speed, reads small at the sample between its two halves)."""
         c = slice(2 * self.h, P.shape[1] - 2 * self.h)
         q = self._q
         Tc = T[:, c]
@@ -385,7 +387,10 @@ class _Checker:
         a = implied_accel(P[:, s], self.A, self.cfg.gravity_z_mps2, T[:, s])
         r = acc - (a[:, :-2] + 4.0 * a[:, 1:-1] + a[:, 2:]) * (1.0 / 6.0)
         span = a[:, 2:] - a[:, :-2]
-        extra = 0.5 * (np.sqrt(np.einsum("ij,ij->j", span, span)) + self.dt * jerk)
+        near = jerk.copy()
+        np.maximum(near[1:], jerk[:-1], out=near[1:])
+        np.maximum(near[:-1], jerk[1:], out=near[:-1])
+        extra = 0.5 * (np.sqrt(np.einsum("ij,ij->j", span, span)) + self.dt * near)
         self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
                      where, extra=extra)
 
