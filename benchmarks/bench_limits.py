@@ -45,13 +45,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from shared_prints import gcode_dir
+
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 CONFIG = REPO / "configs" / "laval-3dof.yaml"
 PAPER_CSV = REPO / "samples" / "paper_path.csv"
-SHARED = Path("/work/shared/gcode")
 REVERSAL_RATE_HZ = 1000.0
 REVERSAL_SWING = 10.0
 SLOW_MPS = 1e-3
@@ -309,12 +310,11 @@ def main(argv=None):
         rows["helix"] = path_case(helix_points(), cfg, args.rate)
         rows["12 corners"] = path_case(corner_points(), cfg, args.rate)
     if args.files is None:
-        files = sorted(p for p in SHARED.iterdir() if p.is_file() and p.suffix.lower() != ".md") \
-            if SHARED.is_dir() else []
+        files = sorted(p for p in gcode_dir().iterdir() if p.is_file() and p.suffix.lower() != ".md")
     elif args.files == ["none"]:
         files = []
     else:
-        files = [SHARED / f for f in args.files]
+        files = [gcode_dir() / f for f in args.files]
     for p in files:
         r = print_case(p, args.rate, args.lines, args.jobs)
         if r is not None:

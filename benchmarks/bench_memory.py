@@ -39,6 +39,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from shared_prints import largest_print
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "laval-3dof.yaml"
 
@@ -87,16 +89,6 @@ _Z_WORD = re.compile(r"([Zz])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
 _MOVE = re.compile(r"^\s*(?:[Nn]\d+\s*)?[Gg]0*[01](?!\d)")
 
 
-def shared_dir() -> Path:
-    for d in (REPO.parent / "shared", Path("/work/shared")):
-        if (d / "gcode").is_dir():
-            return d
-    sys.exit("no shared/gcode beside the repository or at /work/shared/gcode")
-
-
-def largest_print() -> Path:
-    files = [p for p in (shared_dir() / "gcode").iterdir() if p.suffix == ".gcode"]
-    return max(files, key=lambda p: p.stat().st_size)
 
 
 def _shift_z(line: str, dz: float) -> str:

@@ -24,11 +24,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from shared_prints import gcode_dir
+
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-SHARED = REPO.parent / "shared" / "gcode"
 CONFIGS = ("hangprinter-4", "suspended-4")
 # a point well inside each workspace (robot frame, m) and the box the paths are scaled into
 PLACES = {"hangprinter-4": ((-0.05, -0.15, 0.3), 0.4), "suspended-4": ((0.0, 0.0, 1.6), 0.6)}
@@ -86,9 +87,9 @@ def inputs(args, cfg_name: str, up: bool, work: Path):
         np.savetxt(path, make(centre, size, up), delimiter=",", header="x,y,z", comments="",
                    fmt="%.9f")
         yield name, path
-    if args.files == "none" or not SHARED.is_dir():
+    if args.files == "none":
         return
-    for g in sorted(SHARED.glob("*.gcode")):
+    for g in sorted(gcode_dir().glob("*.gcode")):
         if args.lines:
             cut = work / g.name
             with g.open("rb") as fh:

@@ -31,20 +31,12 @@ import sys
 import time
 from pathlib import Path
 
+from shared_prints import largest_print
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "laval-3dof.yaml"
 
 
-def shared_dir() -> Path:
-    for d in (REPO.parent / "shared", Path("/work/shared")):
-        if (d / "gcode").is_dir():
-            return d
-    sys.exit("no shared/gcode beside the repository or at /work/shared/gcode")
-
-
-def largest_print() -> Path:
-    files = [p for p in (shared_dir() / "gcode").iterdir() if p.suffix == ".gcode"]
-    return max(files, key=lambda p: p.stat().st_size)
 
 
 def centred_config(cfg, moves, z_m):

@@ -45,6 +45,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from shared_prints import gcode_dir
+
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "configs" / "laval-3dof.yaml"
 
@@ -67,11 +69,6 @@ print(json.dumps(out))
 """
 
 
-def gcode_dir() -> Path:
-    for d in (REPO.parent / "shared" / "gcode", Path("/work/shared/gcode")):
-        if d.is_dir():
-            return d
-    sys.exit("no shared/gcode beside the repository or at /work/shared/gcode")
 
 
 def child_env() -> dict:

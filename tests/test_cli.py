@@ -26,6 +26,7 @@ from click.testing import CliRunner
 from cdpr_slice2traj.check.checker import check_trajectory
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
+from shared_data import shared_gcode_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "laval-3dof.yaml"
@@ -38,11 +39,6 @@ SMALL_PATH = [(0.0, 0.0, 4.5), (0.1, 0.0, 4.5), (0.1, 0.1, 4.6)]   # an L, split
 FLOAT9 = re.compile(rb"^-?\d+\.\d{9}$")
 LIMITED = ("speed", "accel", "tension_min", "tension_max", "static_tension_min",
            "static_tension_max", "step", "fk_residual")
-
-
-def shared_gcode() -> Path:
-    here = ROOT.parent / "shared" / "gcode"
-    return here if here.is_dir() else Path("/work/shared/gcode")
 
 
 @pytest.fixture(autouse=True)
@@ -361,7 +357,7 @@ def test_quiet(small_csv, tmp_path):
 # ---------------------------------------------------------------------------- interrupts
 
 def _big_input() -> Path:
-    big = shared_gcode() / "cura_slicer.gcode"
+    big = (shared_gcode_dir() or ROOT) / "cura_slicer.gcode"
     if not big.exists():
         pytest.skip(f"needs {big} (shared/gcode is not here) for a long-running plan")
     return big

@@ -45,6 +45,7 @@ from cdpr_slice2traj.frontend.segment import segment
 from cdpr_slice2traj.types import TRAVEL
 from cdpr_slice2traj.frontend.workspace import (fitting_translation, static_workspace_violations,
                                        workspace_extent)
+from shared_data import shared_gcode_dir
 
 pytestmark = [pytest.mark.shared_data, pytest.mark.slow]
 
@@ -61,15 +62,10 @@ MUST_PASS = ("speed", "accel", "tangential_jerk", "tension_min", "tension_max",
              "static_tension_min", "static_tension_max", "step", "fk_residual")
 
 
-def shared_dir() -> Path | None:
-    for d in (ROOT.parent / "shared" / "gcode", Path("/work/shared/gcode")):
-        if d.is_dir():
-            return d
-    return None
 
 
 def shared_files() -> list:
-    d = shared_dir()
+    d = shared_gcode_dir()
     if d is None:
         return [pytest.param(None, marks=pytest.mark.skip(
             reason=f"no shared G-code directory ({ROOT.parent / 'shared' / 'gcode'} or "

@@ -22,6 +22,7 @@ from click.testing import CliRunner
 from cdpr_slice2traj.check.checker import check_trajectory
 from cdpr_slice2traj.cli import main
 from cdpr_slice2traj.config import load_config
+from shared_data import shared_gcode_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -110,9 +111,7 @@ def test_golden_files_respect_the_limits(name):
 
 def test_excerpts_match_their_sources(tmp_path):
     """The excerpts are exactly what tests/data/make_excerpts.py cuts from shared/gcode."""
-    src = ROOT.parent / "shared" / "gcode"
-    if not src.is_dir():
-        src = Path("/work/shared/gcode")
+    src = shared_gcode_dir() or ROOT
     if not (src / "cura_slicer.gcode").exists():
         pytest.skip(f"the full G-code files are not here ({src}); cannot rebuild the excerpts")
     spec = importlib.util.spec_from_file_location("make_excerpts", DATA / "make_excerpts.py")

@@ -19,6 +19,7 @@ from cdpr_slice2traj.frontend.gcode import MOTION, parse_gcode
 from cdpr_slice2traj.frontend.pathcsv import read_path_csv
 from cdpr_slice2traj.frontend.segment import segment
 from cdpr_slice2traj.output.assemble import chunk_samples
+from shared_data import shared_gcode_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 1000.0
@@ -75,10 +76,10 @@ DEFAULT_PREFIX = 1500
 
 
 def shared_prints() -> list:
-    for d in (ROOT.parent / "shared" / "gcode", Path("/work/shared/gcode")):
-        if d.is_dir():
-            return [pytest.param(p, id=p.name) for p in sorted(d.iterdir())
-                    if p.is_file() and p.suffix.lower() == ".gcode"]
+    d = shared_gcode_dir()
+    if d is not None:
+        return [pytest.param(p, id=p.name) for p in sorted(d.iterdir())
+                if p.is_file() and p.suffix.lower() == ".gcode"]
     return [pytest.param(None, marks=pytest.mark.skip(reason="no shared G-code directory"))]
 
 

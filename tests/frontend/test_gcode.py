@@ -18,15 +18,16 @@ from cdpr_slice2traj.frontend.lexer import parse_number
 from cdpr_slice2traj.errors import GcodeError, InputError
 from cdpr_slice2traj.frontend.gcode import (DWELL, E_ONLY, FLAG_ARC, FLAG_G0, FLAG_VERTEX, MOTION,
                                    Moves, parse_gcode, parse_gcode_file)
+from shared_data import shared_gcode_dir
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def shared_gcode() -> Path:
-    for d in (REPO.parent / "shared" / "gcode", Path("/work/shared/gcode")):
-        if d.is_dir():
-            return d
-    pytest.skip("shared/gcode samples not available")
+    d = shared_gcode_dir()
+    if d is None:
+        pytest.skip("shared/gcode samples not available")
+    return d
 
 
 def sample(name: str) -> Path:

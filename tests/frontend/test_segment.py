@@ -5,7 +5,6 @@ import importlib
 import dataclasses
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +17,7 @@ from cdpr_slice2traj.frontend.segment import (DWELL, E_ONLY, FLAG_ARC, FLAG_G0, 
 from cdpr_slice2traj.types import BOUNDARY, FILL, TRAVEL
 
 from cdpr_slice2traj.frontend.gcode import Moves, parse_gcode_file
+from shared_data import shared_gcode_dir
 
 CFG_TEXT = """
 robot:
@@ -266,14 +266,6 @@ def test_exact_flags():
 
 # --------------------------------------------------------------------------- real files
 
-def _shared_dir() -> Path | None:
-    repo_root = Path(__file__).resolve().parents[2]
-    for d in (repo_root.parent / "shared" / "gcode", Path("/work/shared/gcode")):
-        if d.is_dir():
-            return d
-    return None
-
-
 def test_constants_match_the_parser():
     gcode = importlib.import_module("cdpr_slice2traj.frontend.gcode")
     assert (gcode.MOTION, gcode.E_ONLY, gcode.DWELL) == (MOTION, E_ONLY, DWELL)
@@ -291,7 +283,7 @@ EXPECT = {  # file: (boundary, fill, travel) path counts must all be > 0 where T
 
 @pytest.mark.parametrize("fname", sorted(EXPECT))
 def test_real_gcode_files_segment_sanely(fname):
-    d = _shared_dir()
+    d = shared_gcode_dir()
     if d is None or not (d / fname).exists():
         pytest.skip("shared G-code samples not present")
     mv = parse_gcode_file(d / fname)

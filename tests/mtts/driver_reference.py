@@ -41,7 +41,8 @@ if str(TESTS) not in sys.path:
     sys.path.insert(0, str(TESTS))
 
 from conftest import circle_arc, make_config, subpaths_of  # noqa: E402
-from test_e2e_shared_gcode import placed_config, prefix, shared_dir  # noqa: E402
+from shared_data import shared_gcode_dir  # noqa: E402
+from test_e2e_shared_gcode import placed_config, prefix  # noqa: E402
 
 from cdpr_slice2traj import pipeline  # noqa: E402
 from cdpr_slice2traj.mtts.planner import plan_subpaths  # noqa: E402
@@ -125,7 +126,7 @@ def plan_paper_csv(*, keep_stages: bool = False):
 
 def plan_gcode(name: str, whole: bool, *, keep_stages: bool = False):
     """The plans of a shared print (its e2e prefix, or the whole file)."""
-    path = shared_dir() / name
+    path = shared_gcode_dir() / name
     data = path.read_bytes() if whole else prefix(path)[0]
     with tempfile.TemporaryDirectory() as tmp:
         _, cfg, _ = placed_config(data, name, Path(tmp))

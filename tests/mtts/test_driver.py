@@ -87,13 +87,13 @@ WHOLE_PRINTS_ENV = "CDPR_WHOLE_PRINTS"
 
 
 def _gcode_cases():
-    if ref.shared_dir() is None:
+    if ref.shared_gcode_dir() is None:
         return [pytest.param(None, None, marks=pytest.mark.skip(reason="no shared G-code"))]
     out = []
     for name, parts in sorted(DIGESTS["gcode"].items()):
         for part in sorted(parts):
-            marks = [] if (ref.shared_dir() / name).is_file() else \
-                [pytest.mark.skip(reason=f"{name} absent from {ref.shared_dir()}")]
+            marks = [] if (ref.shared_gcode_dir() / name).is_file() else \
+                [pytest.mark.skip(reason=f"{name} absent from {ref.shared_gcode_dir()}")]
             if part == "whole" and not os.environ.get(WHOLE_PRINTS_ENV):
                 marks.append(pytest.mark.skip(reason=f"whole print: minutes; set {WHOLE_PRINTS_ENV}=1"))
             out.append(pytest.param(name, part, id=f"{name}-{part}", marks=marks))

@@ -17,6 +17,7 @@ import pytest
 
 from cdpr_slice2traj import pipeline
 from test_sampled_jerk import as_written, team_reading
+from shared_data import shared_gcode_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 FILES = ("screw.gcode", "cura_slicer.gcode")
@@ -34,7 +35,7 @@ def _e2e():
 @pytest.mark.parametrize("name", FILES)
 def test_print_keeps_jerk_and_tension(name):
     e2e = _e2e()
-    d = e2e.shared_dir()
+    d = shared_gcode_dir()
     if d is None or not (d / name).is_file():
         pytest.skip(f"no shared {name}")
     data = e2e.prefix(d / name)[0]

@@ -196,9 +196,9 @@ def test_real_file_fill_within_tolerance():
     importlib.import_module("cdpr_slice2traj.frontend.gcode")
     from cdpr_slice2traj.frontend.gcode import parse_gcode_file
     from cdpr_slice2traj.frontend.segment import segment
-    from frontend.test_segment import _shared_dir
+    from shared_data import shared_gcode_dir
 
-    d = _shared_dir()
+    d = shared_gcode_dir()
     if d is None or not (d / "cura_slicer.gcode").exists():
         pytest.skip("shared G-code samples not present")
     mv = parse_gcode_file(d / "cura_slicer.gcode")
