@@ -232,7 +232,9 @@ class _Checker:
                 _slack(self.cfg, kind, limit, mode, scale is not None)
             if key == "written_tension_force":
                 rule += (" + |a_(k+1) - a_(k-1)| / 2 + max |p'''| of k-1..k+1 dt / 2 "
-                         "(the acceleration's change across the stencil)")
+                         "(the acceleration's change across the stencil) + |a_(k+1) - 2 a_k + "
+                         "a_(k-1)| / 3 of the read accelerations (a velocity change within one "
+                         "sample)")
 
             self.q.append(Quantity(key, name, unit, kind, limit, slack, rule,
                                    newtons_per=self.cfg.robot.mass_kg if unit == "N/kg" else None))
@@ -377,7 +379,12 @@ class _Checker:
         an interval bends the acceleration off the line by up to |dj| dt / 4 <= j dt / 2:
         that is allowed too, j the largest of the checker's jerk readings |p'''| at the
         sample and its two neighbours (a jerk that turns within an interval, a short bend
-        of the path passed at speed, reads small at the sample between its two halves)."""
+        of the path passed at speed, reads small at the sample between its two halves). A
+        velocity change within one sample (a bend a few microns long) cannot be resolved
+        at all: the written tension is its mean over the sample, the positions read it
+        spread over three samples, and the two differ by up to a third of the second
+        difference of the read accelerations |a_(k+1) - 2 a_k + a_(k-1)| (zero to the
+        jerk's change wherever the motion is resolved): allowed too."""
         c = slice(2 * self.h, P.shape[1] - 2 * self.h)
         q = self._q
         Tc = T[:, c]
@@ -390,7 +397,11 @@ class _Checker:
         near = jerk.copy()
         np.maximum(near[1:], jerk[:-1], out=near[1:])
         np.maximum(near[:-1], jerk[1:], out=near[:-1])
-        extra = 0.5 * (np.sqrt(np.einsum("ij,ij->j", span, span)) + self.dt * near)
+        w = slice(c.start - 2, c.stop + 2)
+        read = np.diff(P[:, w], 2, axis=1) / (self.dt * self.dt)
+        bend = np.diff(read, 2, axis=1)
+        extra = (0.5 * (np.sqrt(np.einsum("ij,ij->j", span, span)) + self.dt * near)
+                 + np.sqrt(np.einsum("ij,ij->j", bend, bend)) / 3.0)
         self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
                      where, extra=extra)
 

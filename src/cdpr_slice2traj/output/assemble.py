@@ -71,16 +71,20 @@ class _Columns:
 def subpath_samples(plan: Plan, j: int, rate_hz: float):
     """Local samples of subpath j at i / rate, i = 0 .. n-1 (its end is the next start).
 
-    Returns (n, pos (n, 3), speed (n,), acc (n, 3), e (n,), line (n,)).
+    Returns (n, pos (n, 3), speed (n,), acc (n, 3), e (n,), line (n,)); acc is the mean
+    acceleration over each sample's interval (see _chunk_samples).
     """
     t_prof, s_prof, v_prof = plan.law(j)
     n = int(round(plan.duration_s[j] * rate_hz))
     law = timelaw.time_law(s_prof, v_prof, t_prof)
     t = np.arange(n) / rate_hz
-    s, sd, sdd, _ = timelaw.sample(law, t)
-    pos, d1, d2 = evaluate(plan.geom, j, s, with_derivatives=True)
+    s, sd, _, _ = timelaw.sample(law, t)
+    pos, d1, _ = evaluate(plan.geom, j, s, with_derivatives=True)
     speed = np.linalg.norm(d1, axis=1) * np.abs(sd)
-    acc = d1 * sdd[:, None] + d2 * (sd * sd)[:, None]
+    th = np.clip((np.arange(n + 1) - 0.5) / rate_hz, t_prof[0], t_prof[-1])
+    sh, sdh, _, _ = timelaw.sample(law, th)
+    vel = evaluate(plan.geom, j, sh, with_derivatives=True)[1] * sdh[:, None]
+    acc = np.diff(vel, axis=0) / np.maximum(np.diff(th), 1e-300)[:, None]
     a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
     knots = plan.geom.s_m[a:b]
     e = np.interp(s, knots, plan.sub.e_mm[a:b])
@@ -122,27 +126,45 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
         tq = np.empty(n)
         for i in range(n):
             tq[i] = min(max(i / rate, tk[0]), tk[-1])
-        s, sd, sdd, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
+        s, sd, _, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
         knots = s_knots[a:b]
         e_sub = np.interp(s, knots, e_mm[a:b])
         seg = np.searchsorted(knots, s, side="right")
         r0 = start[j]
+        d1 = np.zeros((n, 3))
         if b - a < 2:
             pos[r0:r0 + n] = points[a]
-            d1 = np.zeros((n, 3))
-            d2 = np.zeros((n, 3))
         else:
-            d1 = np.empty((n, 3))
-            d2 = np.empty((n, 3))
-            eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, d2)
+            eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, np.empty((n, 3)))
+        _interval_accelerations(tk, prof_s[k0:k1], prof_v[k0:k1], rate, points, u, s_knots, d2u,
+                                a, b, acc[r0:r0 + n])
         for i in range(n):
             r = r0 + i
             speed[r] = np.sqrt(d1[i, 0] ** 2 + d1[i, 1] ** 2 + d1[i, 2] ** 2) * abs(sd[i])
-            for c in range(3):
-                acc[r, c] = d1[i, c] * sdd[i] + d2[i, c] * (sd[i] * sd[i])
             e[r] = e_sub[i]
             ln[r] = line[a + min(max(seg[i], 1), b - a - 1)]
     return start, pos, speed, acc, e, ln
+
+
+@nb.njit(cache=True)
+def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, out):
+    """The mean acceleration (n, 3) over each sample's interval [t - dt/2, t + dt/2] (within
+    the subpath's time) into ``out``: the velocity change the controller makes while it holds
+    the sample. The writers' tensions come from it: a bend shorter than a sample (a few
+    microns of path at speed) makes the instantaneous acceleration spike at the one sample
+    that lands in it, which the positions around it do not show."""
+    n = len(out)
+    th = np.empty(n + 1)
+    for i in range(n + 1):
+        th[i] = min(max((i - 0.5) / rate, tk[0]), tk[-1])
+    sh, sdh, _, _ = eval_hermite(tk, sk, vk, th)
+    d1 = np.zeros((n + 1, 3))
+    if b - a >= 2:
+        eval_arcs(points, u, s_knots, d2u, a, b, sh, np.empty((n + 1, 3)), d1, np.empty((n + 1, 3)))
+    for i in range(n):
+        h = th[i + 1] - th[i]
+        for c in range(3):
+            out[i, c] = (d1[i + 1, c] * sdh[i + 1] - d1[i, c] * sdh[i]) / h if h > 0.0 else 0.0
 
 
 def cable_tension(cfg) -> Tension | None:
