@@ -40,6 +40,8 @@ INF = np.inf
 # small kinks where a sweep meets its ceiling with short windows (with ramps at the full
 # limit on both sides of a kink, only a long and slow window could)
 SWEEP_JERK_MARGIN = 0.95
+# a sweep's step budget: far above any subpath's (1 ms steps: 5.5 h of motion)
+MAX_SWEEP_STEPS = 20_000_000
 
 
 @nb.njit(cache=True, inline="always")
@@ -290,7 +292,7 @@ def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt,
 
 
 @nb.njit(cache=True)
-def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_r, max_steps):
+def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
     """One time-domain sweep from rest. Returns (s, v), s increasing along the path.
 
     Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
@@ -307,7 +309,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     first_touch = -1.0
     following = False
     L = s_grid[b - 1] - s_grid[a]
-    # grown as needed: a buffer sized for max_steps costs more to map than a short
+    # grown as needed: a buffer sized for MAX_SWEEP_STEPS costs more to map than a short
     # subpath takes to plan
     out_r = np.empty(1024)
     out_v = np.empty(1024)
@@ -323,10 +325,10 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     for q in range(len(cx)):
         x_top = max(x_top, cx[q])
     floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
-    for _ in range(max_steps):
+    for _ in range(MAX_SWEEP_STEPS):
         if n + 24 > len(out_r):
-            out_r = _grown(out_r, n)
-            out_v = _grown(out_v, n)
+            out_r = _grown(out_r, 2 * len(out_r))
+            out_v = _grown(out_v, 2 * len(out_v))
         sg = s_grid[a] + (L - r if reverse else r)
         i = _grid_index(s_grid, a, b, i, sg)
         # the stretch this step covers (ahead by a little more than it can reach)
@@ -404,7 +406,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         if v_new < 0.0:
             v_new = 0.0
         r_new = r + 0.5 * (v + v_new) * dt + (acc - a_new) * dt * dt / 12.0
-        xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
+        xc, _, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
         touched = False
         following = False
         if v_new * v_new > xc:
@@ -413,7 +415,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 first_touch = r
             touched = True
             x_here, _, _ = _ceil(cs, cx, kc, (L - r) if reverse else r)
-            if snap and v * v >= x_here * (1.0 - 1e-9) - 1e-12:
+            if v * v >= x_here * (1.0 - 1e-9) - 1e-12:
                 # on the ceiling: step onto its own next knot (its equal-time samples)
                 q = _next_knot(cs, r, L, reverse)
                 if q >= 0:
@@ -431,7 +433,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 else:
                     r_new = L
                     v_new = 0.0
-            elif snap:
+            else:
                 # below it: end the step where the free motion meets the ceiling
                 t_lo = 0.0
                 t_hi = dt
@@ -458,13 +460,6 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                     else:
                         r_new = (L - cs[q]) if reverse else cs[q]
                         v_new = min(np.sqrt(max(cx[q], 0.0)), v + max(a_new, 0.0) * dt)
-            else:
-                for _it in range(3):   # follow the ceiling
-                    v_new = np.sqrt(max(xc, 0.0))
-                    r_new = r + 0.5 * (v + v_new) * dt
-                    xc, slope, kc = _ceil(cs, cx, kc, (L - r_new) if reverse else r_new)
-                v_new = min(v_new, np.sqrt(max(xc, 0.0)))
-                a_new = (v_new - v) / dt
         if touched and r_new >= splice_r and r_new < L - 1e-12:
             out_r[n] = r_new
             out_v[n] = v_new
@@ -506,8 +501,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
         n += 1
         r, v, acc = r_new, v_new, a_new
     if n + len(cs) + 2 > len(out_r):
-        out_r = _grown(out_r, n, n + len(cs) + 2)
-        out_v = _grown(out_v, n, n + len(cs) + 2)
+        out_r = _grown(out_r, max(2 * len(out_r), n + len(cs) + 2))
+        out_v = _grown(out_v, max(2 * len(out_v), n + len(cs) + 2))
     if first_touch >= 0.0 and r >= splice_r and out_r[n - 1] < L:
         # take the ceiling's own knots from here to the end (forward sweeps only),
         # scaled to the speed reached so there is no jump (a uniformly slower stop
@@ -539,10 +534,10 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
 
 
 @nb.njit(cache=True)
-def _grown(buf, n, at_least=0):
-    """A copy of buf[:n] in a buffer twice as long (or at_least)."""
-    out = np.empty(max(2 * len(buf), at_least))
-    out[:n] = buf[:n]
+def _grown(buf, size):
+    """buf copied into the start of a new buffer of ``size`` (>= len(buf))."""
+    out = np.empty(size)
+    out[:len(buf)] = buf
     return out
 
 
@@ -563,27 +558,26 @@ def _drop_rest_runs(s, v):
     return s[keep], v[keep]
 
 
-def _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, reverse, splice_r, max_steps):
+def _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, reverse, splice_r):
     j = np.inf if jerk is None else float(jerk)
     return _sweep(bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, s_grid, a, b,
                   np.ascontiguousarray(ceil_s, float), np.ascontiguousarray(ceil_v, float) ** 2,
-                  float(dt_s), j, reverse, True, float(splice_r), max_steps)
+                  float(dt_s), j, reverse, float(splice_r))
 
 
-def end_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, max_steps=20_000_000):
+def end_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk):
     """(s, v, tail_start_s) of the reverse sweep from rest at the end of rows a:b.
 
     tail_start_s: where the sweep first met its ceiling; beyond it (to the end) the curve
     is a pure jerk-limited stop.
     """
-    s, v, touch = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, True, np.inf, max_steps)
+    s, v, touch = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, True, np.inf)
     L = s_grid[b - 1] - s_grid[a]
     return s, v, L - touch
 
 
-def forward_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, splice_from_s=np.inf,
-                  max_steps=20_000_000):
+def forward_curve(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, splice_from_s=np.inf):
     """(s, v) of the forward sweep from rest under (ceil_s, ceil_v); from its first touch
     of the ceiling beyond ``splice_from_s`` it takes the ceiling's knots to the end."""
-    s, v, _ = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, False, splice_from_s, max_steps)
+    s, v, _ = _call(bounds, s_grid, a, b, ceil_s, ceil_v, dt_s, jerk, False, splice_from_s)
     return s, v

@@ -107,6 +107,10 @@ def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign, bnd):
 # JCON spreads the kinks whose time-law reading exceeds the limit x (1 + this)
 JCON_TOL = 0.05
 
+# JCON's passes over the profile and its widest window (samples)
+JCON_ITERATIONS = 12
+JCON_MAX_WINDOW = 4000
+
 # samples at each end JCON leaves alone: the sweeps start and stop there at the jerk
 # limit from rest, and a window reaching a resting end cannot be sampled faithfully
 END_GUARD = 8
@@ -141,7 +145,7 @@ def _same_side(sgn0, a, eps):
 
 
 @nb.njit(cache=True)
-def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign, bnd):
+def _find_window(s, v, ss, vv, acc, k, K, jmax, eps, allow_sign, bnd):
     """Smallest acceptable window around sample k: (ka, kb, T, A, B, C, D) or ka < 0."""
     # the smallest window spans the whole stencil that read the excess at k: the third
     # difference of grid 0 reads samples k-1 .. k+2 and that of the half-step grid the
@@ -155,7 +159,7 @@ def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign, bnd
     sg_b = _sign(acc[min(k + 4, K)], eps)
     left_open = True
     right_open = True
-    while kb - ka <= max_window:
+    while kb - ka <= JCON_MAX_WINDOW:
         ok, T, A, B, C, D = _try_window(s, v, ss, vv, acc, ka, kb, jmax, 24, allow_sign, bnd)
         if ok:
             return ka, kb, T, A, B, C, D
@@ -183,12 +187,12 @@ def _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps, allow_sign, bnd
 
 
 @nb.njit(cache=True)
-def _jcon(s, v, dt, jmax, tol, max_iter, max_window, bnd):
+def _jcon(s, v, dt, jmax, tol, bnd):
     """JCON on (s, v); bnd = (A, B, C, Q, R, s_grid, a, b): the bounds of rows a:b, which
     every window keeps (a == b: none)."""
     unresolved = 0
     eps = 1e-6
-    for _ in range(max_iter):
+    for _ in range(JCON_ITERATIONS):
         tk = knot_times(s, v)
         total = tk[-1]
         if not np.isfinite(total):
@@ -220,11 +224,13 @@ def _jcon(s, v, dt, jmax, tol, max_iter, max_window, bnd):
             if abs(jerk[k]) <= limit or k <= taken_until:
                 k += 1
                 continue
-            ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window, eps,
-                                                 False, bnd)
-            if ka < 0:
-                ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, max_window,
-                                                     eps, True, bnd)
+            # one sign first, then a sign change allowed (looped: a literal flag would
+            # compile _find_window once for each)
+            for allow_sign in (False, True):
+                ka, kb, T, A, B, C, D = _find_window(s, v, ss, vv, acc, k, K, jmax, eps,
+                                                     allow_sign, bnd)
+                if ka >= 0:
+                    break
             if ka < 0:
                 unresolved += 1
                 k += 1
@@ -277,8 +283,7 @@ def no_bounds():
 
 
 def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: float | None,
-         tol: float = JCON_TOL, max_iter: int = 12, max_window: int = 4000, *, bounds=None,
-         s_grid=None, rows=(0, 0)):
+         tol: float = JCON_TOL, *, bounds=None, s_grid=None, rows=(0, 0)):
     """Jerk-spread profile (s, v) and the number of violations left unresolved; with
     ``bounds`` (bounds.Bounds), ``s_grid`` (M,) and ``rows`` (a, b) of the subpath, every
     window keeps them."""
@@ -288,7 +293,7 @@ def jcon(s_m: np.ndarray, v_mps: np.ndarray, dt_s: float, tangential_jerk_mps3: 
         bounds.A, bounds.B, bounds.C, bounds.Q, bounds.R, np.ascontiguousarray(s_grid, float),
         int(rows[0]), int(rows[1]))
     return _jcon(np.ascontiguousarray(s_m, float), np.ascontiguousarray(v_mps, float), float(dt_s),
-                 float(tangential_jerk_mps3), float(tol), int(max_iter), int(max_window), bnd)
+                 float(tangential_jerk_mps3), float(tol), bnd)
 
 
 # --- the secondary technique -----------------------------------------------------------
@@ -427,7 +432,7 @@ SCURVE_MARGIN = 1.0 - 1e-6
 
 
 @nb.njit(cache=True)
-def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
+def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max):
     """(time, x = v^2 cap, acceleration cap) of the secondary technique's fastest S-curve
     for rows a:b; time inf if none fits, or if even cruising at the envelope's lowest
     speed takes longer than ``t_max``. Costs one pass over the rows per speed cap, not
@@ -455,7 +460,7 @@ def secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, t_max=np.inf):
 def secondary(A, B, C, Q, R, a, b, L, x_env, jmax):
     """The secondary technique's profile (s, v, t) for rows a:b, or an empty one if none
     fits."""
-    best_t, best_x, best_a = secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax)
+    best_t, best_x, best_a = secondary_choice(A, B, C, Q, R, a, b, L, x_env, jmax, np.inf)
     return chosen_scurve(L, best_t, best_x, best_a, jmax)
 
 

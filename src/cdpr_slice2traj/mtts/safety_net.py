@@ -92,7 +92,8 @@ def _best_reshape(rows, geom, phys, steps, task, dur):
     for q, f in enumerate(RESHAPE_JERK):
         if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
             break
-        rs, rv, rt, _, _, _ = shape(rows, geom.s, task, phys.jerk * f, steps, False)
+        # np.bool_: a literal False would compile shape a second time
+        rs, rv, rt, _, _, _ = shape(rows, geom.s, task, phys.jerk * f, steps, np.bool_(False))
         T = rt[-1]
         if not np.isfinite(T) or T <= 0.0:
             continue

@@ -53,7 +53,8 @@ def check_reading(P, dt):
     elsewhere: the larger of the stride-h reading and the 1-sample reading over
     (1 + ONE_SAMPLE_TOL)."""
     jt = stride_reading(P, dt, stride(dt))
-    j1 = stride_reading(P, dt, 1)
+    # np.int64: a literal 1 would compile stride_reading a second time
+    j1 = stride_reading(P, dt, np.int64(1))
     for k in range(len(jt)):
         jt[k] = max(jt[k], j1[k] / (1.0 + ONE_SAMPLE_TOL))
     return jt

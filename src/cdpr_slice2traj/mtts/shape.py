@@ -11,12 +11,6 @@ from .jcon import _jcon
 from .profile import knot_times
 from .secondary import _unbeatable_secondary, _use_secondary
 
-# a sweep's step budget: far above any subpath's (1 ms steps: 5.5 h of motion)
-MAX_SWEEP_STEPS = 20_000_000
-# JCON's iterations and its widest window (knots)
-JCON_ITERATIONS = 12
-JCON_MAX_WINDOW = 4000
-
 
 @nb.njit(cache=True)
 def lifted(xb, env):
@@ -43,11 +37,12 @@ def arest(rows, s_all, a, b, ceiling, dt, jmax):
     reverse curve (a jerk-limited stop) to the end."""
     s = s_all[a:b]
     cv = np.sqrt(np.maximum(ceiling, 0.0))
+    # np.bool_: a literal True or False would compile the sweep once for each
     es, ev, touch = _sweep(rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b, s, cv * cv, dt,
-                           jmax, True, True, np.inf, MAX_SWEEP_STEPS)
+                           jmax, np.bool_(True), np.inf)
     tail = (s_all[b - 1] - s_all[a]) - touch
     fs, fv, _ = _sweep(rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b, es, ev * ev, dt,
-                       jmax, False, True, tail, MAX_SWEEP_STEPS)
+                       jmax, np.bool_(False), tail)
     return fs, fv
 
 
@@ -71,8 +66,8 @@ def shape(rows, s_all, task, jmax, steps, record):
     ms = fs if record else empty
     mv = fv if record else empty
     if jmax < np.inf:
-        js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol, JCON_ITERATIONS,
-                             JCON_MAX_WINDOW, (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
+        js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol,
+                             (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
         L = s_all[b - 1] - s_all[a]
         rs, rv, rt, left = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
         return rs, rv, rt, left, ms, mv
