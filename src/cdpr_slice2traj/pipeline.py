@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__
 from .output.assemble import Totals, cable_tension, lines_of, samples as _samples
 from .config import Config, check_rate_hz
-from .errors import InputError, PlanningError
+from .errors import CdprError, InputError, PlanningError
 from .frontend.encoding import read_input
 from .frontend.pathcsv import read_path_rows
 from .mtts.pathsplit import Subpaths, pathsplit
@@ -107,10 +107,22 @@ def _run_chunks(work, jobs, fn):
     more than one of each, else in this process."""
     if jobs > 1 and len(work) > 1:
         import multiprocessing as mp
+        _warm_up(work[0], fn)
         with mp.get_context("fork").Pool(min(jobs, len(work)), initializer=_worker_init) as pool:
             yield from pool.imap(fn, work)
     else:
         yield from map(fn, work)
+
+
+def _warm_up(args, fn):
+    """fn on the first subpath of a chunk, in this process: the workers fork with the
+    planner's kernels compiled (first run) or loaded from the cache, not each doing it
+    again. Its plan is not used; an error in it is the chunk's, which its worker reports."""
+    sub, *rest = args
+    try:
+        fn((sub.take(0, 1), *rest))
+    except CdprError:
+        pass
 
 
 def toolpaths_from_points(points_m: np.ndarray, rows: np.ndarray | None = None) -> Toolpaths:
