@@ -274,6 +274,46 @@ def _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax, reverse):
 
 
 @nb.njit(cache=True)
+def _top_bounds(A, B, C, Q, R, a, b, x_top, reverse):
+    """Per row a:b, a lower bound of the upper u edge (the sweep's direction) at any x in
+    [0, x_top], or -inf where the row is empty or unbounded at an end: the feasible
+    (u, x) set of a row is convex, so the edge is concave in x and least at an end, and
+    finite at both ends it is finite between."""
+    out = np.empty(b - a)
+    for i in range(a, b):
+        lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
+        lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
+        finite = np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1) and np.isfinite(hi1)
+        if lo0 > hi0 or lo1 > hi1 or not finite:
+            out[i - a] = -INF
+        else:
+            out[i - a] = min(-lo0, -lo1) if reverse else min(hi0, hi1)
+    return out
+
+
+@nb.njit(cache=True)
+def _ahead_clear(s_grid, a, b, i, sg, v, acc, dt, a_new, x_top, reverse, top_min):
+    """Whether _bound_ahead surely leaves a_new as it is (so the sweep may skip it, the
+    most of a step's cost): every row its look-ahead can read allows a_new at any x up to
+    x_top (_top_bounds; a bound linear between two such rows does too), and the speeds it
+    projects stay within x_top."""
+    T = AHEAD_STEPS * dt
+    ap = max(acc, 0.0)
+    vp = v + ap * T
+    if vp * vp > x_top:
+        return False
+    d = v * T + 0.5 * ap * T * T
+    k0 = _grid_index(s_grid, a, b, i, max(sg - d, s_grid[a]) if reverse else sg)
+    k1 = _grid_index(s_grid, a, b, k0, sg if reverse else min(sg + d, s_grid[b - 1]))
+    # room for round-off in the blend between knots
+    need = a_new + 1e-9 * (1.0 + abs(a_new))
+    for k in range(k0, k1 + 2):
+        if top_min[k - a] < need:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
 def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt, reverse):
     """The largest u in [a_lo, a_hi] within the bounds on s0..s1 (_step_interval) at the
     speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held)."""
@@ -323,6 +363,7 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     for q in range(len(cx)):
         x_top = max(x_top, cx[q])
     floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
+    top_min = _top_bounds(A, B, C, Q, R, a, b, x_top, reverse)
     for _ in range(max_steps):
         if n + 24 > len(out_r):
             out_r = _grown(out_r, n)
@@ -367,7 +408,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 amin = amax
             if a_new > amax:
                 a_new = amax
-        if jmax < INF and a_new > amin:
+        if jmax < INF and a_new > amin and not _ahead_clear(s_grid, a, b, i, sg, v, acc, dt, a_new,
+                                                            x_top, reverse, top_min):
             a_new = min(a_new, _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax,
                                             reverse))
         if a_new < amin:

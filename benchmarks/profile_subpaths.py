@@ -1,0 +1,294 @@
+"""Where a print's planning time goes: per stage and per subpath outcome (issue 14).
+
+    python benchmarks/profile_subpaths.py FILE -c placed.yaml [--lines N] [--json out.json]
+
+Runs the front end and PATHSPLIT as ``cdpr-plan`` does, then plans the streamed chunks
+(20,000 points each) stage by stage: the whole-chunk stages of planner.plan_subpaths
+(geometry, bounds, VCON, ACON) timed as they are, and every subpath through a Python
+copy of driver._plan_one whose steps call the same compiled kernels (shape's AREST,
+JCON, secondary technique; the planner's check and its repairs; the safety net's jerk
+reading, reshapes and S-curves), each timed. Per subpath it records its cost, print
+time, length and outcome, and prints the time per stage, per outcome class, and the
+share of the costliest 1 % / 10 % of subpaths. Each kernel call from Python costs a few
+microseconds of argument unboxing more than in the compiled loop; the durations match
+the driver's (with --reference the sum is printed beside plan_subpaths' own).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from cdpr_slice2traj.config import load_config
+from cdpr_slice2traj.mtts import driver, safety_net as sn, shape as sh
+from cdpr_slice2traj.mtts.acon import acon
+from cdpr_slice2traj.mtts.bounds import build_bounds
+from cdpr_slice2traj.mtts.geometry import fit_geometry
+from cdpr_slice2traj.mtts.jcon import JCON_TOL, _jcon, secondary
+from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
+from cdpr_slice2traj.mtts.pathsplit import pathsplit
+from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.sampled_jerk import SAMPLED_JERK_TOL
+from cdpr_slice2traj.mtts.secondary import _unbeatable_secondary, _use_secondary
+from cdpr_slice2traj.mtts.verify import CHECK_TOL, planning_bounds
+from cdpr_slice2traj.mtts.vcon import vcon
+from cdpr_slice2traj.pipeline import _STREAM_CHUNK_POINTS, _chunks, toolpaths_from_gcode
+
+clock = time.process_time
+
+
+class Timer:
+    """CPU seconds and calls per stage name, for the whole run and the current subpath."""
+
+    def __init__(self):
+        self.total = defaultdict(float)
+        self.calls = defaultdict(int)
+        self.sub = defaultdict(float)
+
+    def run(self, name, fn, *args):
+        t0 = clock()
+        out = fn(*args)
+        dt = clock() - t0
+        self.total[name] += dt
+        self.calls[name] += 1
+        self.sub[name] += dt
+        return out
+
+
+def shape(tm, ctx, rows, s_all, task, jmax, steps, info):
+    """shape.shape, step by step (record off): (s, v, t, left)."""
+    a, b = task.a, task.b
+    ss, sv, st, ok = tm.run(f"{ctx}.unbeatable", _unbeatable_secondary, rows, s_all, a, b,
+                            task.env, jmax, steps.dt)
+    if ok:
+        info[f"{ctx}_unbeatable"] = info.get(f"{ctx}_unbeatable", 0) + 1
+        return ss, sv, st, 0
+    fs, fv = tm.run(f"{ctx}.arest", sh.arest, rows, s_all, a, b, task.ceiling, steps.dt, jmax)
+    js, jv, left = tm.run(f"{ctx}.jcon", _jcon, fs, fv, steps.dt, jmax, steps.jcon_tol,
+                          sh.JCON_ITERATIONS, sh.JCON_MAX_WINDOW,
+                          (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
+    info[f"{ctx}_jcon_left"] = info.get(f"{ctx}_jcon_left", 0) + int(left)
+    L = s_all[b - 1] - s_all[a]
+    rs, rv, rt, left2 = tm.run(f"{ctx}.use_secondary", _use_secondary, rows, task, L, jmax,
+                               steps.dt, js, jv, left)
+    if rs is not js:
+        info[f"{ctx}_secondary"] = info.get(f"{ctx}_secondary", 0) + 1
+    return rs, rv, rt, int(left2)
+
+
+def best_reshape(tm, rows, geom, phys, steps, task, dur, info):
+    """safety_net._best_reshape, step by step."""
+    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
+    best = (None, None, None, math.inf)
+    for q, f in enumerate(sn.RESHAPE_JERK):
+        if q > 0 and dur > sn.RESHAPE_ALL_UP_TO_S:
+            break
+        info["reshapes"] = info.get("reshapes", 0) + 1
+        rs, rv, rt, _ = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
+        T = rt[-1]
+        if not np.isfinite(T) or T <= 0.0:
+            continue
+        if sn.to_quantum(rv, rt, steps.quantum)[2] >= best[3]:
+            continue
+        rv2, rt2, d2, bad_s, o2 = tm.run("net.check", sn.checked, geom, phys, steps, task.a,
+                                         task.b, rs, rv, rt)
+        if o2 < 0:
+            o2 = tm.run("net.jerk_reading", sn.jerk_reading, geom, task.a, task.b,
+                        (rs, rv2, rt2), steps.quantum, limit)
+        if o2 == 0 and len(bad_s) == 0:
+            best = (rs, rv2, rt2, d2)
+            info["reshape_ok_f"] = f
+    return best
+
+
+def safety(tm, rows, geom, phys, steps, task, law, dur, over, info):
+    """safety_net.safety_net, step by step: (duration, still over, fell back)."""
+    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
+    a, b = task.a, task.b
+    if over < 0:
+        over = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law, steps.quantum, limit)
+    if over == 0:
+        return dur, 0, False
+    info["net_entered"] = 1
+    _, _, _, best_d = best_reshape(tm, rows, geom, phys, steps, task, dur, info)
+    L = geom.s[b - 1] - geom.s[a]
+    for f in sn.FALLBACK_JERK:
+        ss, sv, st = tm.run("net.scurve", secondary, rows.A, rows.B, rows.C, rows.Q, rows.R,
+                            a, b, L, task.env, phys.jerk * f)
+        if len(ss) < 2:
+            break
+        sv2, st2, d2 = sn.to_quantum(sv, st, steps.quantum)
+        if d2 >= best_d:
+            break
+        info["scurves_read"] = info.get("scurves_read", 0) + 1
+        if tm.run("net.scurve_reading", sn.jerk_reading, geom, a, b, (ss, sv2, st2),
+                  steps.quantum, limit) == 0:
+            best_d = d2
+            info["scurve_ok"] = 1
+            break
+    if best_d < math.inf:
+        return best_d, 0, True
+    return dur, over, False
+
+
+def plan_one(tm, rows, geom, phys, steps, task, info):
+    """driver._plan_one, step by step: (duration, unresolved, fell back)."""
+    js, jv, jt, left = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
+    over = -1
+    own_env = False
+    for _ in range(steps.repair_rounds):
+        T = jt[-1]
+        if not np.isfinite(T) or T <= 0.0:
+            break
+        _, _, _, bad_s, over = tm.run("check", sn.checked, geom, phys, steps, task.a, task.b,
+                                      js, jv, jt)
+        if len(bad_s) == 0:
+            break
+        over = -1
+        if not own_env:
+            task = Task(task.a, task.b, task.env.copy(), task.ceiling)
+            own_env = True
+        task = tm.run("repair.acon", driver._repaired, rows, geom.s, task, js, jv, bad_s)
+        js, jv, jt, left = shape(tm, "repair", rows, geom.s, task, phys.jerk, steps, info)
+        info["repairs"] = info.get("repairs", 0) + 1
+    T = jt[-1]
+    if not np.isfinite(T) or T <= 0.0:
+        return -1.0, left, False
+    sv, st, dur = sn.to_quantum(jv, jt, steps.quantum)
+    dur, over, fell = safety(tm, rows, geom, phys, steps, task, (js, sv, st), dur, over, info)
+    info["jcon_left_final"] = 0 if fell else left
+    return dur, (0 if fell else left + over), fell
+
+
+def plan_chunk(tm, sub, cfg, quantum, records, jcon_tol=JCON_TOL):
+    dt = cfg.planner.time_step_s
+    geom = tm.run("chunk.geometry", fit_geometry, sub.points_m, sub.offsets)
+    bounds = tm.run("chunk.bounds", lambda: planning_bounds(build_bounds(geom, sub.speed_cap_mps,
+                                                                         cfg)))
+    x_env, _ = tm.run("chunk.vcon", vcon, bounds, sub.offsets)
+    x_acon, _ = tm.run("chunk.acon", acon, bounds, x_env, geom.s_m, sub.offsets, None)
+    steps = Steps(float(dt), float(quantum), float(jcon_tol), 3)
+    rows, g, phys = rows_of(bounds), geom_of(geom), physics_of(cfg, CHECK_TOL)
+    off = np.asarray(sub.offsets, np.int64)
+    for j in range(sub.n):
+        a, b = int(off[j]), int(off[j + 1])
+        tm.sub.clear()
+        t0 = clock()
+        task = Task(a, b, x_env, sh.lifted(x_acon[a:b], x_env[a:b]))
+        info = {}
+        dur, left, fell = plan_one(tm, rows, g, phys, steps, task, info)
+        records.append({"cpu": clock() - t0, "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
+                        "pts": b - a, "left": int(left), "fell": bool(fell), **info,
+                        "stages": dict(tm.sub)})
+
+
+def outcome(r):
+    """A subpath's class: how its planning ended."""
+    if r.get("shape_unbeatable"):
+        base = "unbeatable S-curve"
+    elif r.get("shape_secondary"):
+        base = "sweeps -> secondary S-curve"
+    else:
+        base = "sweeps + JCON"
+    if r.get("net_entered"):
+        if r.get("scurve_ok"):
+            base += " | net: S-curve fallback"
+        elif r["fell"]:
+            base += " | net: reshape fallback"
+        else:
+            base += " | net: unresolved"
+    elif r.get("jcon_left_final"):
+        base += " | JCON windows unresolved"
+    if r.get("repairs"):
+        base += " | repaired"
+    return base
+
+
+def report(tm, recs, chunk_cpu, total_cpu, ref_dur):
+    cpu = np.array([r["cpu"] for r in recs])
+    dur = np.array([r["dur"] for r in recs])
+    print(f"\nsubpaths {len(recs)}, print time {dur.sum():.1f} s (plan_subpaths: {ref_dur:.1f} s, if --reference), "
+          f"CPU {total_cpu:.2f} s = {total_cpu * 1e3 / dur.sum():.3f} ms/s "
+          f"(whole-chunk stages {chunk_cpu:.2f} s, per subpath {cpu.sum():.2f} s)")
+    print(f"\n{'stage':<24} {'CPU s':>8} {'share':>6} {'calls':>8}")
+    for name in sorted(tm.total, key=tm.total.get, reverse=True):
+        print(f"{name:<24} {tm.total[name]:>8.2f} {tm.total[name] / total_cpu:>6.1%} "
+              f"{tm.calls[name]:>8}")
+    groups = defaultdict(list)
+    for r in recs:
+        groups[outcome(r)].append(r)
+    print(f"\n{'outcome':<58} {'n':>6} {'CPU s':>7} {'share':>6} {'print s':>8} {'ms/s':>7}")
+    for name, rs in sorted(groups.items(), key=lambda kv: -sum(r["cpu"] for r in kv[1])):
+        c = sum(r["cpu"] for r in rs)
+        d = sum(r["dur"] for r in rs)
+        print(f"{name:<58} {len(rs):>6} {c:>7.2f} {c / total_cpu:>6.1%} {d:>8.1f} "
+              f"{c * 1e3 / max(d, 1e-9):>7.2f}")
+    order = np.argsort(-cpu)
+    for frac in (0.001, 0.01, 0.1):
+        n = max(1, int(round(frac * len(recs))))
+        top = order[:n]
+        print(f"costliest {frac:.1%} ({n} subpaths): {cpu[top].sum():.2f} s CPU = "
+              f"{cpu[top].sum() / cpu.sum():.1%}, print {dur[top].sum():.1f} s = "
+              f"{dur[top].sum() / dur.sum():.1%}")
+    print("\ncost vs print time (per subpath duration bin):")
+    edges = [0, 0.05, 0.2, 1, 5, 20, 1e9]
+    for lo, hi in zip(edges, edges[1:]):
+        m = (dur >= lo) & (dur < hi)
+        if m.any():
+            print(f"  {lo:>5g}..{hi:<5g} s: {m.sum():>6} subpaths, CPU {cpu[m].sum():>7.2f} s, "
+                  f"print {dur[m].sum():>8.1f} s, {cpu[m].sum() * 1e3 / dur[m].sum():>6.2f} ms/s, "
+                  f"CPU per subpath {cpu[m].mean() * 1e3:.2f} ms")
+    print("\ncostliest 10 subpaths:")
+    for i in order[:10]:
+        r = recs[i]
+        st = sorted(r["stages"].items(), key=lambda kv: -kv[1])[:4]
+        print(f"  #{i}: {r['cpu']:.3f} s, {r['dur']:.2f} s print, {r['len'] * 1e3:.1f} mm, "
+              f"{r['pts']} pts, {outcome(r)}; " + ", ".join(f"{k} {v:.3f}" for k, v in st))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("gcode")
+    ap.add_argument("-c", "--config", required=True)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--lines", type=int, default=0, help="only the first N lines (0: all)")
+    ap.add_argument("--reference", action="store_true",
+                    help="also run plan_subpaths on each chunk (untimed) to compare durations")
+    ap.add_argument("--jcon-tol", type=float, default=JCON_TOL,
+                    help="JCON's relative jerk slack (what-if; the planner's is JCON_TOL)")
+    ap.add_argument("--json", default=None, help="write the per-subpath records here")
+    args = ap.parse_args(argv)
+    cfg = load_config(args.config)
+    data = Path(args.gcode).read_bytes()
+    if args.lines:
+        data = b"\n".join(data.split(b"\n")[:args.lines])
+    tp, _ = toolpaths_from_gcode(data, cfg, args.gcode)
+    quantum = 1.0 / args.rate
+    if cfg.planner.time_step_s > quantum:
+        quantum = math.ceil(cfg.planner.time_step_s * args.rate - 1e-9) / args.rate
+    tm = Timer()
+    sub = tm.run("pathsplit", pathsplit, tp, math.radians(cfg.planner.beta_max_deg),
+                 cfg.planner.segment_length_m)
+    recs, ref_dur = [], 0.0
+    for a, b in _chunks(sub, _STREAM_CHUNK_POINTS):
+        part = sub.take(a, b)
+        plan_chunk(tm, part, cfg, quantum, recs, args.jcon_tol)
+        if args.reference:
+            ref_dur += float(plan_subpaths(part, cfg, quantum_s=quantum).duration_s.sum())
+    chunk_cpu = sum(v for k, v in tm.total.items() if k.startswith("chunk.") or k == "pathsplit")
+    # the reference plan_subpaths calls are not part of the profile
+    total = chunk_cpu + sum(r["cpu"] for r in recs)
+    report(tm, recs, chunk_cpu, total, ref_dur)
+    if args.json:
+        Path(args.json).write_text(json.dumps(recs))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
