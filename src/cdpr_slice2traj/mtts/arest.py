@@ -273,42 +273,37 @@ def _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax, reverse):
     return top
 
 
-@nb.njit(cache=True)
-def _top_bounds(A, B, C, Q, R, a, b, x_top, reverse):
-    """Per row a:b, a lower bound of the upper u edge (the sweep's direction) at any x in
-    [0, x_top], or -inf where the row is empty or unbounded at an end: the feasible
-    (u, x) set of a row is convex, so the edge is concave in x and least at an end, and
-    finite at both ends it is finite between."""
-    out = np.empty(b - a)
-    for i in range(a, b):
-        lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
-        lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
-        finite = np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1) and np.isfinite(hi1)
-        if lo0 > hi0 or lo1 > hi1 or not finite:
-            out[i - a] = -INF
-        else:
-            out[i - a] = min(-lo0, -lo1) if reverse else min(hi0, hi1)
-    return out
-
-
-@nb.njit(cache=True)
-def _ahead_clear(s_grid, a, b, i, sg, v, acc, dt, a_new, x_top, reverse, top_min):
-    """Whether _bound_ahead surely leaves a_new as it is (so the sweep may skip it, the
-    most of a step's cost): every row its look-ahead can read allows a_new at any x up to
-    x_top (_top_bounds; a bound linear between two such rows does too), and the speeds it
-    projects stay within x_top."""
-    T = AHEAD_STEPS * dt
-    ap = max(acc, 0.0)
-    vp = v + ap * T
-    if vp * vp > x_top:
+@nb.njit(cache=True, inline="always")
+def _allows(A, B, C, Q, R, k, x0, x1, reverse, need):
+    """Whether row k allows u = need in the sweep's direction at every x in [x0, x1]: the
+    feasible (u, x) set of a row is convex, so the upper u edge is concave in x and least
+    at an end (finite at both ends, it is finite between)."""
+    lo0, hi0 = u_interval(A, B, C, Q, R, k, x0)
+    lo1, hi1 = u_interval(A, B, C, Q, R, k, x1)
+    if not (np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1) and np.isfinite(hi1)):
         return False
-    d = v * T + 0.5 * ap * T * T
+    if lo0 > hi0 or lo1 > hi1:
+        return False
+    up = min(-lo0, -lo1) if reverse else min(hi0, hi1)
+    return up >= need
+
+
+@nb.njit(cache=True)
+def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse):
+    """Whether _bound_ahead surely leaves a_new as it is, so the sweep may skip it (the
+    most of a step's cost): every row its look-ahead can read allows a_new at every speed
+    it projects (a bound linear between two such rows does too)."""
+    T = AHEAD_STEPS * dt
+    v1 = v + acc * T
+    x0 = max(min(v, v1), 0.0) ** 2
+    x1 = max(v, v1) ** 2
+    d = v * T + 0.5 * max(acc, 0.0) * T * T
     k0 = _grid_index(s_grid, a, b, i, max(sg - d, s_grid[a]) if reverse else sg)
     k1 = _grid_index(s_grid, a, b, k0, sg if reverse else min(sg + d, s_grid[b - 1]))
     # room for round-off in the blend between knots
     need = a_new + 1e-9 * (1.0 + abs(a_new))
     for k in range(k0, k1 + 2):
-        if top_min[k - a] < need:
+        if not _allows(A, B, C, Q, R, k, x0, x1, reverse, need):
             return False
     return True
 
@@ -363,7 +358,6 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
     for q in range(len(cx)):
         x_top = max(x_top, cx[q])
     floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
-    top_min = _top_bounds(A, B, C, Q, R, a, b, x_top, reverse)
     for _ in range(max_steps):
         if n + 24 > len(out_r):
             out_r = _grown(out_r, n)
@@ -408,8 +402,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, snap, splice_
                 amin = amax
             if a_new > amax:
                 a_new = amax
-        if jmax < INF and a_new > amin and not _ahead_clear(s_grid, a, b, i, sg, v, acc, dt, a_new,
-                                                            x_top, reverse, top_min):
+        if jmax < INF and a_new > amin and not _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v,
+                                                            acc, dt, a_new, reverse):
             a_new = min(a_new, _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax,
                                             reverse))
         if a_new < amin:
