@@ -91,7 +91,7 @@ def test_the_progress_line_says_when_kernels_compile():
     the progress line; a call that compiles nothing leaves it alone."""
     import numba
     seen = []
-    bar = type("Bar", (), {"status": lambda self, text: seen.append(text)})()
+    bar = type("Bar", (), {"note": lambda self, text: seen.append(text)})()
 
     @numba.njit
     def fresh(x):
@@ -106,13 +106,23 @@ def test_the_progress_line_says_when_kernels_compile():
     assert seen == [cli_mod.COMPILE_NOTE]
 
 
+def test_the_compile_note_is_one_line_in_a_pipe_and_none_when_quiet(capsys):
+    for quiet, want in ((False, f"cdpr-plan: {cli_mod.COMPILE_NOTE}\n"), (True, "")):
+        bar = cli_mod._Progress(enabled=False, quiet=quiet)
+        bar.note(cli_mod.COMPILE_NOTE)
+        bar.note(cli_mod.COMPILE_NOTE)
+        assert capsys.readouterr().err == want
+
+
 def test_no_progress_into_a_pipe_or_a_file(tmp_path):
     res = subprocess.run([sys.executable, "-m", "cdpr_slice2traj.cli", str(EXCERPT), "-c",
                           str(GOLDEN_CONFIG), "-o", str(tmp_path / "o.csv")],
                          capture_output=True, timeout=180)
     assert res.returncode == 0, res.stderr
     assert b"\r" not in res.stderr and b"planning [" not in res.stderr
-    assert res.stderr.startswith(b"cdpr-plan ")
+    # a cold kernel cache adds the compile note's line before the summary
+    err = res.stderr.replace(f"cdpr-plan: {cli_mod.COMPILE_NOTE}\n".encode(), b"")
+    assert err.startswith(b"cdpr-plan ")
 
 
 def test_progress_follows_planning_and_writing(monkeypatch, tmp_path):

@@ -193,7 +193,7 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         rf = outs.add(report_path, binary=False) if report_path else None
         data, name = read_input("-", "G-code") if input == "-" else (None, input)
         n_jobs = _jobs(jobs, pipeline.default_jobs())
-        bar = _Progress(enabled=not quiet and _stderr_is_tty())
+        bar = _Progress(enabled=not quiet and _stderr_is_tty(), quiet=quiet)
         bar.status(f"reading {name} ...")
         with _compile_note(bar):
             # streamed: each chunk is planned, sampled, written and dropped in turn, so
@@ -268,9 +268,9 @@ COMPILE_NOTE = ("compiling the planner's kernels: once after install or upgrade,
 
 @contextlib.contextmanager
 def _compile_note(bar):
-    """While numba compiles a kernel (a first run: nothing cached yet), the progress line
-    says so, so the wait is not silent. Only this process draws it: forked pool workers
-    inherit the listener but not the terminal line."""
+    """While numba compiles a kernel (a first run: nothing cached yet), stderr says so, so
+    the wait is not silent. Only this process says it: forked pool workers inherit the
+    listener but not the terminal line."""
     from numba.core import event
 
     pid = os.getpid()
@@ -278,7 +278,7 @@ def _compile_note(bar):
     class _Note(event.Listener):
         def on_start(self, ev):
             if os.getpid() == pid:
-                bar.status(COMPILE_NOTE)
+                bar.note(COMPILE_NOTE)
 
         def on_end(self, ev):
             pass
@@ -294,10 +294,13 @@ def _compile_note(bar):
 class _Progress:
     """Progress on stderr, only when it is a terminal (and not with -q): a status line
     while reading and planning, then a bar while the samples are made and written
-    (the sampling is lazy, so the bar follows both). Nothing at all otherwise."""
+    (the sampling is lazy, so the bar follows both). Otherwise only a note, once, as a
+    line of its own (unless quiet)."""
 
-    def __init__(self, enabled: bool):
+    def __init__(self, enabled: bool, quiet: bool = False):
         self.enabled = enabled
+        self.quiet = quiet
+        self.noted = False
 
     def _draw(self, text: str):
         if self.enabled:
@@ -307,6 +310,15 @@ class _Progress:
 
     def status(self, text: str):
         self._draw(text)
+
+    def note(self, text: str):
+        """A status that a pipe or a log file sees too: a line on stderr, once."""
+        if self.enabled:
+            self._draw(text)
+        elif not self.quiet and not self.noted:
+            sys.stderr.write(f"cdpr-plan: {text}\n")
+            sys.stderr.flush()
+        self.noted = True
 
     def planning(self, done: int, total: int, n_subpaths: int):
         frac = done / total if total else 1.0
