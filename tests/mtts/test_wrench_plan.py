@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 RATE = 1000.0
 DT = 1.0 / RATE
 REL_TOL = 0.02
-TENSION_TOL = 0.05          # N/kg, as the checker's
+TENSION_TOL = 0.002         # N/kg: check.tension_tol_npkg's default
 
 BOX8 = """robot:
   anchors_m:
