@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__
 from .output.assemble import Totals, cable_tension, lines_of, samples as _samples
 from .config import Config, check_rate_hz
-from .errors import CdprError, InputError, PlanningError
+from .errors import CdprError, InputError
 from .frontend.encoding import read_input
 from .frontend.pathcsv import read_path_rows
 from .mtts.pathsplit import Subpaths, pathsplit
@@ -135,10 +135,9 @@ def toolpaths_from_points(points_m: np.ndarray, rows: np.ndarray | None = None) 
 # Bounds on what one run holds in memory at once, checked from the front end's output
 # before anything of that size is made (the figures: about 100 bytes a point or sample)
 MAX_PATH_POINTS = 1 << 24         # path points after PATHSPLIT's resampling, all held
-MAX_DWELL_SAMPLES = 1 << 24       # samples of one dwell (made as one block)
-MAX_CHUNK_SAMPLES = 1 << 25       # samples of one planned chunk (made as one block)
+MAX_DWELL_SAMPLES = 1 << 24       # samples of one dwell (a typo's year of waiting, refused)
 _CHUNK_POINTS = 200_000           # path points per planned chunk
-_STREAM_CHUNK_POINTS = 20_000     # the same, streamed (at 1 kHz)
+_STREAM_CHUNK_POINTS = 20_000     # the same, streamed
 
 
 def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, rows: bool = False) -> None:
@@ -244,9 +243,9 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     target = (_CHUNK_POINTS if jobs <= 1 else
               min(_CHUNK_POINTS, max(2_000, len(sub.points_m) // (16 * jobs) + 1)))
     if stream:
-        # a streamed chunk's profiles and samples are what is held in memory: keep them
-        # small, the smaller the higher the rate
-        target = min(target, max(1, int(_STREAM_CHUNK_POINTS * min(1.0, 1000.0 / rate))))
+        # a streamed chunk's plan is what is held in memory (its samples are made a
+        # window at a time): keep it small
+        target = min(target, _STREAM_CHUNK_POINTS)
     work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
     report = progress or (lambda done, total, n: None)
     report(0, len(work), int(sub.n))
@@ -266,22 +265,10 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     return job
 
 
-def _bounded(plans, rate_hz: float, name: str):
-    """The plans, each refused before it is sampled if its samples would not fit
-    :data:`MAX_CHUNK_SAMPLES`."""
-    for plan in plans:
-        n = float(np.sum(np.ceil(np.asarray(plan.duration_s, float) * rate_hz)))
-        if not n <= MAX_CHUNK_SAMPLES:
-            raise PlanningError(f"one stretch of the print takes {n / rate_hz:.6g} s, {n:.3g} "
-                                f"samples at {rate_hz:g} Hz, more than the limit of "
-                                f"{MAX_CHUNK_SAMPLES} made at once; lower the rate", file=name)
-        yield plan
-
-
 def iter_samples(job: Job, block_size: int = 65536) -> Iterator[SampleBlock]:
     """Controller-rate samples of the whole job, streamed in blocks."""
     cfg = job.cfg
-    yield from _samples(_bounded(iter(job.plans), job.rate_hz, job.name), job.toolpaths, job.rate_hz,
+    yield from _samples(iter(job.plans), job.toolpaths, job.rate_hz,
                         cfg.anchors(), cfg.robot.mass_kg, cfg.gravity_z_mps2,
                         block_size=block_size, totals=job.totals, lines=lines_of(cfg),
                         tension=cable_tension(cfg))

@@ -93,51 +93,62 @@ def subpath_samples(plan: Plan, j: int, rate_hz: float):
     return n, pos, speed, acc, e, line
 
 
-def chunk_samples(plan: Plan, rate_hz: float):
-    """subpath_samples of every subpath of the plan in one compiled pass: (start (S + 1,)
-    sample offsets, pos (N, 3), speed (N,), acc (N, 3), e (N,), line (N,))."""
+def chunk_samples(plan: Plan, rate_hz: float, g0: int = 0, g1: int | None = None):
+    """subpath_samples of every subpath of the plan, concatenated, in one compiled pass:
+    (start (S + 1,) sample offsets, pos, speed, acc, e, line) of the samples g0 .. g1 - 1
+    (default all N): (g1 - g0, 3), (g1 - g0,), ... Each sample is evaluated alone, so a
+    window of them is what the whole pass gives there."""
     g, sub = plan.geom, plan.sub
     return _chunk_samples(plan.prof_s, plan.prof_v, plan.prof_t,
                           np.asarray(plan.prof_off, np.int64),
                           np.asarray(plan.duration_s, float), float(rate_hz), g.points_m, g.u_m,
                           g.s_m, g.d2u, np.asarray(sub.offsets, np.int64),
                           np.ascontiguousarray(sub.e_mm, float),
-                          np.ascontiguousarray(sub.line, np.int64))
+                          np.ascontiguousarray(sub.line, np.int64), g0, -1 if g1 is None else g1)
 
 
 @nb.njit(cache=True)
 def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u, s_knots, d2u,
-                   offsets, e_mm, line):
+                   offsets, e_mm, line, g0, g1):
     n_sub = len(offsets) - 1
     start = np.zeros(n_sub + 1, np.int64)
     for j in range(n_sub):
         start[j + 1] = start[j] + int(round(durations[j] * rate))
-    N = start[n_sub]
+    if g1 < 0:
+        g1 = start[n_sub]
+    N = g1 - g0
     pos = np.empty((N, 3))
     speed = np.empty(N)
     acc = np.empty((N, 3))
     e = np.empty(N)
     ln = np.empty(N, np.int64)
-    for j in range(n_sub):
+    for j in range(max(np.searchsorted(start, g0, side="right") - 1, 0), n_sub):
+        if start[j] >= g1:
+            break
+        # the local samples i0 .. i1 - 1 of subpath j that fall in the window
+        i0 = max(g0 - start[j], 0)
+        i1 = min(g1, start[j + 1]) - start[j]
+        n = i1 - i0
+        if n <= 0:
+            continue
         k0, k1 = prof_off[j], prof_off[j + 1]
         a, b = offsets[j], offsets[j + 1]
-        n = start[j + 1] - start[j]
         tk = prof_t[k0:k1]
         tq = np.empty(n)
         for i in range(n):
-            tq[i] = min(max(i / rate, tk[0]), tk[-1])
+            tq[i] = min(max((i0 + i) / rate, tk[0]), tk[-1])
         s, sd, _, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
         knots = s_knots[a:b]
         e_sub = np.interp(s, knots, e_mm[a:b])
         seg = np.searchsorted(knots, s, side="right")
-        r0 = start[j]
+        r0 = start[j] + i0 - g0
         d1 = np.zeros((n, 3))
         if b - a < 2:
             pos[r0:r0 + n] = points[a]
         else:
             eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, np.empty((n, 3)))
         _interval_accelerations(tk, prof_s[k0:k1], prof_v[k0:k1], rate, points, u, s_knots, d2u,
-                                a, b, acc[r0:r0 + n])
+                                a, b, i0, acc[r0:r0 + n])
         for i in range(n):
             r = r0 + i
             speed[r] = np.sqrt(d1[i, 0] ** 2 + d1[i, 1] ** 2 + d1[i, 2] ** 2) * abs(sd[i])
@@ -147,16 +158,17 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
 
 
 @nb.njit(cache=True)
-def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, out):
+def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, i0, out):
     """The mean acceleration (n, 3) over each sample's interval [t - dt/2, t + dt/2] (within
-    the subpath's time) into ``out``: the velocity change the controller makes while it holds
-    the sample. The writers' tensions come from it: a bend shorter than a sample (a few
-    microns of path at speed) makes the instantaneous acceleration spike at the one sample
-    that lands in it, which the positions around it do not show."""
+    the subpath's time) into ``out``, for the local samples i0 .. i0 + n - 1: the velocity
+    change the controller makes while it holds the sample. The writers' tensions come from
+    it: a bend shorter than a sample (a few microns of path at speed) makes the
+    instantaneous acceleration spike at the one sample that lands in it, which the positions
+    around it do not show."""
     n = len(out)
     th = np.empty(n + 1)
     for i in range(n + 1):
-        th[i] = min(max((i - 0.5) / rate, tk[0]), tk[-1])
+        th[i] = min(max((i0 + i - 0.5) / rate, tk[0]), tk[-1])
     sh, sdh, _, _ = eval_hermite(tk, sk, vk, th)
     d1 = np.zeros((n + 1, 3))
     if b - a >= 2:
@@ -165,6 +177,28 @@ def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, out
         h = th[i + 1] - th[i]
         for c in range(3):
             out[i, c] = (d1[i + 1, c] * sdh[i + 1] - d1[i, c] * sdh[i]) / h if h > 0.0 else 0.0
+
+
+class _Windows:
+    """A chunk's samples made at most ``size`` at a time: a chunk (or one subpath of a
+    spiral vase) can hold hours of print, too many samples to make at once."""
+
+    def __init__(self, plan: Plan, rate_hz: float, size: int):
+        self.plan, self.rate_hz, self.size = plan, rate_hz, size
+        self.start = chunk_samples(plan, rate_hz, 0, 0)[0]
+        self.w0 = self.w1 = 0
+        self.cols = ()
+
+    def pieces(self, j: int):
+        """Subpath j's (pos, speed, acc, e, line) in pieces, in order, each within a window."""
+        i, end = int(self.start[j]), int(self.start[j + 1])
+        while i < end:
+            if i >= self.w1:
+                self.w0, self.w1 = i, min(i + self.size, int(self.start[-1]))
+                self.cols = chunk_samples(self.plan, self.rate_hz, self.w0, self.w1)[1:]
+            e = min(end, self.w1)
+            yield tuple(c[i - self.w0:e - self.w0] for c in self.cols)
+            i = e
 
 
 def cable_tension(cfg) -> Tension | None:
@@ -313,7 +347,8 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
         return blk
 
     def gap(upto_path):
-        """Dwells and events that sit before path ``upto_path`` (all remaining if None)."""
+        """Dwells and events that sit before path ``upto_path`` (all remaining if None);
+        yields the blocks filled on the way (a long dwell is made in pieces)."""
         nonlocal k, dwell_ptr, event_ptr, last
         while True:
             d_ok = dwell_ptr < len(dw.after_path) and (upto_path is None or dw.after_path[dwell_ptr] <= upto_path)
@@ -329,36 +364,40 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
             n = int(np.ceil(dw.duration_s[dwell_ptr] * rate_hz - 1e-9))
             if n > 0 and last is not None:
                 pos0, _, _ = last
-                frac = np.arange(n) / n
-                e = dw.e_start_mm[dwell_ptr] + frac * (dw.e_end_mm[dwell_ptr] - dw.e_start_mm[dwell_ptr])
-                cols.add(np.arange(k, k + n), np.repeat(pos0[None], n, 0), e,
-                         np.full(n, 2, np.int8), np.full(n, dw.line[dwell_ptr], np.int64),
-                         np.zeros(n), np.zeros((n, 3)))
-                last = (pos0, dw.e_end_mm[dwell_ptr], int(dw.line[dwell_ptr]))
+                e0, e1 = dw.e_start_mm[dwell_ptr], dw.e_end_mm[dwell_ptr]
+                line = dw.line[dwell_ptr]
+                for i0 in range(0, n, block_size):
+                    m = min(block_size, n - i0)
+                    cols.add(np.arange(k, k + m), np.repeat(pos0[None], m, 0),
+                             e0 + np.arange(i0, i0 + m) / n * (e1 - e0), np.full(m, 2, np.int8),
+                             np.full(m, line, np.int64), np.zeros(m), np.zeros((m, 3)))
+                    k += m
+                    if cols.n >= block_size:
+                        yield flush()
+                last = (pos0, e1, int(line))
                 totals.dwell_s += n / rate_hz
-                k += n
             dwell_ptr += 1
 
     for plan in plans:
         sub = plan.sub
-        start, c_pos, c_speed, c_acc, c_e, c_line = chunk_samples(plan, rate_hz)
+        windows = _Windows(plan, rate_hz, block_size)
         for j in range(sub.n):
             p = int(sub.path_index[j])
             if p != last_path:
-                gap(p)
+                yield from gap(p)
                 a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
                 pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
                 last_path = p
-            i0, i1 = int(start[j]), int(start[j + 1])
-            n = i1 - i0
-            cols.add(np.arange(k, k + n), c_pos[i0:i1], c_e[i0:i1], np.full(n, sub.kind[j], np.int8),
-                     c_line[i0:i1], c_speed[i0:i1], c_acc[i0:i1])
-            k += n
+            for c_pos, c_speed, c_acc, c_e, c_line in windows.pieces(j):
+                n = len(c_e)
+                cols.add(np.arange(k, k + n), c_pos, c_e, np.full(n, sub.kind[j], np.int8),
+                         c_line, c_speed, c_acc)
+                k += n
+                if cols.n >= block_size:
+                    yield flush()
             b = int(sub.offsets[j + 1]) - 1
             last = (sub.points_m[b], sub.e_mm[b], int(sub.line[b]))
-            if cols.n >= block_size:
-                yield flush()
-    gap(None)
+    yield from gap(None)
     if last is not None:
         pos0, e0, l0 = last
         cols.add(np.array([k]), pos0[None].copy(), np.array([e0]), np.array([2], np.int8),
