@@ -43,13 +43,14 @@ def jerk_reading(geom, a, b, law, quantum, limit):
 
 @nb.njit(cache=True)
 def _excess_at(geom, phys, a, b, law, dt, limit):
-    """(s of the samples every dt, their excess over speed, acceleration or tension, the
-    samples reading above the jerk ``limit`` or -1 if not read)."""
+    """(s of the samples every dt (with the jerk read: those exceeding a limit), their
+    excess over speed, acceleration or tension, the samples reading above the jerk
+    ``limit`` or -1 if not read)."""
     s, v, t = law
     if limit > -np.inf:
         return output_check(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt,
                             phys.anchors, phys.gravity, phys.tau_min, phys.tau_max, phys.amax,
-                            phys.vmax, phys.check_tol, limit)
+                            phys.vmax, phys.check_tol, limit, False)
     ss, ex = excess(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt, phys.anchors,
                     phys.gravity, phys.tau_min, phys.tau_max, phys.amax, phys.vmax, phys.check_tol)
     return ss, ex, -1

@@ -15,11 +15,15 @@ import dataclasses
 
 import numba as nb
 import numpy as np
+from numba.typed import List
 
 from .geometry import eval_arcs
 from .wrench import tension_excess
 from .sampled_jerk import check_reading, pad_rows, stride
 from .timelaw import eval_hermite
+
+# rows the check evaluates at once
+READ_WINDOW = 1 << 16
 
 # what the planner's check allows over a limit: relative for speed and acceleration
 # (the output holds them to 0.1 %), and for the tensions this much (N/kg: the planned
@@ -63,14 +67,14 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
 
 @nb.njit(cache=True)
 def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
-                 tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
+                 tau_min, tau_max, amax, vmax, rel_tol, jerk_limit, every=True):
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
-    samples are k dt, k = 0 .. n. Returns (s (n+1,), excess (n+1,), samples whose jerk
-    reads above ``jerk_limit``)."""
+    samples are k dt, k = 0 .. n. Returns (s, excess of the samples read (those exceeding
+    a limit only, unless ``every``), samples whose jerk reads above ``jerk_limit``)."""
     ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                     dt, anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
-                                    jerk_limit)
+                                    jerk_limit, every)
     return ss, ex, over
 
 
@@ -80,7 +84,8 @@ def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, j
     output samples, from the sample before its start to the one after its end."""
     _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                       dt, np.zeros((3, 3)), 0.0, np.full(3, -np.inf),
-                                      np.full(3, np.inf), np.inf, np.inf, 0.0, jerk_limit)
+                                      np.full(3, np.inf), np.inf, np.inf, 0.0, jerk_limit,
+                                      False)
     return worst, over
 
 
@@ -144,38 +149,69 @@ def _sample_of(idx, c):
 
 @nb.njit(cache=True)
 def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors,
-                  gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
-    """(s, excess, worst jerk reading, samples over jerk_limit) of the profile's samples
-    k dt, k = 0 .. n (those _checked_samples gives), padded with rest on both sides for
-    the reading."""
+                  gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit, every):
+    """(s, excess of the samples exceeding a limit (every sample with ``every``), worst
+    jerk reading, samples over jerk_limit) of the profile's samples k dt, k = 0 .. n (those
+    _checked_samples gives), padded with rest on both sides for the reading. Read
+    READ_WINDOW rows at a time: a subpath (a spiral vase) can last hours."""
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
-    K = n + 1
-    idx = _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K)
-    tq = np.minimum(idx * dt, t_law[-1])
-    sel_s, sel_v, sel_a, _ = eval_hermite(t_law, s_law, v_law, tq)
-    m = len(sel_s)
+    idx = _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, n + 1)
+    m = len(idx)
     h = stride(dt)
     pad = pad_rows(dt)
-    # the evaluated samples one after another, with rest before the first and after the last
-    P = np.empty((m + 2 * pad, 3))
-    ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors, gravity,
-                    tau_min, tau_max, amax, vmax, rel_tol, P[pad:pad + m])
-    for q in range(pad):
-        P[q] = P[pad]
-        P[pad + m + q] = P[pad + m - 1]
-    jt = check_reading(P, dt)
+    rows = m + 2 * pad          # the evaluated samples with pad rest rows on each side
     worst = 0.0
     over = 0
-    for q in range(-2 * h, m + 2 * h):
-        # the reading at a sample needs 2h neighbours on each side: read where they are
-        # its neighbours among the samples (the resting rows around them included: the
-        # readings whose stencils reach into the subpath from either side)
-        if _sample_of(idx, q + 2 * h) - _sample_of(idx, q - 2 * h) != 4 * h:
-            continue
-        worst = max(worst, jt[pad + q])
-        if jt[pad + q] > jerk_limit:
-            over += 1
-    return sel_s, ex, worst, over
+    out_s, out_ex = List(), List()
+    # the readings of rows 1 .. rows - 2 (the samples 2h before the first to 2h after
+    # the last), each from the rows within 2h of it
+    for r0 in range(1, rows - 1, READ_WINDOW):
+        r1 = min(r0 + READ_WINDOW, rows - 1)
+        w0, w1 = max(r0 - 2 * h, 0), min(r1 + 2 * h, rows)
+        lo, hi = _clip(w0 - pad, m), _clip(w1 - 1 - pad, m) + 1
+        tq = np.minimum(idx[lo:hi] * dt, t_law[-1])
+        sel_s, sel_v, sel_a, _ = eval_hermite(t_law, s_law, v_law, tq)
+        pos = np.empty((hi - lo, 3))
+        ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors,
+                        gravity, tau_min, tau_max, amax, vmax, rel_tol, pos)
+        P = np.empty((w1 - w0, 3))
+        for r in range(w0, w1):
+            P[r - w0] = pos[_clip(r - pad, m) - lo]
+        jt = check_reading(P, dt)
+        for r in range(r0, r1):
+            q = r - pad
+            # the reading at a sample needs 2h neighbours on each side: read where they
+            # are its neighbours among the samples (the resting rows around them
+            # included: the readings whose stencils reach into the subpath from either side)
+            if _sample_of(idx, q + 2 * h) - _sample_of(idx, q - 2 * h) != 4 * h:
+                continue
+            worst = max(worst, jt[r - w0])
+            if jt[r - w0] > jerk_limit:
+                over += 1
+        # the window's own samples
+        e0, e1 = max(r0 - pad, 0), min(r1 - pad, m)
+        keep = np.arange(e0, e1) if every else e0 + np.flatnonzero(ex[e0 - lo:e1 - lo] > 0.0)
+        out_s.append(sel_s[keep - lo])
+        out_ex.append(ex[keep - lo])
+    return _joined(out_s), _joined(out_ex), worst, over
+
+
+@nb.njit(cache=True, inline="always")
+def _clip(q, m):
+    return min(max(q, 0), m - 1)
+
+
+@nb.njit(cache=True)
+def _joined(arrays):
+    n = 0
+    for x in arrays:
+        n += len(x)
+    out = np.empty(n)
+    w = 0
+    for x in arrays:
+        out[w:w + len(x)] = x
+        w += len(x)
+    return out
 
 
 @nb.njit(cache=True)
