@@ -61,12 +61,17 @@ def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
 
     Returns (A, B, C, f) with shapes (M, 2N) and f (M, N) the static tensions.
     """
+    # each (M, ...) temporary is dropped once used: on a long subpath (a spiral vase's
+    # 600,000 points) they held 480 B a point at once
     d = cable_vectors(g.points_m, anchors_m)
     e = d / np.linalg.norm(d, axis=2, keepdims=True)              # (M, N, 3)
+    del d
     W = _inverse_of_columns(e)                                    # (M, 3, 3)
+    del e
     f = W[:, :, 2] * gravity
     wd1 = np.einsum("mij,mj->mi", W, g.d1)
     wd2 = np.einsum("mij,mj->mi", W, g.d2)
+    del W
     # lower: f - wd1 u - wd2 x >= tau_min  ->  wd1 u + wd2 x <= f - tau_min
     # upper: f - wd1 u - wd2 x <= tau_max  -> -wd1 u - wd2 x <= tau_max - f
     A = np.concatenate([wd1, -wd1], axis=1)
@@ -111,6 +116,7 @@ def cable_derivatives(g: Geometry, anchors_m):
     d = cable_vectors(g.points_m, anchors_m)
     rho = np.linalg.norm(d, axis=2)
     e = d / rho[:, :, None]
+    del d                                   # as in tension_rows
     r1 = np.einsum("mnk,mk->mn", e, g.d1)
     d1sq = np.einsum("mk,mk->m", g.d1, g.d1)
     r2 = np.einsum("mnk,mk->mn", e, g.d2) + (d1sq[:, None] - r1 ** 2) / rho
