@@ -15,7 +15,6 @@ import dataclasses
 
 import numba as nb
 import numpy as np
-from numba.typed import List
 
 from .geometry import eval_arcs
 from .wrench import tension_excess
@@ -162,7 +161,8 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
     rows = m + 2 * pad          # the evaluated samples with pad rest rows on each side
     worst = 0.0
     over = 0
-    out_s, out_ex = List(), List()
+    out_s, out_ex = np.empty(0), np.empty(0)
+    w = 0
     # the readings of rows 1 .. rows - 2 (the samples 2h before the first to 2h after
     # the last), each from the rows within 2h of it
     for r0 in range(1, rows - 1, READ_WINDOW):
@@ -191,9 +191,10 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
         # the window's own samples
         e0, e1 = max(r0 - pad, 0), min(r1 - pad, m)
         keep = np.arange(e0, e1) if every else e0 + np.flatnonzero(ex[e0 - lo:e1 - lo] > 0.0)
-        out_s.append(sel_s[keep - lo])
-        out_ex.append(ex[keep - lo])
-    return _joined(out_s), _joined(out_ex), worst, over
+        out_s = _put(out_s, w, sel_s[keep - lo])
+        out_ex = _put(out_ex, w, ex[keep - lo])
+        w += len(keep)
+    return out_s[:w], out_ex[:w], worst, over
 
 
 @nb.njit(cache=True, inline="always")
@@ -202,16 +203,14 @@ def _clip(q, m):
 
 
 @nb.njit(cache=True)
-def _joined(arrays):
-    n = 0
-    for x in arrays:
-        n += len(x)
-    out = np.empty(n)
-    w = 0
-    for x in arrays:
-        out[w:w + len(x)] = x
-        w += len(x)
-    return out
+def _put(buf, w, x):
+    """buf with x written at w, grown (doubled) if it is too short."""
+    if w + len(x) > len(buf):
+        new = np.empty(max(2 * len(buf), w + len(x)))
+        new[:w] = buf[:w]
+        buf = new
+    buf[w:w + len(x)] = x
+    return buf
 
 
 @nb.njit(cache=True)
