@@ -71,7 +71,6 @@ def shape(tm, ctx, rows, s_all, task, jmax, steps, info):
         return ss, sv, st, 0
     fs, fv = tm.run(f"{ctx}.arest", sh.arest, rows, s_all, a, b, task.ceiling, steps.dt, jmax)
     js, jv, left = tm.run(f"{ctx}.jcon", _jcon, fs, fv, steps.dt, jmax, steps.jcon_tol,
-                          sh.JCON_ITERATIONS, sh.JCON_MAX_WINDOW,
                           (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
     info[f"{ctx}_jcon_left"] = info.get(f"{ctx}_jcon_left", 0) + int(left)
     L = s_all[b - 1] - s_all[a]

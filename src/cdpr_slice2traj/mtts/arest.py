@@ -214,15 +214,18 @@ def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
     step (a knot counts as an end reaches it: no stairs at the grid's spacing). Empty:
     span_interval's hardest braking over the knots around. ``i``: a grid search hint."""
     k0 = _grid_index(s_grid, a, b, i, s0)
-    k1 = _grid_index(s_grid, a, b, k0, s1)
+    k1 = k0
     lo, hi = _blend(A, B, C, Q, R, s_grid, k0, s0, x)
-    l2, h2 = _blend(A, B, C, Q, R, s_grid, k1, s1, x)
-    lo = max(lo, l2)
-    hi = min(hi, h2)
-    for k in range(k0 + 1, k1 + 1):
-        l3, h3 = u_interval(A, B, C, Q, R, k, x)
-        lo = max(lo, l3)
-        hi = min(hi, h3)
+    if s1 > s0:
+        # (a point, as the look-ahead reads, is its own stretch: half the work)
+        k1 = _grid_index(s_grid, a, b, k0, s1)
+        l2, h2 = _blend(A, B, C, Q, R, s_grid, k1, s1, x)
+        lo = max(lo, l2)
+        hi = min(hi, h2)
+        for k in range(k0 + 1, k1 + 1):
+            l3, h3 = u_interval(A, B, C, Q, R, k, x)
+            lo = max(lo, l3)
+            hi = min(hi, h3)
     if lo <= hi:
         return lo, hi
     return span_interval(A, B, C, Q, R, k0, min(k1 + 1, b - 1), x)

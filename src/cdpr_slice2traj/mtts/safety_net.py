@@ -23,7 +23,7 @@ FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
 RESHAPE_ALL_UP_TO_S = 5.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def to_quantum(jv, jt, quantum):
     """The profile (v, knot times) stretched to a whole number of quanta: (v, t, duration)."""
     T = jt[-1]
@@ -32,7 +32,7 @@ def to_quantum(jv, jt, quantum):
     return jv * k, jt / k, steps * quantum
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def jerk_reading(geom, a, b, law, quantum, limit):
     """Output samples (every ``quantum``) of ``law`` (s, v, t) whose tangential jerk reads
     above ``limit`` (verify.sampled_jerk)."""
@@ -41,7 +41,7 @@ def jerk_reading(geom, a, b, law, quantum, limit):
     return over
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _excess_at(geom, phys, a, b, law, dt, limit):
     """(s of the samples every dt (with the jerk read: those exceeding a limit), their
     excess over speed, acceleration or tension, the samples reading above the jerk
@@ -56,7 +56,7 @@ def _excess_at(geom, phys, a, b, law, dt, limit):
     return ss, ex, -1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def checked(geom, phys, steps, a, b, js, jv, jt):
     """The output profile of (js, jv, jt), stretched to whole quanta, checked by the
     planner: (v, t, duration, s of the samples exceeding speed, acceleration or tension,
@@ -80,7 +80,7 @@ def checked(geom, phys, steps, a, b, js, jv, jt):
     return sv, st, dur, bad_s, over
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def _best_reshape(rows, geom, phys, steps, task, dur):
     """The fastest of AREST + JCON again at RESHAPE_JERK fractions of the limit whose
     output reads within the jerk limit and passes the planner's check: (s, v, t, duration)
@@ -110,7 +110,7 @@ def _best_reshape(rows, geom, phys, steps, task, dur):
     return best_s, best_v, best_t, best_d
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def safety_net(rows, geom, phys, steps, task, law, dur, over):
     """The final law (s, v, t) of the task's rows (stretched, lasting ``dur``), read at its
     output samples as the output check reads the tangential jerk (sampled_jerk.py). Where

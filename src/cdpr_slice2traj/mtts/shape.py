@@ -30,7 +30,7 @@ def lifted(xb, env):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def arest(rows, s_all, a, b, ceiling, dt, jmax):
     """AREST on rows a:b under ``ceiling`` (x (b - a,) at the knots): the forward sweep's
     curve (s, v) (K,), which from where the reverse sweep first met the ceiling takes the
@@ -46,7 +46,7 @@ def arest(rows, s_all, a, b, ceiling, dt, jmax):
     return fs, fv
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def shape(rows, s_all, task, jmax, steps, record):
     """AREST, JCON and the secondary technique on the task's rows under its ceiling, at
     jerk limit ``jmax`` (inf: none): (s, v, knot times, jerk excesses left, AREST's s, v).

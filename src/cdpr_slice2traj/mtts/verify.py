@@ -51,7 +51,7 @@ def planning_bounds(bounds):
     return dataclasses.replace(bounds, C=np.ascontiguousarray(C), R=R)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
            tau_min, tau_max, amax, vmax, rel_tol):
     """Per sample: the largest relative excess over a limit (<= 0: all within).
@@ -64,7 +64,7 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
                    gravity, tau_min, tau_max, amax, vmax, rel_tol, np.empty((0, 3)), 0)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
                  tau_min, tau_max, amax, vmax, rel_tol, jerk_limit, every=True):
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
@@ -77,7 +77,7 @@ def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, a
     return ss, ex, over
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, jerk_limit):
     """(worst reading, samples over ``jerk_limit``) of the tangential jerk of the profile's
     output samples, from the sample before its start to the one after its end."""
