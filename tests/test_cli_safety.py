@@ -234,6 +234,32 @@ def test_signal_with_outputs_open_leaves_nothing(tmp_path, sig):
     assert os.listdir(tmp_path) == []
 
 
+# a signal the moment a temporary file exists: the run's handler must already know it
+_SIGNAL_AT_MKSTEMP = r"""
+import os, signal, sys, tempfile, time
+real = tempfile.mkstemp
+def mkstemp(*a, **k):
+    out = real(*a, **k)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(0.05)        # time for a handler that is not held back to run here
+    return out
+tempfile.mkstemp = mkstemp
+from cdpr_slice2traj.cli import main
+main(sys.argv[1:])
+"""
+
+
+def test_a_signal_as_a_temporary_file_is_made_leaves_nothing(tmp_path):
+    path = tmp_path / "p.csv"
+    path.write_text(PATH_CSV)
+    res = subprocess.run([sys.executable, "-c", _SIGNAL_AT_MKSTEMP, str(path), "-c", str(CONFIG),
+                          "-o", str(tmp_path / "o.csv")],
+                         capture_output=True, timeout=120, env=ENV)
+    assert res.returncode == 128 + signal.SIGTERM, res.stderr
+    assert b"interrupted" in res.stderr and b"Traceback" not in res.stderr
+    assert sorted(os.listdir(tmp_path)) == ["p.csv"]
+
+
 # ------------------------------------------------------------------ bounded allocation
 
 @pytest.mark.parametrize("rate", ["1e9", "inf", "nan", "0", "-5", "1e-9"])

@@ -112,7 +112,9 @@ def _interrupt(signum, frame):
     compiling its kernels) is swallowed by ctypes and breaks the compile, and one landing
     inside the pool's result handling can deadlock the pool's shutdown."""
     import multiprocessing as mp
-    from .output.atomic import remove_pending
+    from .output.atomic import defer_interrupt, remove_pending
+    if defer_interrupt(signum):
+        return
     remove_pending()
     for child in mp.active_children():
         child.terminate()

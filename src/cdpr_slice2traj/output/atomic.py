@@ -24,6 +24,7 @@ import contextlib
 import errno
 import os
 import shutil
+import signal
 import stat
 import sys
 import tempfile
@@ -41,6 +42,32 @@ def remove_pending() -> None:
     (the CLI's interrupt handler when a KeyboardInterrupt cannot be raised)."""
     for tmp in list(_PENDING):
         _remove(tmp)
+
+
+_making = 0                   # > 0 while a temporary file is made and registered
+_deferred: list[int] = []     # signals that arrived meanwhile
+
+
+def defer_interrupt(signum: int) -> bool:
+    """For the CLI's signal handler: True while a temporary file may exist that is not yet
+    in _PENDING (the signal is then raised again as soon as it is), so an interrupt at that
+    moment does not leave the file behind."""
+    if _making:
+        _deferred.append(signum)
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def _making_temporary() -> Iterator[None]:
+    global _making
+    _making += 1
+    try:
+        yield
+    finally:
+        _making -= 1
+        if not _making and _deferred:
+            signal.raise_signal(_deferred.pop(0))
 
 
 def _identity(path: str) -> tuple[str, tuple[int, int] | None]:
@@ -223,10 +250,12 @@ class Outputs:
     def _add_file(self, name: str, binary: bool, *, replace: bool) -> IO:
         path = Path(name)
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            with _making_temporary():
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                           dir=path.parent)
+                _PENDING.add(tmp)
         except OSError as exc:
             raise OutputError(f"cannot create output: {exc.strerror}", file=name) from None
-        _PENDING.add(tmp)
         try:
             os.fchmod(fd, 0o666 & ~_umask())
             stream = (os.fdopen(fd, "wb") if binary else
@@ -355,8 +384,9 @@ def atomic_output(dest: str | Path, *, overwrite: bool, binary: bool, inputs=())
 def temporary_dir() -> Iterator[str]:
     """A private directory for files made before they are written as outputs; removed on
     the way out, and by :func:`remove_pending`."""
-    tmp = tempfile.mkdtemp(prefix="cdpr-plan.")
-    _PENDING.add(tmp)
+    with _making_temporary():
+        tmp = tempfile.mkdtemp(prefix="cdpr-plan.")
+        _PENDING.add(tmp)
     try:
         yield tmp
     finally:
