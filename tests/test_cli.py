@@ -24,7 +24,7 @@ import pytest
 from click.testing import CliRunner
 
 from cdpr_slice2traj.check.checker import check_trajectory
-from cdpr_slice2traj.cli import main
+from cdpr_slice2traj.cli import COMPILE_NOTE, main
 from cdpr_slice2traj.config import load_config
 from shared_data import shared_gcode_dir
 
@@ -95,7 +95,8 @@ def assert_clean_failure(res, out: Path | None = None, *, code=None):
         assert res.exit_code == code, res.stderr
     # an unexpected exception shows up as something other than SystemExit
     assert isinstance(res.exception, SystemExit), f"crashed: {res.exception!r}\n{res.stderr}"
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    # (a run that compiles kernels, as one run alone on a cold cache does, also notes that)
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip() and COMPILE_NOTE not in ln]
     assert len(lines) == 1, f"expected one error line, got:\n{res.stderr}"
     assert lines[0].startswith("cdpr-plan: error: ")
     assert "Traceback" not in res.stderr

@@ -21,7 +21,7 @@ from click.testing import CliRunner
 
 import cdpr_slice2traj
 from cdpr_slice2traj import pipeline
-from cdpr_slice2traj.cli import main
+from cdpr_slice2traj.cli import COMPILE_NOTE, main
 from cdpr_slice2traj.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,10 +49,11 @@ def run(*args, timeout=120, **kw):
 
 
 def one_error(res, code: int) -> str:
-    """The run failed with ``code`` and said so in one line, no traceback."""
+    """The run failed with ``code`` and said so in one line, no traceback (beside the
+    compile note of a run that compiles kernels, as one run alone on a cold cache does)."""
     assert isinstance(res.exception, SystemExit), f"crashed: {res.exception!r}\n{res.stderr}"
     assert res.exit_code == code, res.stderr
-    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip() and COMPILE_NOTE not in ln]
     assert len(lines) == 1 and lines[0].startswith("cdpr-plan: error: "), res.stderr
     assert "internal error" not in lines[0]
     return lines[0]
