@@ -4,6 +4,7 @@
     python benchmarks/bench_coldstart.py --jobs 1 0       # also the cold run at -j 1
     python benchmarks/bench_coldstart.py --pytest         # also the test suite, cold cache
     python benchmarks/bench_coldstart.py --skip-readme    # only the per-kernel breakdown
+    python benchmarks/bench_coldstart.py --wheel          # also the first run after pip install
 
 Every cold figure is a fresh process with ``NUMBA_CACHE_DIR`` pointing to a new, empty
 temporary directory (deleted at the end), so nothing compiled earlier is loaded:
@@ -32,6 +33,13 @@ temporary directory (deleted at the end), so nothing compiled earlier is loaded:
    an empty cache and the same listener in a plugin: wall time, compile time (in the test
    process; compiles in pool workers forked by a test are not seen, so this is a lower
    bound), and the slowest tests with their compile share.
+4. With ``--wheel``: the first run after installing a wheel. ``pip wheel --no-deps
+   --no-build-isolation`` of this checkout (its setup.py compiles the kernels into the
+   wheel: that time is what the install adds), ``pip install --no-deps --target`` into a
+   new directory, then the README command with only that directory on ``PYTHONPATH`` and
+   ``NUMBA_CACHE_DIR`` unset, so that it loads what the wheel holds: wall time, whether
+   it noted a compile, and the cache files it added. Needs setuptools and wheel (the
+   ``bench`` extra).
 
 The machine may be shared: the load average is printed; compile time scales with it.
 """
@@ -223,6 +231,34 @@ def readme_runs(work: Path, jobs: int, timeout: float) -> None:
     out.unlink(missing_ok=True)
 
 
+def wheel_run(work: Path, timeout: float) -> None:
+    from cdpr_slice2traj.cli import COMPILE_NOTE
+
+    wheels, site = work / "wheel", work / "site"
+    pip = [sys.executable, "-m", "pip", "-q", "--disable-pip-version-check"]
+    build_s, res = timed([*pip, "wheel", "--no-deps", "--no-build-isolation", "-w", str(wheels),
+                          str(REPO)], child_env(), timeout)
+    if res.returncode:
+        print(f"pip wheel exited {res.returncode}:\n{res.stderr[-2000:]}")
+        return
+    wheel = next(wheels.glob("*.whl"))
+    _, res = timed([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], child_env(), timeout)
+    if res.returncode:
+        print(f"pip install exited {res.returncode}:\n{res.stderr[-2000:]}")
+        return
+    shipped = sum(1 for _ in site.rglob("*.nbi"))
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = str(site)
+    argv = [sys.executable, "-m", "cdpr_slice2traj.cli", *README_ARGS, "-o", str(work / "part.csv")]
+    first, res = timed(argv, env, timeout)
+    added = sum(1 for _ in site.rglob("*.nbi")) - shipped
+    print(f"after install: building the wheel (with its kernels) {build_s:.1f} s, "
+          f"{wheel.stat().st_size / 2**20:.1f} MiB, {shipped} cached kernels; the README command "
+          f"then {first:.1f} s (exit {res.returncode}), "
+          f"{'noted a compile' if COMPILE_NOTE in res.stderr else 'compiled nothing (no note)'}, "
+          f"{added} kernels added to the cache; load {load_average()}")
+
+
 def _differences(sigs: list) -> str:
     """The argument positions where a function's signatures differ, and the types there."""
     if len({len(s) for s in sigs}) > 1:
@@ -346,6 +382,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pytest", action="store_true", help="also the test suite, cold cache")
     ap.add_argument("--pytest-args", nargs="+", default=[],
                     help="test paths or options for --pytest (default: the whole suite)")
+    ap.add_argument("--wheel", action="store_true", help="also the first run after a wheel install")
     ap.add_argument("--top", type=int, default=25)
     ap.add_argument("--timeout", type=float, default=1200.0, help="seconds per process")
     args = ap.parse_args(argv)
@@ -361,6 +398,8 @@ def main(argv=None) -> int:
                 readme_runs(work, j, args.timeout)
         if not args.skip_kernels:
             kernel_profile(work, args.timeout, args.top)
+        if args.wheel:
+            wheel_run(work, args.timeout)
         if args.pytest:
             pytest_cold(work, args.timeout, args.pytest_args)
         print(f"load average at the end: {load_average()} (on {os.cpu_count()} CPUs)")

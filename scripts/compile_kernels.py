@@ -1,0 +1,77 @@
+#!/usr/bin/env python
+"""Compile the numba kernels of a copy of cdpr_slice2traj and cache them beside its sources,
+by running what users run on the bundled samples (every command, both output formats, the
+3-cable and the 4-cable configs), so that a later run finds them compiled.
+
+    python scripts/compile_kernels.py [PACKAGE_PARENT]
+
+setup.py runs it on the wheel's build tree (PACKAGE_PARENT = build/lib): `pip install .`
+then ships the cache in the wheel and the first run after installing starts at once. numba
+keys a cache by the content of each source file, the numba version and the CPU, so a copy
+installed elsewhere, on another numba or another CPU compiles again (and says so).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "samples"
+CONFIGS = ROOT / "configs"
+GCODE = SAMPLES / "cura_part.gcode"
+PATH_CSV = SAMPLES / "paper_path.csv"
+EXTRA = "speed,tension,feature,gcode_line"
+
+
+def runs(out: Path) -> list[list[str]]:
+    """Command lines (without the program name) that reach every kernel a user's run reaches:
+    the README's first, then every bundled config with the sample G-code (every CSV column
+    it can write, MCAP, both checked, the pre-flight), and an xyz path."""
+    from cdpr_slice2traj.config import load_config
+
+    laval = str(CONFIGS / "laval-3dof.yaml")
+    lines = [["plan", str(GCODE), "-c", laval, "-o", str(out / "part.csv")]]
+    for path in sorted(CONFIGS.glob("*.yaml")):
+        config, csv, mcap = str(path), str(out / f"{path.stem}.csv"), str(out / f"{path.stem}.mcap")
+        motor = load_config(path).robot.spool_radius_m is not None
+        lines += [
+            ["plan", str(GCODE), "-c", config, "-o", csv, "--columns", EXTRA + (",motor" if motor else "")],
+            ["plan", str(GCODE), "-c", config, "-o", mcap],
+            ["check", csv, "-c", config],
+            ["check", mcap, "-c", config],
+            ["check-config", config, str(GCODE)],
+        ]
+    lines.append(["plan", str(PATH_CSV), "-c", laval, "-o", str(out / "path.csv")])
+    return [line + (["-j", "1", "-q"] if line[0] == "plan" else []) for line in lines]
+
+
+def main(argv: list[str]) -> int:
+    if argv:
+        sys.path.insert(0, str(Path(argv[0]).resolve()))
+    os.environ.pop("NUMBA_CACHE_DIR", None)   # cache beside the sources, not elsewhere
+    os.environ.pop("NUMBA_DISABLE_JIT", None)
+    import click
+    from cdpr_slice2traj import cli
+
+    failed = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for line in runs(Path(tmp)):
+            try:
+                with contextlib.redirect_stdout(open(os.devnull, "w")):
+                    cli.main(line, standalone_mode=False, prog_name="cdpr-plan")
+            except click.ClickException as exc:
+                failed += 1
+                print(f"compile_kernels: {exc.format_message()}: cdpr-plan {' '.join(line)}",
+                      file=sys.stderr)
+            except SystemExit as exc:
+                if exc.code:
+                    failed += 1
+                    print(f"compile_kernels: exit {exc.code}: cdpr-plan {' '.join(line)}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
