@@ -29,7 +29,7 @@ temporary directory (deleted at the end), so nothing compiled earlier is loaded:
    into each caller's IR and compiled there again; the others no command here calls), and
    the share of compile time the ``plan`` command needs against what only
    check / check-config / plot need.
-3. With ``--pytest``: ``python -m pytest -q -p no:cacheprovider [--pytest-args ...]`` with
+3. With ``--pytest``: ``python -m pytest -q -p no:cacheprovider -n 0 [--pytest-args ...]`` with
    an empty cache and the same listener in a plugin: wall time, compile time (in the test
    process; compiles in pool workers forked by a test are not seen, so this is a lower
    bound), and the slowest tests with their compile share.
@@ -355,7 +355,7 @@ def pytest_cold(work: Path, timeout: float, extra: list) -> None:
     out = work / "pytest.json"
     env = env_with(cache, BENCH_COLDSTART_DIR=str(work), BENCH_COLDSTART_OUT=str(out))
     env["PYTHONPATH"] += os.pathsep + str(work)
-    wall, res = timed([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+    wall, res = timed([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "0",
                        "-p", "_coldstart_plugin", *extra], env, timeout)
     if not out.is_file():
         print(f"pytest run failed (exit {res.returncode}):\n{res.stdout[-2000:]}\n{res.stderr[-2000:]}")

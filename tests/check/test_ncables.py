@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import sparse
 from scipy.optimize import linprog
 
 from cdpr_slice2traj.check.checker import check_arrays, format_report
@@ -54,15 +55,25 @@ def test_fk_three_cables_follows_gravity():
     assert np.allclose(forward_kinematics(L, A, 1.0)[0], p * [1, 1, -1], atol=1e-12)
 
 
-def lp_margin(M, w, lo, hi):
-    """max t s.t. M tau = w, lo + t <= tau <= hi - t, by linprog (HiGHS)."""
-    n = M.shape[1]
+def lp_margins(M, w, lo, hi, batch: int = 500):
+    """(K,) max t_k s.t. M_k tau_k = w_k, lo + t_k <= tau_k <= hi - t_k, by linprog (HiGHS), for
+    M (K, 3, N) and w (K, 3): a batch of probes is one block-diagonal LP, whose sum of
+    independent blocks is largest where each block is."""
+    K, _, n = M.shape
     eye = np.eye(n)
-    A_ub = np.block([[-eye, np.ones((n, 1))], [eye, np.ones((n, 1))]])
-    r = linprog(np.append(np.zeros(n), -1.0), A_ub=A_ub, b_ub=np.concatenate([-lo, hi]),
-                A_eq=np.hstack([M, np.zeros((3, 1))]), b_eq=w,
-                bounds=[(None, None)] * (n + 1), method="highs")
-    return -r.fun
+    ub = sparse.csr_array(np.block([[-eye, np.ones((n, 1))], [eye, np.ones((n, 1))]]))
+    eq = np.concatenate([M, np.zeros((K, 3, 1))], axis=2)
+    out = []
+    for i in range(0, K, batch):
+        k = min(batch, K - i)
+        r = linprog(np.tile(np.append(np.zeros(n), -1.0), k),
+                    A_ub=sparse.block_diag([ub] * k, format="csr"),
+                    b_ub=np.tile(np.concatenate([-lo, hi]), k),
+                    A_eq=sparse.block_diag(list(eq[i:i + k]), format="csr"), b_eq=w[i:i + k].ravel(),
+                    bounds=[(None, None)] * (k * (n + 1)), method="highs")
+        assert r.status == 0, r.message
+        out.append(r.x.reshape(k, n + 1)[:, n])
+    return np.concatenate(out)
 
 
 @pytest.mark.slow
@@ -75,11 +86,9 @@ def test_margin_against_linprog(n, probes):
     lo = rng.uniform(0.5, 3.0, n)
     hi = lo + rng.uniform(10.0, 60.0, n)
     t, per = tension_margins(P, acc, A, -9.81, lo, hi)
-    ref = np.empty(probes)
-    for k in range(probes):
-        d = P[:, k][None] - A
-        M = (d / np.linalg.norm(d, axis=1, keepdims=True)).T
-        ref[k] = lp_margin(M, np.array([0.0, 0.0, -9.81]) - acc[:, k], lo, hi)
+    d = P.T[:, None, :] - A[None]
+    M = np.transpose(d / np.linalg.norm(d, axis=2, keepdims=True), (0, 2, 1))
+    ref = lp_margins(M, np.array([0.0, 0.0, -9.81]) - acc.T, lo, hi)
     assert np.abs(t - ref).max() < 1e-7
     assert 0.05 < np.mean(ref > 0) < 0.95                  # feasible and infeasible probes
     if per is not None:
