@@ -18,18 +18,31 @@ import sys
 import tempfile
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
 CONFIGS = ROOT / "configs"
 GCODE = SAMPLES / "cura_part.gcode"
 PATH_CSV = SAMPLES / "paper_path.csv"
 EXTRA = "speed,tension,feature,gcode_line"
+SMOOTHING = ("none", "moving_average", "spline")   # besides the configs' own (blend)
+
+
+def _smoothed(config: str, method: str, out: Path) -> str:
+    """A copy of the config with the fill smoothed by another method."""
+    data = yaml.safe_load(Path(config).read_text())
+    data["gcode"]["smoothing"]["method"] = method
+    path = out / f"{Path(config).stem}-{method}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
 
 
 def runs(out: Path) -> list[list[str]]:
     """Command lines (without the program name) that reach every kernel a user's run reaches:
     the README's first, then every bundled config with the sample G-code (every CSV column
-    it can write, MCAP, both checked, the pre-flight), and an xyz path."""
+    it can write, MCAP, both checked, the pre-flight), an xyz path, and every other way of
+    smoothing the fill."""
     from cdpr_slice2traj.config import load_config
 
     laval = str(CONFIGS / "laval-3dof.yaml")
@@ -45,6 +58,8 @@ def runs(out: Path) -> list[list[str]]:
             ["check-config", config, str(GCODE)],
         ]
     lines.append(["plan", str(PATH_CSV), "-c", laval, "-o", str(out / "path.csv")])
+    for method in SMOOTHING:
+        lines.append(["plan", str(GCODE), "-c", _smoothed(laval, method, out), "-o", str(out / f"{method}.csv")])
     return [line + (["-j", "1", "-q"] if line[0] == "plan" else []) for line in lines]
 
 

@@ -1,7 +1,7 @@
 """The kernels a wheel ships compiled (setup.py runs scripts/compile_kernels.py on the build
-tree): the list of runs reaches every bundled config and format, and a package installed
-from a wheel compiles nothing for any of them, so the first run after `pip install .`
-starts at once."""
+tree): the list of runs reaches every bundled config, format and way of smoothing, and a
+package installed from a wheel compiles nothing for any of them, so the first run after
+`pip install .` starts at once."""
 from __future__ import annotations
 
 import importlib.metadata
@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import cdpr_slice2traj
+from cdpr_slice2traj.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "compile_kernels.py"
@@ -50,7 +51,7 @@ def _script():
     return module
 
 
-def test_the_runs_reach_every_config_command_and_format(tmp_path):
+def test_the_runs_reach_every_config_command_format_and_smoothing(tmp_path):
     lines = _script().runs(tmp_path)
     configs = {str(p) for p in (ROOT / "configs").glob("*.yaml")}
     for config in configs:
@@ -58,6 +59,9 @@ def test_the_runs_reach_every_config_command_and_format(tmp_path):
         assert {ln[0] for ln in mine} == {"plan", "check", "check-config"}, config
         outputs = {Path(ln[ln.index("-o") + 1]).suffix for ln in mine if ln[0] == "plan"}
         assert outputs == {".csv", ".mcap"}, config
+    methods = {load_config(ln[ln.index("-c") + 1]).gcode.smoothing.method
+               for ln in lines if ln[0] == "plan"}
+    assert methods == {"none", "moving_average", "spline", "blend"}
     readme = ["plan", "samples/cura_part.gcode", "-c", "configs/laval-3dof.yaml"]
     assert [str(Path(a).relative_to(ROOT)) if a.startswith(str(ROOT)) else a
             for a in lines[0][:4]] == readme
