@@ -37,8 +37,8 @@ temporary directory (deleted at the end), so nothing compiled earlier is loaded:
    --no-build-isolation`` of this checkout (its setup.py compiles the kernels into the
    wheel: that time is what the install adds), ``pip install --no-deps --target`` into a
    new directory, then the README command with only that directory on ``PYTHONPATH`` and
-   ``NUMBA_CACHE_DIR`` unset, so that it loads what the wheel holds: wall time, whether
-   it noted a compile, and the cache files it added. Needs setuptools and wheel (the
+   ``NUMBA_CACHE_DIR`` unset, so that it loads what the wheel holds: wall time, peak RSS,
+   whether it noted a compile, and the cache files it added. Needs setuptools and wheel (the
    ``bench`` extra).
 
 The machine may be shared: the load average is printed; compile time scales with it.
@@ -55,7 +55,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_prints import child_env, load_average
+from bench_prints import child_env, load_average, run_measured
 
 REPO = Path(__file__).resolve().parents[1]
 README_ARGS = ["samples/cura_part.gcode", "-c", "configs/laval-3dof.yaml"]
@@ -250,12 +250,12 @@ def wheel_run(work: Path, timeout: float) -> None:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(site)
     argv = [sys.executable, "-m", "cdpr_slice2traj.cli", *README_ARGS, "-o", str(work / "part.csv")]
-    first, res = timed(argv, env, timeout)
+    first = run_measured(argv, env=env, cwd=REPO, timeout=timeout)
     added = sum(1 for _ in site.rglob("*.nbi")) - shipped
     print(f"after install: building the wheel (with its kernels) {build_s:.1f} s, "
           f"{wheel.stat().st_size / 2**20:.1f} MiB, {shipped} cached kernels; the README command "
-          f"then {first:.1f} s (exit {res.returncode}), "
-          f"{'noted a compile' if COMPILE_NOTE in res.stderr else 'compiled nothing (no note)'}, "
+          f"then {first['wall_s']:.1f} s, peak RSS {first['maxrss_mib']:.0f} MiB (exit {first['code']}), "
+          f"{'noted a compile' if COMPILE_NOTE in first['stderr'] else 'compiled nothing (no note)'}, "
           f"{added} kernels added to the cache; load {load_average()}")
 
 

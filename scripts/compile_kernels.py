@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Compile the numba kernels of a copy of cdpr_slice2traj and cache them beside its sources,
 by running what users run on the bundled samples (every command, both output formats, the
-3-cable and the 4-cable configs), so that a later run finds them compiled.
+3-cable and the 4-cable configs, every way of smoothing the fill), so that a later run
+finds them compiled.
 
     python scripts/compile_kernels.py [PACKAGE_PARENT]
 
@@ -72,10 +73,10 @@ def main(argv: list[str]) -> int:
     from cdpr_slice2traj import cli
 
     failed = 0
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, open(os.devnull, "w") as null:
         for line in runs(Path(tmp)):
             try:
-                with contextlib.redirect_stdout(open(os.devnull, "w")):
+                with contextlib.redirect_stdout(null):      # check's reports
                     cli.main(line, standalone_mode=False, prog_name="cdpr-plan")
             except click.ClickException as exc:
                 failed += 1

@@ -62,9 +62,8 @@ def test_the_runs_reach_every_config_command_format_and_smoothing(tmp_path):
     methods = {load_config(ln[ln.index("-c") + 1]).gcode.smoothing.method
                for ln in lines if ln[0] == "plan"}
     assert methods == {"none", "moving_average", "spline", "blend"}
-    readme = ["plan", "samples/cura_part.gcode", "-c", "configs/laval-3dof.yaml"]
-    assert [str(Path(a).relative_to(ROOT)) if a.startswith(str(ROOT)) else a
-            for a in lines[0][:4]] == readme
+    readme = ["plan", ROOT / "samples/cura_part.gcode", "-c", ROOT / "configs/laval-3dof.yaml"]
+    assert lines[0][:4] == [str(a) for a in readme]
 
 
 def _wheel_package() -> list[Path] | None:
