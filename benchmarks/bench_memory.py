@@ -3,6 +3,7 @@
     python benchmarks/bench_memory.py                     # 0.25, 0.5, 1, 2, 4 h; CSV and MCAP
     python benchmarks/bench_memory.py --hours 1 4 --formats mcap
     python benchmarks/bench_memory.py --jobs 2            # the CLI's default on 2 cores
+    python benchmarks/bench_memory.py --spiral 5 20 80    # also one-subpath spirals (minutes)
 
 Input: the largest real print in shared/gcode (``<repo>/../shared``, or /work/shared), first
 run as it is (the "real print" row), then made longer: the whole file is repeated with
@@ -12,6 +13,11 @@ copy's own ``G92 E0`` resets the extruder), and the last copy is cut at a layer 
 ``--hours``. The number of layers is estimated from the real print's planned duration and
 the slicer's ``;TIME_ELAPSED:`` comments (or line counts). Robot: configs/laval-3dof.yaml
 with the bed placed so that the part's centre is at robot x = y = 0, z = 5.0 m.
+
+With ``--spiral``: the same for spiral vases whose whole print is one subpath (a smooth
+helix of 0.2 mm pitch, radius 30 mm, 1 degree segments at 30 mm/s, centred on the bed of
+configs/laval-3dof.yaml as it is), lasting about each number of minutes given: whether the
+peak is flat in the length of a subpath, not only of a print.
 
 After an unreported warm-up (the first layer alone, so numba's cache is filled), each case
 is ``cdpr-plan IN.gcode -c CFG.yaml -o /tmp/.../out.{csv,mcap} -j N --report R -q`` run in
@@ -39,6 +45,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from shared_prints import largest_print
 
 REPO = Path(__file__).resolve().parents[1]
@@ -143,6 +150,20 @@ def synthetic(lines, copies_layers, starts, dz_per_copy):
     return "\n".join(out) + "\n"
 
 
+def spiral_vase(minutes: float) -> str:
+    """G-code of one smooth helix (one subpath) that prints for about ``minutes``."""
+    seg, r_mm, pitch_mm = 360, 30.0, 0.2
+    turn_s = 2.0 * math.pi * r_mm / 30.0
+    steps = max(seg, int(minutes * 60.0 / turn_s * seg))
+    k = np.arange(1, steps + 1)
+    a = 2.0 * math.pi * k / seg
+    x, y, z = r_mm * np.cos(a), r_mm * np.sin(a), 0.2 + pitch_mm * k / seg
+    e = 0.05 * np.cumsum(np.hypot(np.diff(x, prepend=r_mm), np.diff(y, prepend=0.0)))
+    head = f"G21\nG90\nM82\nG92 E0\nG1 F1800\nG0 X{r_mm:.3f} Y0 Z0.2\n"
+    return head + "".join(f"G1 X{xi:.3f} Y{yi:.3f} Z{zi:.4f} E{ei:.5f}\n"
+                          for xi, yi, zi, ei in zip(x, y, z, e))
+
+
 def plan_layers(target_s, base_s, fractions):
     """(whole copies, extra layers) whose estimated duration is closest to target_s."""
     n_layers = len(fractions) - 1
@@ -187,6 +208,8 @@ def main(argv=None) -> int:
                     help="target print durations of the synthetic prints")
     ap.add_argument("--formats", nargs="+", choices=["csv", "mcap"], default=["csv", "mcap"])
     ap.add_argument("--jobs", type=int, default=1, help="cdpr-plan -j (default 1)")
+    ap.add_argument("--spiral", type=float, nargs="*", default=[],
+                    help="also one-subpath spiral vases of about these print minutes")
     ap.add_argument("--keep", action="store_true", help="keep the temporary directory")
     args = ap.parse_args(argv)
 
@@ -248,20 +271,28 @@ def main(argv=None) -> int:
             for fmt in args.formats:
                 show(name, n_lines, fmt, run_case(g, cfg, fmt, args.jobs, work))
             g.unlink()
+        for minutes in args.spiral:
+            g = work / f"spiral_{minutes:g}min.gcode"
+            g.write_text(spiral_vase(minutes))
+            n_lines = g.read_text().count("\n")
+            for fmt in args.formats:
+                show(f"spiral {minutes:g} min", n_lines, fmt, run_case(g, CONFIG, fmt, args.jobs, work))
+            g.unlink()
         print("columns: print = planned duration; wall s = the CLI call in the fresh process "
               "(imports excluded); plan s = front end + PATHSPLIT/MTTS (inside wall); "
               "maxrss = ru_maxrss (max of process and workers); VmHWM = /proc high-water mark; "
               "import = RSS after imports")
         for fmt in args.formats:
-            rs = [r for _, f, r in rows if f == fmt]
-            if len(rs) >= 2:
-                rs.sort(key=lambda r: r["samples"])
-                a, b = rs[0], rs[-1]
-                slope = ((b["maxrss_mib"] - a["maxrss_mib"]) /
-                         ((b["duration_s"] - a["duration_s"]) / 3600.0))
-                print(f"{fmt}: peak RSS {a['maxrss_mib']:.0f} MiB at {a['duration_s'] / 3600:.2f} h "
-                      f"-> {b['maxrss_mib']:.0f} MiB at {b['duration_s'] / 3600:.2f} h: "
-                      f"{slope:+.0f} MiB per print hour")
+            for kind in ("prints", "spirals"):
+                rs = [r for name, f, r in rows if f == fmt and name.startswith("spiral") == (kind == "spirals")]
+                if len(rs) >= 2:
+                    rs.sort(key=lambda r: r["samples"])
+                    a, b = rs[0], rs[-1]
+                    slope = ((b["maxrss_mib"] - a["maxrss_mib"]) /
+                             ((b["duration_s"] - a["duration_s"]) / 3600.0))
+                    print(f"{fmt}, {kind}: peak RSS {a['maxrss_mib']:.0f} MiB at "
+                          f"{a['duration_s'] / 3600:.2f} h -> {b['maxrss_mib']:.0f} MiB at "
+                          f"{b['duration_s'] / 3600:.2f} h: {slope:+.0f} MiB per print hour")
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
