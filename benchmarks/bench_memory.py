@@ -238,13 +238,13 @@ def main(argv=None) -> int:
                f"{'maxrss':>7} {'VmHWM':>6} {'import':>6}")
         rows = []
 
-        def show(name, n_lines, fmt, r):
+        def show(name, n_lines, fmt, r, kind="prints"):
             peak = max(r["maxrss_mib"], r["children_maxrss_mib"])
             print(f"{name:<22} {fmt:<4} {n_lines:>12,} {r['duration_s'] / 3600:>7.2f}h "
                   f"{r['samples']:>11,} {r['run_s']:>7.1f} {r['front_s'] + r['plan_s']:>7.1f} "
                   f"{r['samples'] / r['run_s']:>10,.0f} {r['bytes'] / 1e6:>7.0f} "
                   f"{peak:>6.0f}M {r['hwm_mib']:>5.0f}M {r['base_rss_mib']:>5.0f}M", flush=True)
-            rows.append((name, fmt, r))
+            rows.append((kind, fmt, r))
 
         # warm-up: fill the numba cache if the sources changed (not reported as a case)
         g = work / "warmup.gcode"
@@ -273,10 +273,11 @@ def main(argv=None) -> int:
             g.unlink()
         for minutes in args.spiral:
             g = work / f"spiral_{minutes:g}min.gcode"
-            g.write_text(spiral_vase(minutes))
-            n_lines = g.read_text().count("\n")
+            text = spiral_vase(minutes)
+            g.write_text(text)
             for fmt in args.formats:
-                show(f"spiral {minutes:g} min", n_lines, fmt, run_case(g, CONFIG, fmt, args.jobs, work))
+                show(f"spiral {minutes:g} min", text.count("\n"), fmt,
+                     run_case(g, CONFIG, fmt, args.jobs, work), kind="spirals")
             g.unlink()
         print("columns: print = planned duration; wall s = the CLI call in the fresh process "
               "(imports excluded); plan s = front end + PATHSPLIT/MTTS (inside wall); "
@@ -284,7 +285,7 @@ def main(argv=None) -> int:
               "import = RSS after imports")
         for fmt in args.formats:
             for kind in ("prints", "spirals"):
-                rs = [r for name, f, r in rows if f == fmt and name.startswith("spiral") == (kind == "spirals")]
+                rs = [r for k, f, r in rows if f == fmt and k == kind]
                 if len(rs) >= 2:
                     rs.sort(key=lambda r: r["samples"])
                     a, b = rs[0], rs[-1]
