@@ -47,7 +47,7 @@ class Bounds:
 CAP_NAMES = ("none", "speed", "feedrate", "cable speed", "total jerk", "cable jerk")
 
 
-def _speed_cap(g: Geometry, vmax):
+def _speed_cap(g, vmax):
     return vmax ** 2 / np.maximum(np.einsum("ij,ij->i", g.d1, g.d1), 1e-12)
 
 
@@ -56,13 +56,13 @@ def _geometric_jerk_cap(d3_norm, jmax):
         return np.where(d3_norm > 1e-12, (jmax / np.maximum(d3_norm, 1e-300)) ** (2.0 / 3.0), np.inf)
 
 
-def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
-    """tau = f - W a with a = d1 u + d2 x; tau_min <= tau <= tau_max -> 2N rows.
+def tension_rows(g, anchors_m, gravity, tau_min, tau_max):
+    """tau = f - W a with a = d1 u + d2 x; tau_min <= tau <= tau_max -> 2N rows, at the
+    points g.points_m with their g.d1, g.d2 (M, 3) each.
 
     Returns (A, B, C, f) with shapes (M, 2N) and f (M, N) the static tensions.
     """
-    # each (M, ...) temporary is dropped once used: on a long subpath (a spiral vase's
-    # 600,000 points) they held 480 B a point at once
+    # each (M, ...) temporary is dropped once used (480 B a point at once otherwise)
     d = cable_vectors(g.points_m, anchors_m)
     e = d / np.linalg.norm(d, axis=2, keepdims=True)              # (M, N, 3)
     del d
@@ -80,7 +80,7 @@ def tension_rows(g: Geometry, anchors_m, gravity, tau_min, tau_max):
     return A, B, C, f
 
 
-def polygon_rows(g: Geometry, anchors_m, g_z, tension: wrench.Tension):
+def polygon_rows(g, anchors_m, g_z, tension: wrench.Tension):
     """N > 3 cables: the exact polygon (wrench.zonotope_rows), N (N - 1) rows, and the
     static tensions f (M, N) the tension distribution commands at rest."""
     pts = np.ascontiguousarray(g.points_m, float)
@@ -111,8 +111,9 @@ def _inverse_of_columns(e):
     return W
 
 
-def cable_derivatives(g: Geometry, anchors_m):
-    """rho' and rho'' of every cable w.r.t. s at the knots, (M, N) each, and rho (M, N)."""
+def cable_derivatives(g, anchors_m):
+    """rho' and rho'' of every cable w.r.t. s at the points g.points_m (with g.d1, g.d2),
+    (M, N) each, and rho (M, N)."""
     d = cable_vectors(g.points_m, anchors_m)
     rho = np.linalg.norm(d, axis=2)
     e = d / rho[:, :, None]
@@ -131,55 +132,97 @@ def cable_accel_rows(r1, r2, amax):
     return A, B, C
 
 
+# build_bounds makes the rows this many points at a time: the per-point temporaries
+# (cable vectors, their inverse, the cap stack: about 500 B a point) then stay a few MB
+# however long a subpath is (a spiral vase's one subpath has 10^5-10^6 points)
+BLOCK_POINTS = 1 << 14
+
+
+@dataclass(frozen=True)
+class _Knots:
+    """The knot data a block of points' limits read: points_m, d1, d2 (K, 3) each."""
+
+    points_m: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+
+
 def build_bounds(g: Geometry, speed_cap_mps: np.ndarray, cfg: Config) -> Bounds:
-    """All limits of ``cfg`` at every knot of ``g``; ``speed_cap_mps`` (M,) from feedrates."""
+    """All limits of ``cfg`` at every knot of ``g``; ``speed_cap_mps`` (M,) from feedrates.
+    Made BLOCK_POINTS points at a time into the full arrays."""
+    n_pts = len(g.s_m)
+    d3 = g.d3()
+    out = {}
+    for lo in range(0, n_pts, BLOCK_POINTS):
+        hi = min(lo + BLOCK_POINTS, n_pts)
+        part, labels = _block_bounds(g, d3, speed_cap_mps, cfg, lo, hi)
+        for k, v in part.items():
+            if k not in out:
+                out[k] = np.empty((n_pts,) + v.shape[1:], v.dtype)
+            out[k][lo:hi] = v
+    return Bounds(out["A"], out["B"], out["C"], out["xcap"], out["Q"], out["R"], out["f"],
+                  tuple(labels), out["cap_source"])
+
+
+def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: int, hi: int):
+    """build_bounds' arrays for the points lo:hi of ``g`` (d3: g.d3()) by name, and the
+    row labels. The caps that read a neighbour (the jerk on the interval before a point,
+    the cable jerk's difference to the next point) read it across the block's edge."""
     lim = cfg.limits
     anchors = cfg.anchors()
-    n_pts = len(g.s_m)
+    n_pts = hi - lo
+    knots = _Knots(g.points_m[lo:hi], g.d1[lo:hi], g.d2[lo:hi])
     caps = [np.full(n_pts, np.inf)]
     if lim.speed_mps is not None:
-        caps.append(_speed_cap(g, lim.speed_mps))
+        caps.append(_speed_cap(knots, lim.speed_mps))
     else:
         caps.append(np.full(n_pts, np.inf))
-    caps.append(np.where(np.isfinite(speed_cap_mps), _speed_cap(g, np.minimum(speed_cap_mps, 1e6)), np.inf))
-    rho, r1, r2 = cable_derivatives(g, anchors)
+    cap = speed_cap_mps[lo:hi]
+    caps.append(np.where(np.isfinite(cap), _speed_cap(knots, np.minimum(cap, 1e6)), np.inf))
+    nxt = min(hi + 1, len(g.s_m))      # one point past the block, for the cable jerk
+    rho, r1, r2 = cable_derivatives(_Knots(g.points_m[lo:nxt], g.d1[lo:nxt], g.d2[lo:nxt]),
+                                    anchors)
     if lim.cable_speed_mps is not None:
-        caps.append(np.min(lim.cable_speed_mps ** 2 / np.maximum(r1 ** 2, 1e-300), axis=1))
+        caps.append(np.min(lim.cable_speed_mps ** 2 / np.maximum(r1[:n_pts] ** 2, 1e-300),
+                           axis=1))
     else:
         caps.append(np.full(n_pts, np.inf))
-    d3 = g.d3()
-    d3n = np.linalg.norm(np.maximum(np.abs(d3), np.abs(np.roll(d3, 1, axis=0))), axis=1)
+    # the interval before each point; before the first point, the last one's (a roll)
+    prev = d3[lo - 1:hi - 1] if lo > 0 else np.concatenate([d3[-1:], d3[:hi - 1]])
+    d3n = np.linalg.norm(np.maximum(np.abs(d3[lo:hi]), np.abs(prev)), axis=1)
     caps.append(_geometric_jerk_cap(d3n, lim.total_jerk_mps3) if lim.total_jerk_mps3 is not None
                 else np.full(n_pts, np.inf))
     if lim.cable_jerk_mps3 is not None:
-        # rho''' ~ d(rho'')/ds (the u-free part of the cable jerk), per interval
+        # rho''' ~ d(rho'')/ds (the u-free part of the cable jerk), per interval; the
+        # last point's difference is to itself
         r3 = np.abs(np.diff(r2, axis=0, append=r2[-1:])) / np.maximum(
-            np.diff(g.s_m, append=g.s_m[-1:])[:, None], 1e-9)
-        caps.append(np.min(_geometric_jerk_cap(r3, lim.cable_jerk_mps3), axis=1))
+            np.diff(g.s_m[lo:nxt], append=g.s_m[nxt - 1:nxt])[:, None], 1e-9)
+        caps.append(np.min(_geometric_jerk_cap(r3[:n_pts], lim.cable_jerk_mps3), axis=1))
     else:
         caps.append(np.full(n_pts, np.inf))
+    r1, r2 = r1[:n_pts], r2[:n_pts]
     cap_stack = np.vstack(caps)
-    xcap = cap_stack.min(axis=0)
-    cap_source = np.argmin(cap_stack, axis=0)
+    arrays = {"xcap": cap_stack.min(axis=0), "cap_source": np.argmin(cap_stack, axis=0)}
 
     nc = anchors.shape[0]
     if nc == 3:
         tau_min, tau_max = cfg.cable_tension_bounds_npkg()
-        A, B, C, f = tension_rows(g, anchors, cfg.gravity_z_mps2, tau_min, tau_max)
+        A, B, C, f = tension_rows(knots, anchors, cfg.gravity_z_mps2, tau_min, tau_max)
         labels = [f"tension {k + 1} min" for k in range(nc)] + [f"tension {k + 1} max" for k in range(nc)]
     else:
-        A, B, C, f = polygon_rows(g, anchors, cfg.gravity_z_mps2, wrench.tension_of(cfg))
+        A, B, C, f = polygon_rows(knots, anchors, cfg.gravity_z_mps2, wrench.tension_of(cfg))
         labels = ["tension"] * A.shape[1]
     if lim.cable_accel_mps2 is not None:
         A2, B2, C2 = cable_accel_rows(r1, r2, lim.cable_accel_mps2)
         A, B, C = (np.concatenate([A, A2], 1), np.concatenate([B, B2], 1), np.concatenate([C, C2], 1))
         labels += [f"cable {k + 1} accel" for k in range(nc)] * 2
     if lim.accel_mps2 is not None:
-        Q = np.stack([np.einsum("ij,ij->i", g.d1, g.d1), 2 * np.einsum("ij,ij->i", g.d1, g.d2),
-                      np.einsum("ij,ij->i", g.d2, g.d2)], axis=1)
+        Q = np.stack([np.einsum("ij,ij->i", knots.d1, knots.d1),
+                      2 * np.einsum("ij,ij->i", knots.d1, knots.d2),
+                      np.einsum("ij,ij->i", knots.d2, knots.d2)], axis=1)
         R = np.full(n_pts, lim.accel_mps2 ** 2)
     else:
         Q = np.zeros((n_pts, 3))
         R = np.full(n_pts, np.inf)
-    return Bounds(np.ascontiguousarray(A), np.ascontiguousarray(B), np.ascontiguousarray(C),
-                  xcap, Q, R, f, tuple(labels), cap_source)
+    arrays.update(A=A, B=B, C=C, Q=Q, R=R, f=f)
+    return arrays, labels

@@ -16,6 +16,7 @@ import dataclasses
 import numba as nb
 import numpy as np
 
+from .bounds import BLOCK_POINTS
 from .geometry import eval_arcs
 from .wrench import tension_excess
 from .sampled_jerk import check_reading, pad_rows, stride
@@ -45,8 +46,10 @@ def planning_bounds(bounds):
     so), and the acceleration norm ACCEL_MARGIN inside."""
     C = bounds.C.copy()
     n = sum(1 for label in bounds.labels if label.startswith("tension"))
-    t = C[:, :n]
-    C[:, :n] = t - np.minimum(TENSION_MARGIN_NPKG, TENSION_MARGIN_REL * np.maximum(t, 0.0))
+    # a block of rows at a time: whole-array temporaries would be (M, n) each
+    for lo in range(0, len(C), BLOCK_POINTS):
+        t = C[lo:lo + BLOCK_POINTS, :n]
+        t -= np.minimum(TENSION_MARGIN_NPKG, TENSION_MARGIN_REL * np.maximum(t, 0.0))
     R = bounds.R * (1.0 - ACCEL_MARGIN) ** 2
     return dataclasses.replace(bounds, C=np.ascontiguousarray(C), R=R)
 
@@ -99,7 +102,7 @@ CRUISE_MARGIN = 6
 
 @nb.njit(cache=True)
 def _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K):
-    """The sample indices (sorted) the check evaluates among 0 .. K-1: all of them, but
+    """Which of the samples 0 .. K-1 the check evaluates, (K,) bool: all of them, but
     on cruise pieces slow enough to take more than 4h + 1 samples (h: the jerk reading's
     stride) for CRUISE_CHECK_DS_M (below 8 mm/s at 1 kHz) only a sparse subset: runs of
     4h + 1 consecutive samples, one jerk reading each."""
@@ -131,19 +134,40 @@ def _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, K):
             for k in range(max(k0, kc - margin), min(k1, kc + margin) + 1):
                 dense[k] = True
             j += 1
-    return np.flatnonzero(dense)
+    return dense
+
+
+@nb.njit(cache=True)
+def _ranks(dense, at, lo, hi):
+    """The sample indices of the evaluated samples lo .. hi-1 (the lo-th True of ``dense``
+    (K,) on), found from ``at`` = [a sample, the rank of the first evaluated one at or
+    after it], which moves to rank lo: each call's lo must be at least the last one's."""
+    p, r = at[0], at[1]
+    while r < lo:
+        if dense[p]:
+            r += 1
+        p += 1
+    at[0], at[1] = p, r
+    out = np.empty(hi - lo, np.int64)
+    w = 0
+    while w < hi - lo:
+        if dense[p]:
+            out[w] = p
+            w += 1
+        p += 1
+    return out
 
 
 @nb.njit(cache=True, inline="always")
-def _sample_of(idx, c):
-    """The sample at row c of the evaluated samples idx, the rest rows before and after
-    them counted on (idx starts at sample 0)."""
-    m = len(idx)
+def _sample_of(widx, lo, m, last, c):
+    """The sample at row c of the m evaluated samples (the last one ``last``), the rest
+    rows before and after them counted on; widx: the samples of rows lo .. (c's among
+    them when 0 <= c < m)."""
     if c < 0:
         return c
     if c >= m:
-        return idx[m - 1] + c - m + 1
-    return idx[c]
+        return last + c - m + 1
+    return widx[c - lo]
 
 
 @nb.njit(cache=True)
@@ -152,10 +176,17 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
     """(s, excess of the samples exceeding a limit (every sample with ``every``), worst
     jerk reading, samples over jerk_limit) of the profile's samples k dt, k = 0 .. n (those
     _checked_samples gives), padded with rest on both sides for the reading. Read
-    READ_WINDOW rows at a time: a subpath (a spiral vase) can last hours."""
+    READ_WINDOW rows at a time, each window's sample indices found as it is read: a
+    subpath (a spiral vase) can last hours."""
     n = max(int(np.ceil(t_law[-1] / dt - 1e-6)), 1)
-    idx = _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, n + 1)
-    m = len(idx)
+    dense = _checked_samples(t_law, s_law, v_law, s_knots, a, b, dt, n + 1)
+    m = 0
+    last = 0
+    for k in range(n + 1):
+        if dense[k]:
+            m += 1
+            last = k
+    at = np.zeros(2, np.int64)
     h = stride(dt)
     pad = pad_rows(dt)
     rows = m + 2 * pad          # the evaluated samples with pad rest rows on each side
@@ -169,7 +200,8 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
         r1 = min(r0 + READ_WINDOW, rows - 1)
         w0, w1 = max(r0 - 2 * h, 0), min(r1 + 2 * h, rows)
         lo, hi = _clip(w0 - pad, m), _clip(w1 - 1 - pad, m) + 1
-        tq = np.minimum(idx[lo:hi] * dt, t_law[-1])
+        widx = _ranks(dense, at, lo, hi)
+        tq = np.minimum(widx * dt, t_law[-1])
         sel_s, sel_v, sel_a, _ = eval_hermite(t_law, s_law, v_law, tq)
         pos = np.empty((hi - lo, 3))
         ex = _excess_of(points, u_knots, s_knots, d2u, a, b, sel_s, sel_v, sel_a, anchors,
@@ -183,7 +215,8 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
             # the reading at a sample needs 2h neighbours on each side: read where they
             # are its neighbours among the samples (the resting rows around them
             # included: the readings whose stencils reach into the subpath from either side)
-            if _sample_of(idx, q + 2 * h) - _sample_of(idx, q - 2 * h) != 4 * h:
+            if (_sample_of(widx, lo, m, last, q + 2 * h)
+                    - _sample_of(widx, lo, m, last, q - 2 * h) != 4 * h):
                 continue
             worst = max(worst, jt[r - w0])
             if jt[r - w0] > jerk_limit:
