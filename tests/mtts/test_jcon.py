@@ -139,12 +139,12 @@ def test_jcon_output_is_rest_to_rest_over_the_same_distance(L, vmax, amax, jmax)
 def test_jcon_is_never_faster_than_its_input(L, vmax, amax, jmax):
     s, v, _ = arest_like(L, vmax, amax, jmax)
     js, jv, _ = jcon(s, v, DT, jmax)
-    allowed = np.sqrt(interp_x(s, v * v, np.clip(js, 0.0, L)))
+    allowed = np.sqrt(interp_x(s, v, np.clip(js, 0.0, L)))
     assert np.all(jv <= allowed * (1 + SPEED_TOL_REL) + SPEED_TOL_ABS), float(np.max(jv - allowed))
-    back = np.sqrt(interp_x(js, jv * jv, np.clip(s, 0.0, js[-1])))
+    back = np.sqrt(interp_x(js, jv, np.clip(s, 0.0, js[-1])))
     assert np.all(back <= v * (1 + SPEED_TOL_REL) + SPEED_TOL_ABS), float(np.max(back - v))
     ss, sd, _, _ = timelaw.sample(timelaw.time_law(js, jv), np.arange(0.0, duration_s(js, jv), DT))
-    allowed = np.sqrt(interp_x(s, v * v, np.clip(ss, 0.0, L)))
+    allowed = np.sqrt(interp_x(s, v, np.clip(ss, 0.0, L)))
     assert np.all(sd <= allowed * (1 + SPEED_TOL_REL) + SPEED_TOL_ABS), float(np.max(sd - allowed))
 
 

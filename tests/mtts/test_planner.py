@@ -267,8 +267,8 @@ def test_stages_only_slow_down(staged, path, upper, lower):
         sl, vl = st[lower]
         q = np.union1d(su, sl)
         q = q[(q >= max(su[0], sl[0])) & (q <= min(su[-1], sl[-1]))]
-        hi = np.sqrt(interp_x(su, vu * vu, q))
-        lo = np.sqrt(interp_x(sl, vl * vl, q))
+        hi = np.sqrt(interp_x(su, vu, q))
+        lo = np.sqrt(interp_x(sl, vl, q))
         excess = lo - hi * (1 + rel) - SLOWER_ABS
         k = int(np.argmax(excess))
         if excess[k] > 0:

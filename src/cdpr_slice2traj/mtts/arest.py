@@ -33,7 +33,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .intervals import span_interval, u_interval
+from .intervals import reader, span_interval, u_interval
 
 INF = np.inf
 # the sweeps ramp at this fraction of the jerk limit: the room left lets JCON absorb the
@@ -53,7 +53,7 @@ def _grid_index(s_grid, a, b, i, sg):
     return i
 
 
-@nb.njit(cache=True)
+@reader
 def _ceil(cs, cx, k, sq):
     """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
     n = len(cs)
@@ -69,7 +69,7 @@ def _ceil(cs, cx, k, sq):
     return cx[k] + f * (cx[k + 1] - cx[k]), slope, k
 
 
-@nb.njit(cache=True)
+@reader
 def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
                 reverse, floor_max, x_top):
     """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
@@ -161,7 +161,7 @@ def _sub_steps(a0, a1, v0, v1, dt):
     return 8 if m > 8 else m
 
 
-@nb.njit(cache=True)
+@reader
 def _next_knot(cs, r, L, reverse):
     """Index of the ceiling's first knot beyond distance r in the sweep's direction, or -1."""
     if reverse:
@@ -178,7 +178,7 @@ TRACK_TAU_S = 0.02
 TRACK_BRAKE = 0.8
 
 
-@nb.njit(cache=True)
+@reader
 def _track(cs, cx, kc, r, v, acc, dt, L, reverse):
     """The acceleration that follows the ceiling: its own acceleration where this step
     ends, and the gap below it closed over TRACK_TAU_S."""
@@ -207,7 +207,7 @@ def _blend(A, B, C, Q, R, s_grid, k, sq, x):
     return lo, hi
 
 
-@nb.njit(cache=True)
+@reader
 def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
     """u-interval valid along s0..s1 (s0 <= s1) at x: the bounds linear between knots,
     read at both ends and at every knot between, so that it moves continuously with the
@@ -231,7 +231,7 @@ def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
     return span_interval(A, B, C, Q, R, k0, min(k1 + 1, b - 1), x)
 
 
-@nb.njit(cache=True)
+@reader
 def _bounds_on(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, dt, jmax, reverse, x):
     """The u-interval a step over s0..s1 from speed v keeps at x: with a jerk limit
     _step_interval's (continuous along the path, so a binding bound is followed without
@@ -254,7 +254,7 @@ def _bounds_on(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, dt, jmax, reverse, x):
 AHEAD_STEPS = 12
 
 
-@nb.njit(cache=True)
+@reader
 def _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax, reverse):
     """The largest end acceleration of this step from which ramping down at ``jmax`` meets
     the upper bound (the sweep's direction) over the next AHEAD_STEPS steps, read where
@@ -293,7 +293,7 @@ def _allows(A, B, C, Q, R, k, x0, x1, reverse, need):
     return up >= need
 
 
-@nb.njit(cache=True)
+@reader
 def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse):
     """Whether _bound_ahead surely leaves a_new as it is, so the sweep may skip it (the
     most of a step's cost): every row its look-ahead can read allows a_new at every speed
@@ -313,7 +313,7 @@ def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse)
     return True
 
 
-@nb.njit(cache=True)
+@reader
 def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt, reverse):
     """The largest u in [a_lo, a_hi] within the bounds on s0..s1 (_step_interval) at the
     speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held)."""

@@ -6,6 +6,12 @@ import numpy as np
 
 INF = np.inf
 
+# the compiled readers of the bounds the sweeps call at every step: without numba's
+# reference counting, which counted each array argument in and out of every call with an
+# atomic operation (a fifth of the paper path's planning time). A reader only reads the
+# arrays it is given and returns numbers; numba refuses to compile one that allocates
+reader = nb.njit(cache=True, _nrt=False)
+
 
 @nb.njit(cache=True, inline="always")
 def u_interval(A, B, C, Q, R, i, x):
@@ -42,7 +48,7 @@ def u_interval(A, B, C, Q, R, i, x):
     return lo, hi
 
 
-@nb.njit(cache=True)
+@reader
 def span_interval(A, B, C, Q, R, i_from, i_to, x):
     """u-interval valid at every knot i_from..i_to (inclusive) at x, finite values.
 

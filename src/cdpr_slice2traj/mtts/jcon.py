@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .intervals import u_interval
+from .intervals import reader, u_interval
 from .arest import TIME_LAW_TOL
 from .profile import interp_x
 from .profile import knot_times
@@ -51,7 +51,7 @@ def _cubic_window(sa, va, aa, sb, vb, ab):
     return T, A, B, C, D
 
 
-@nb.njit(cache=True)
+@reader
 def _within_bounds(A, B, C, Q, R, s_grid, a, b, sg, x, u):
     """Whether (u, x) at distance sg from the start of rows a:b (a == b: no bounds) keeps
     the bounds of the knots on both sides of it (the path's shape between knots is
@@ -91,7 +91,7 @@ def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign, bnd):
     vc = A + B * lam + C * lam ** 2 + D * lam ** 3
     if np.any(vc < -1e-12):
         return False, T, A, B, C, D
-    xo = interp_x(s, v * v, np.minimum(np.maximum(sc, s[0]), s[-1]))
+    xo = interp_x(s, v, np.minimum(np.maximum(sc, s[0]), s[-1]))
     for q in range(n_check):
         if vc[q] > np.sqrt(max(xo[q], 0.0)) * (1.0 + 1e-5) + 1e-6:
             return False, T, A, B, C, D

@@ -28,25 +28,31 @@ def knot_times(s, v):
 
 
 @nb.njit(cache=True)
-def interp_x(s_knots, x_knots, s_query):
-    """x = v^2 linear in s between knots, at sorted queries; outside -> inf."""
+def interp_x(s_knots, v_knots, s_query):
+    """x = v^2 of the profile (s_knots, v_knots), linear in s between knots, at sorted
+    queries; outside -> inf. The first query's interval is found by bisection (a JCON
+    window reads a short stretch of a long profile), each later one by walking on."""
     out = np.empty(len(s_query))
-    k = 0
+    k = -1
     n = len(s_knots)
     for i in range(len(s_query)):
         sq = s_query[i]
         if n == 0 or sq < s_knots[0] - 1e-15 or sq > s_knots[n - 1] + 1e-15:
             out[i] = np.inf
             continue
+        if n == 1:
+            out[i] = v_knots[0] * v_knots[0]
+            continue
+        if k < 0:
+            # the first k with s_knots[k + 1] >= sq (at most n - 2)
+            k = min(max(np.searchsorted(s_knots, sq) - 1, 0), n - 2)
         while k < n - 2 and s_knots[k + 1] < sq:
             k += 1
-        if n == 1:
-            out[i] = x_knots[0]
-            continue
         ds = s_knots[k + 1] - s_knots[k]
         f = (sq - s_knots[k]) / ds if ds > 0 else 0.0
         f = min(max(f, 0.0), 1.0)
-        out[i] = x_knots[k] + f * (x_knots[k + 1] - x_knots[k])
+        x0 = v_knots[k] * v_knots[k]
+        out[i] = x0 + f * (v_knots[k + 1] * v_knots[k + 1] - x0)
     return out
 
 
