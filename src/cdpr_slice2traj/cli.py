@@ -178,8 +178,6 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
 
 
 def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs, quiet):
-    from . import pipeline
-    from .frontend.encoding import read_input
     from .output.atomic import Outputs
     cfg = load_config(config_path)
     if rate_hz is not None:
@@ -193,6 +191,10 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
     with Outputs(overwrite=overwrite, inputs=(input, config_path)) as outs:
         fh = outs.add(output, binary=True)
         rf = outs.add(report_path, binary=False) if report_path else None
+        # the planner (numba, half a second to import) once the config and the outputs
+        # are known good: a refused config or output says so at once
+        from . import pipeline
+        from .frontend.encoding import read_input
         data, name = read_input("-", "G-code") if input == "-" else (None, input)
         n_jobs = _jobs(jobs, pipeline.default_jobs())
         bar = _Progress(enabled=not quiet and _stderr_is_tty(), quiet=quiet)
