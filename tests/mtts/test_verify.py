@@ -88,3 +88,29 @@ def test_within_the_limits_both_read_no_excess(slow):
     ex, ex_all, *_ = _both(cfg, plan, 4.0)
     assert ex.max() <= 0.0 and ex_all.max() <= 0.0
     assert ex.max() == pytest.approx(ex_all.max(), abs=1e-3)
+
+
+@pytest.mark.parametrize("window", [64, 1000])
+def test_windows_read_what_one_window_reads(slow, monkeypatch, window):
+    """The check reads READ_WINDOW rows at a time, each window's sample indices found as
+    it goes: read in windows of 64 and 1000 rows (the Python source, with the compiled
+    helpers), the slow subpath gives bit for bit what the compiled check gives in one,
+    with every sample's excess kept and with only the excesses (the bend's, over 90 % of
+    its centripetal acceleration), and the same jerk readings (over 1 m/s^3)."""
+    cfg, plan, v = slow
+    g = plan.geom
+    t_law, s_law, v_law = plan.law(0)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    lo, hi = cfg.cable_tension_bounds_npkg()
+    args = (g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law, DT, cfg.anchors(),
+            cfg.robot.gravity_mps2, lo, hi, 0.9 * v * v / 2e-3, 2.0, 0.0, 1.0)
+    for every in (True, False):
+        one = verify._read_samples(*args, every)
+        if every:
+            assert len(one[0]) + 2 * pad_rows(DT) < verify.READ_WINDOW
+        monkeypatch.setattr(verify, "READ_WINDOW", window)
+        many = verify._read_samples.py_func(*args, every)
+        monkeypatch.undo()
+        assert np.array_equal(one[0], many[0]) and np.array_equal(one[1], many[1])
+        assert (one[2], one[3]) == (many[2], many[3])
+        assert len(one[0]) > 0 and one[3] > 0
