@@ -2,8 +2,8 @@
 it must find what reading every sample finds.
 
 A slow (1.5 and 6 mm/s) subpath of 12 mm with a bend of 2 mm radius in the middle is
-planned; its output law is then read by output_check (sparse on the cruise) and by an
-evaluation of every sample (verify._excess and sampled_jerk.check_reading on all
+planned; its output law is then read by the check (verify._read_samples, sparse on the
+cruise, with the excess of every sample it reads kept) and by an evaluation of every sample (verify._excess and sampled_jerk.check_reading on all
 positions). On the cruise (3 mm from either end on), with the acceleration limit set so
 that the bend exceeds it, both find the excess, at the same worst value (to 1e-3 of the
 limit), and within the limits neither does; the worst jerk reading agrees to 1 m/s^3;
@@ -54,8 +54,9 @@ def _both(cfg, plan, amax):
     a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
     lo, hi = cfg.cable_tension_bounds_npkg()
     args = (cfg.anchors(), cfg.robot.gravity_mps2, lo, hi, amax, 2.0, 0.0)
-    ss, ex, _ = verify.output_check(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
-                                    DT, *args, np.inf)
+    # every sample the check evaluates, its excess kept
+    ss, ex, worst, _ = verify._read_samples(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law,
+                                            v_law, DT, *args, np.inf, True)
     K = int(round(t_law[-1] / DT)) + 1
     pad, h = pad_rows(DT), stride(DT)
     P = np.empty((K + 2 * pad, 3))
@@ -64,8 +65,6 @@ def _both(cfg, plan, amax):
     P[:pad] = P[pad]
     P[pad + K:] = P[pad + K - 1]
     worst_all = check_reading(P, DT)[pad - 2 * h:pad + K + 2 * h].max()
-    worst, _ = verify.sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law, v_law,
-                                   DT, np.inf)
     # the cruise: away from the ends, where the S-curve accelerates (every sample is read)
     L = s_law[-1]
     mid, mid_all = (ss > 3e-3) & (ss < L - 3e-3), (ss_all > 3e-3) & (ss_all < L - 3e-3)

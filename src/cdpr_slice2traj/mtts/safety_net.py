@@ -50,7 +50,7 @@ def _excess_at(geom, phys, a, b, law, dt, limit):
     if limit > -np.inf:
         return output_check(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt,
                             phys.anchors, phys.gravity, phys.tau_min, phys.tau_max, phys.amax,
-                            phys.vmax, phys.check_tol, limit, False)
+                            phys.vmax, phys.check_tol, limit)
     ss, ex = excess(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt, phys.anchors,
                     phys.gravity, phys.tau_min, phys.tau_max, phys.amax, phys.vmax, phys.check_tol)
     return ss, ex, -1

@@ -64,19 +64,21 @@ def excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors
     """
     K = int(np.ceil(t_law[-1] / dt)) + 1
     return _excess(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, K, anchors,
-                   gravity, tau_min, tau_max, amax, vmax, rel_tol, np.empty((0, 3)), 0)
+                   gravity, tau_min, tau_max, amax, vmax, rel_tol, np.empty((0, 3)), np.int64(0))
 
 
 @nb.njit(cache=True, inline="always")
 def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors, gravity,
-                 tau_min, tau_max, amax, vmax, rel_tol, jerk_limit, every=True):
+                 tau_min, tau_max, amax, vmax, rel_tol, jerk_limit):
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
-    samples are k dt, k = 0 .. n. Returns (s, excess of the samples read (those exceeding
-    a limit only, unless ``every``), samples whose jerk reads above ``jerk_limit``)."""
+    samples are k dt, k = 0 .. n. Returns (s, excess of the samples exceeding a limit,
+    samples whose jerk reads above ``jerk_limit``)."""
+    # np.bool_ (here and below), as the tests pass it from Python: a literal False would
+    # compile the whole check once more for them
     ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                     dt, anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
-                                    jerk_limit, every)
+                                    jerk_limit, np.bool_(False))
     return ss, ex, over
 
 
@@ -87,7 +89,7 @@ def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, j
     _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                       dt, np.zeros((3, 3)), 0.0, np.full(3, -np.inf),
                                       np.full(3, np.inf), np.inf, np.inf, 0.0, jerk_limit,
-                                      False)
+                                      np.bool_(False))
     return worst, over
 
 
