@@ -62,47 +62,50 @@ class Timer:
 
 
 def shape(tm, ctx, rows, s_all, task, jmax, steps, info):
-    """shape.shape, step by step (record off): (s, v, t, left)."""
+    """shape.shape, step by step (record off): (s, v, t, left, the law is an S-curve)."""
     a, b = task.a, task.b
     ss, sv, st, ok = tm.run(f"{ctx}.unbeatable", _unbeatable_secondary, rows, s_all, a, b,
                             task.env, jmax, steps.dt)
     if ok:
         info[f"{ctx}_unbeatable"] = info.get(f"{ctx}_unbeatable", 0) + 1
-        return ss, sv, st, 0
+        return ss, sv, st, 0, True
     fs, fv = tm.run(f"{ctx}.arest", sh.arest, rows, s_all, a, b, task.ceiling, steps.dt, jmax)
     js, jv, left = tm.run(f"{ctx}.jcon", _jcon, fs, fv, steps.dt, jmax, steps.jcon_tol,
                           (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
     info[f"{ctx}_jcon_left"] = info.get(f"{ctx}_jcon_left", 0) + int(left)
     L = s_all[b - 1] - s_all[a]
-    rs, rv, rt, left2 = tm.run(f"{ctx}.use_secondary", _use_secondary, rows, task, L, jmax,
-                               steps.dt, js, jv, left)
-    if rs is not js:
+    rs, rv, rt, left2, scurve = tm.run(f"{ctx}.use_secondary", _use_secondary, rows, task, L,
+                                       jmax, steps.dt, js, jv, left)
+    if scurve:
         info[f"{ctx}_secondary"] = info.get(f"{ctx}_secondary", 0) + 1
-    return rs, rv, rt, int(left2)
+    return rs, rv, rt, int(left2), scurve
 
 
 def best_reshape(tm, rows, geom, phys, steps, task, dur, info):
     """safety_net._best_reshape, step by step."""
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
     best = (None, None, None, math.inf)
+    settled = False
     for q, f in enumerate(sn.RESHAPE_JERK):
         if q > 0 and dur > sn.RESHAPE_ALL_UP_TO_S:
             break
         info["reshapes"] = info.get("reshapes", 0) + 1
-        rs, rv, rt, _ = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
+        rs, rv, rt, _, scurve = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
+        better = False
         T = rt[-1]
-        if not np.isfinite(T) or T <= 0.0:
-            continue
-        if sn.to_quantum(rv, rt, steps.quantum)[2] >= best[3]:
-            continue
-        rv2, rt2, d2, bad_s, o2 = tm.run("net.check", sn.checked, geom, phys, steps, task.a,
-                                         task.b, rs, rv, rt)
-        if o2 < 0:
-            o2 = tm.run("net.jerk_reading", sn.jerk_reading, geom, task.a, task.b,
-                        (rs, rv2, rt2), steps.quantum, limit)
-        if o2 == 0 and len(bad_s) == 0:
-            best = (rs, rv2, rt2, d2)
-            info["reshape_ok_f"] = f
+        if np.isfinite(T) and T > 0.0 and sn.to_quantum(rv, rt, steps.quantum)[2] < best[3]:
+            rv2, rt2, d2, bad_s, o2 = tm.run("net.check", sn.checked, geom, phys, steps, task.a,
+                                             task.b, rs, rv, rt)
+            if o2 < 0:
+                o2 = tm.run("net.jerk_reading", sn.jerk_reading, geom, task.a, task.b,
+                            (rs, rv2, rt2), steps.quantum, limit)
+            if o2 == 0 and len(bad_s) == 0:
+                best = (rs, rv2, rt2, d2)
+                info["reshape_ok_f"] = f
+                better = True
+                settled = settled or not scurve
+        if settled and not better:
+            break
     return best
 
 
@@ -138,7 +141,7 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, over, info):
 
 def plan_one(tm, rows, geom, phys, steps, task, info):
     """driver._plan_one, step by step: (duration, unresolved, fell back)."""
-    js, jv, jt, left = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
+    js, jv, jt, left, _ = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
     over = -1
     own_env = False
     for _ in range(steps.repair_rounds):
@@ -154,7 +157,7 @@ def plan_one(tm, rows, geom, phys, steps, task, info):
             task = Task(task.a, task.b, task.env.copy(), task.ceiling)
             own_env = True
         task = tm.run("repair.acon", driver._repaired, rows, geom.s, task, js, jv, bad_s)
-        js, jv, jt, left = shape(tm, "repair", rows, geom.s, task, phys.jerk, steps, info)
+        js, jv, jt, left, _ = shape(tm, "repair", rows, geom.s, task, phys.jerk, steps, info)
         info["repairs"] = info.get("repairs", 0) + 1
     T = jt[-1]
     if not np.isfinite(T) or T <= 0.0:

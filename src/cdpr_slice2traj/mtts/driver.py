@@ -83,7 +83,7 @@ def _repaired(rows, s_all, task, js, jv, bad_s):
 def _plan_one(rows, geom, phys, steps, task, record):
     """Steps 1-4 on one subpath: (s, v, t of its law, duration (-1: none finite),
     jerk excesses unresolved, repairs, fell back, AREST's s, v)."""
-    js, jv, jt, left, ms, mv = shape(rows, geom.s, task, phys.jerk, steps, record)
+    js, jv, jt, left, ms, mv, _ = shape(rows, geom.s, task, phys.jerk, steps, record)
     over = -1
     repairs = 0
     # the chunk's envelope is copied only when a repair lowers it (a copy per subpath
@@ -101,7 +101,7 @@ def _plan_one(rows, geom, phys, steps, task, record):
             task = Task(task.a, task.b, task.env.copy(), task.ceiling)
             own_env = True
         task = _repaired(rows, geom.s, task, js, jv, bad_s)
-        js, jv, jt, left, ms, mv = shape(rows, geom.s, task, phys.jerk, steps, record)
+        js, jv, jt, left, ms, mv, _ = shape(rows, geom.s, task, phys.jerk, steps, record)
         repairs += 1
     T = jt[-1]
     if not np.isfinite(T) or T <= 0.0:

@@ -21,6 +21,12 @@ FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
 # each reshape re-plans the whole subpath: on one longer than this (s) only the first is
 # tried before the S-curves (on a 34 s subpath the other four cost 0.8 s and all failed)
 RESHAPE_ALL_UP_TO_S = 5.0
+# a lower jerk is not always slower (JCON's windows, and its hand-over to the S-curve,
+# differ from one jerk to the next), so the candidates go on past a passing one; they stop
+# once the best is the sweeps' and JCON's (not an S-curve) and the next does not beat it.
+# On the shared prints that skips 15-32 % of the re-plans (0.5 % on benchy arcs) for at
+# most 0.02 % of a print's time (the vase's; trying every candidate, the other prints lose
+# at most 0.004 %)
 
 
 @nb.njit(cache=True, inline="always")
@@ -83,30 +89,32 @@ def checked(geom, phys, steps, a, b, js, jv, jt):
 @nb.njit(cache=True, inline="always")
 def _best_reshape(rows, geom, phys, steps, task, dur):
     """The fastest of AREST + JCON again at RESHAPE_JERK fractions of the limit whose
-    output reads within the jerk limit and passes the planner's check: (s, v, t, duration)
-    (duration inf: none)."""
+    output reads within the jerk limit and passes the planner's check, the candidates
+    tried until the rule above stops them: (s, v, t, duration) (duration inf: none)."""
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
     best_s = np.zeros(0)
     best_v = best_s
     best_t = best_s
     best_d = np.inf
+    settled = False         # the best is the sweeps' and JCON's
     for q, f in enumerate(RESHAPE_JERK):
         if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
             break
         # np.bool_: a literal False would compile shape a second time
-        rs, rv, rt, _, _, _ = shape(rows, geom.s, task, phys.jerk * f, steps, np.bool_(False))
+        rs, rv, rt, _, _, _, scurve = shape(rows, geom.s, task, phys.jerk * f, steps,
+                                            np.bool_(False))
+        better = False
         T = rt[-1]
-        if not np.isfinite(T) or T <= 0.0:
-            continue
-        if to_quantum(rv, rt, steps.quantum)[2] >= best_d:
-            continue
-        rv2, rt2, d2, bad_s, o2 = checked(geom, phys, steps, task.a, task.b, rs, rv, rt)
-        if o2 < 0:
-            o2 = jerk_reading(geom, task.a, task.b, (rs, rv2, rt2), steps.quantum, limit)
-        if o2 == 0 and len(bad_s) == 0:
-            # no break: a lower jerk is not always slower (JCON may hand a subpath to the
-            # secondary technique at one jerk and not at another)
-            best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
+        if np.isfinite(T) and T > 0.0 and to_quantum(rv, rt, steps.quantum)[2] < best_d:
+            rv2, rt2, d2, bad_s, o2 = checked(geom, phys, steps, task.a, task.b, rs, rv, rt)
+            if o2 < 0:
+                o2 = jerk_reading(geom, task.a, task.b, (rs, rv2, rt2), steps.quantum, limit)
+            if o2 == 0 and len(bad_s) == 0:
+                best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
+                better = True
+                settled = settled or not scurve
+        if settled and not better:
+            break
     return best_s, best_v, best_t, best_d
 
 

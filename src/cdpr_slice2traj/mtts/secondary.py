@@ -65,7 +65,7 @@ def _use_secondary(rows, task, L, jmax, dt, js, jv, left):
     the duration is rounded up to whole samples), and for a subpath JCON left with
     ``left`` jerk excesses when it costs at most SECONDARY_MAX_SLOWDOWN of the subpath's
     time or SECONDARY_MAX_EXTRA_S. The S-curve's time is known before its knots are made.
-    Returns (s, v, knot times, excesses left)."""
+    Returns (s, v, knot times, excesses left, whether the S-curve was taken)."""
     jt = knot_times(js, jv)
     t_old = jt[-1]
     if left > 0:
@@ -74,8 +74,8 @@ def _use_secondary(rows, task, L, jmax, dt, js, jv, left):
         slowest = (np.ceil(t_old / dt - 1e-9) - 1.0) * dt
     t_sec, x_lim, a_lim = _choice(rows, task.a, task.b, L, task.env, jmax, slowest)
     if not t_sec <= slowest:
-        return js, jv, jt, left
+        return js, jv, jt, left, False
     ss, sv, st = chosen_scurve(L, t_sec, x_lim, a_lim, jmax)
     if len(ss) >= 2 and st[-1] <= slowest + 1e-9 * dt:
-        return ss, sv, st, 0
-    return js, jv, jt, left
+        return ss, sv, st, 0, True
+    return js, jv, jt, left, False

@@ -49,7 +49,8 @@ def arest(rows, s_all, a, b, ceiling, dt, jmax):
 @nb.njit(cache=True, inline="always")
 def shape(rows, s_all, task, jmax, steps, record):
     """AREST, JCON and the secondary technique on the task's rows under its ceiling, at
-    jerk limit ``jmax`` (inf: none): (s, v, knot times, jerk excesses left, AREST's s, v).
+    jerk limit ``jmax`` (inf: none): (s, v, knot times, jerk excesses left, AREST's s, v,
+    whether the law is the secondary technique's S-curve).
     Where the secondary S-curve is unbeatable the sweeps are skipped; with ``record`` they
     run all the same for AREST's curve (else it is empty), and the result is the same."""
     a = task.a
@@ -60,8 +61,8 @@ def shape(rows, s_all, task, jmax, steps, record):
         if ok:
             if record:
                 ms, mv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
-                return ss, sv, st, 0, ms, mv
-            return ss, sv, st, 0, empty, empty
+                return ss, sv, st, 0, ms, mv, True
+            return ss, sv, st, 0, empty, empty, True
     fs, fv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
     ms = fs if record else empty
     mv = fv if record else empty
@@ -69,6 +70,6 @@ def shape(rows, s_all, task, jmax, steps, record):
         js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol,
                              (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
         L = s_all[b - 1] - s_all[a]
-        rs, rv, rt, left = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
-        return rs, rv, rt, left, ms, mv
-    return fs, fv, knot_times(fs, fv), 0, ms, mv
+        rs, rv, rt, left, scurve = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
+        return rs, rv, rt, left, ms, mv, scurve
+    return fs, fv, knot_times(fs, fv), 0, ms, mv, False
