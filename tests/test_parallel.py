@@ -42,3 +42,40 @@ def test_output_is_identical_for_every_job_count(small_chunks):
         for a, b in zip(ref, got):
             assert np.array_equal(a, b)
         assert job.duration_s == jobs[0].duration_s
+
+
+class _Chunk:
+    """A stand-in for a chunk's subpaths: its index, and the first-subpath part the pool's
+    warm-up plans (index -1)."""
+
+    def __init__(self, k):
+        self.k = k
+
+    def take(self, j0, j1):
+        return _Chunk(-1)
+
+
+def _mark(args):
+    """A worker's "plan" of a chunk: a file saying it started."""
+    chunk, folder = args
+    if chunk.k >= 0:
+        (Path(folder) / f"{chunk.k:03d}").touch()
+    return chunk.k
+
+
+def test_the_pool_plans_only_a_few_chunks_ahead_of_the_writer(tmp_path):
+    """Where the consumer (the writer) is slower than the workers, the chunks planned and
+    not yet taken stay at most CHUNKS_AHEAD_PER_WORKER per worker: a long print's plans
+    do not pile up in memory while the writer catches up."""
+    import time
+    jobs, n = 2, 16
+    ahead = jobs * pipeline.CHUNKS_AHEAD_PER_WORKER
+    work = [(_Chunk(k), str(tmp_path)) for k in range(n)]
+    got, started = [], []
+    for k in pipeline._run_chunks(work, jobs, _mark):
+        time.sleep(0.05)            # the workers would run on here if nothing held them
+        got.append(k)
+        started.append(len(list(tmp_path.iterdir())))
+    assert got == list(range(n))
+    assert all(s <= k + 1 + ahead for k, s in enumerate(started)), started
+    assert max(started) == n

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import math
 import os
 import time
@@ -102,14 +103,31 @@ class _LazyPlans:
             yield plan
 
 
+# chunks a pool plans ahead of the one its consumer takes, per worker: the workers stay
+# busy, and where writing is slower than planning the planned chunks waiting for it stay
+# few (a pool's imap plans them all, and a long print's would pile up in memory)
+CHUNKS_AHEAD_PER_WORKER = 2
+
+
 def _run_chunks(work, jobs, fn):
     """fn over the chunks, in order: in a pool of ``jobs`` worker processes when there is
-    more than one of each, else in this process."""
+    more than one of each (at most CHUNKS_AHEAD_PER_WORKER per worker submitted beyond
+    the one taken last), else in this process."""
     if jobs > 1 and len(work) > 1:
+        import collections
         import multiprocessing as mp
         _warm_up(work[0], fn)
-        with mp.get_context("fork").Pool(min(jobs, len(work)), initializer=_worker_init) as pool:
-            yield from pool.imap(fn, work)
+        n = min(jobs, len(work))
+        with mp.get_context("fork").Pool(n, initializer=_worker_init) as pool:
+            todo = iter(work)
+            pending = collections.deque(pool.apply_async(fn, (args,)) for args in
+                                        itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
+            while pending:
+                plan = pending.popleft().get()
+                nxt = next(todo, None)
+                if nxt is not None:
+                    pending.append(pool.apply_async(fn, (nxt,)))
+                yield plan
     else:
         yield from map(fn, work)
 
