@@ -48,3 +48,10 @@ def test_blocks_make_the_same_rows(helpers, monkeypatch, n_cables):
     assert whole.labels == blocked.labels
     # the caps that read a neighbour bind somewhere (the total jerk, the cable jerk)
     assert {4, 5} <= set(np.unique(whole.cap_source).tolist())
+
+
+def test_no_points_give_empty_rows(helpers):
+    cfg = helpers.make_config(LIMITS)
+    g = fit_geometry(np.zeros((0, 3)), np.array([0], np.int64))
+    bd = bounds.build_bounds(g, np.zeros(0), cfg)
+    assert bd.A.shape == (0, 12) and bd.xcap.shape == (0,) and len(bd.labels) == 12

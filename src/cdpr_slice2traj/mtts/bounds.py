@@ -153,7 +153,8 @@ def build_bounds(g: Geometry, speed_cap_mps: np.ndarray, cfg: Config) -> Bounds:
     n_pts = len(g.s_m)
     d3 = g.d3()
     out = {}
-    for lo in range(0, n_pts, BLOCK_POINTS):
+    # (one empty block where there are no points: the arrays and labels still come out)
+    for lo in range(0, max(n_pts, 1), BLOCK_POINTS):
         hi = min(lo + BLOCK_POINTS, n_pts)
         part, labels = _block_bounds(g, d3, speed_cap_mps, cfg, lo, hi)
         for k, v in part.items():
