@@ -62,13 +62,13 @@ class Timer:
 
 
 def shape(tm, ctx, rows, s_all, task, jmax, steps, info):
-    """shape.shape, step by step (record off): (s, v, t, left, the law is an S-curve)."""
+    """shape.shape, step by step (record off): (s, v, t, left, what the law is)."""
     a, b = task.a, task.b
     ss, sv, st, ok = tm.run(f"{ctx}.unbeatable", _unbeatable_secondary, rows, s_all, a, b,
                             task.env, jmax, steps.dt)
     if ok:
         info[f"{ctx}_unbeatable"] = info.get(f"{ctx}_unbeatable", 0) + 1
-        return ss, sv, st, 0, True
+        return ss, sv, st, 0, sh.SCURVE
     fs, fv = tm.run(f"{ctx}.arest", sh.arest, rows, s_all, a, b, task.ceiling, steps.dt, jmax)
     js, jv, left = tm.run(f"{ctx}.jcon", _jcon, fs, fv, steps.dt, jmax, steps.jcon_tol,
                           (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
@@ -78,47 +78,50 @@ def shape(tm, ctx, rows, s_all, task, jmax, steps, info):
                                        jmax, steps.dt, js, jv, left)
     if scurve:
         info[f"{ctx}_secondary"] = info.get(f"{ctx}_secondary", 0) + 1
-    return rs, rv, rt, int(left2), scurve
+    kind = sh.SWEEPS if not scurve else (sh.SCURVE_FOR_WINDOWS if left > 0 else sh.SCURVE)
+    return rs, rv, rt, int(left2), kind
 
 
-def best_reshape(tm, rows, geom, phys, steps, task, dur, info):
+def best_reshape(tm, rows, geom, phys, steps, task, dur, best, info):
     """safety_net._best_reshape, step by step."""
-    limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
-    best = (None, None, None, math.inf)
     settled = False
     for q, f in enumerate(sn.RESHAPE_JERK):
         if q > 0 and dur > sn.RESHAPE_ALL_UP_TO_S:
             break
         info["reshapes"] = info.get("reshapes", 0) + 1
-        rs, rv, rt, _, scurve = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
+        rs, rv, rt, _, kind = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
         better = False
         T = rt[-1]
         if np.isfinite(T) and T > 0.0 and sn.to_quantum(rv, rt, steps.quantum)[2] < best[3]:
-            rv2, rt2, d2, bad_s, o2 = tm.run("net.check", sn.checked, geom, phys, steps, task.a,
-                                             task.b, rs, rv, rt)
-            if o2 < 0:
-                o2 = tm.run("net.jerk_reading", sn.jerk_reading, geom, task.a, task.b,
-                            (rs, rv2, rt2), steps.quantum, limit)
-            if o2 == 0 and len(bad_s) == 0:
+            rv2, rt2, d2, ok, _, _ = tm.run("net.check", sn._reading, geom, phys, steps, task,
+                                            (rs, rv, rt))
+            if ok:
                 best = (rs, rv2, rt2, d2)
                 info["reshape_ok_f"] = f
                 better = True
-                settled = settled or not scurve
+                settled = settled or kind == sh.SWEEPS
         if settled and not better:
             break
     return best
 
 
-def safety(tm, rows, geom, phys, steps, task, law, dur, over, info):
+def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
     """safety_net.safety_net, step by step: (duration, still over, fell back)."""
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
     a, b = task.a, task.b
+    over, worst = reading
     if over < 0:
-        over = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law, steps.quantum, limit)
+        over, worst = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law,
+                             steps.quantum, limit)
     if over == 0:
         return dur, 0, False
     info["net_entered"] = 1
-    _, _, _, best_d = best_reshape(tm, rows, geom, phys, steps, task, dur, info)
+    _, _, sd = tm.run("net.stretch", sn._stretched, geom, phys, steps, task, law, worst)
+    if sd <= (1.0 + sn.STRETCH_TAKEN_UP_TO) * dur and kind != sh.SCURVE_FOR_WINDOWS:
+        info["stretch_ok"] = 1
+        return sd, 0, True
+    _, _, _, best_d = best_reshape(tm, rows, geom, phys, steps, task, dur,
+                                   (None, None, None, sd), info)
     L = geom.s[b - 1] - geom.s[a]
     for f in sn.FALLBACK_JERK:
         ss, sv, st = tm.run("net.scurve", secondary, rows.A, rows.B, rows.C, rows.Q, rows.R,
@@ -130,7 +133,7 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, over, info):
             break
         info["scurves_read"] = info.get("scurves_read", 0) + 1
         if tm.run("net.scurve_reading", sn.jerk_reading, geom, a, b, (ss, sv2, st2),
-                  steps.quantum, limit) == 0:
+                  steps.quantum, limit)[0] == 0:
             best_d = d2
             info["scurve_ok"] = 1
             break
@@ -141,15 +144,16 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, over, info):
 
 def plan_one(tm, rows, geom, phys, steps, task, info):
     """driver._plan_one, step by step: (duration, unresolved, fell back)."""
-    js, jv, jt, left, _ = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
+    js, jv, jt, left, kind = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
     over = -1
+    worst = 0.0
     own_env = False
     for _ in range(steps.repair_rounds):
         T = jt[-1]
         if not np.isfinite(T) or T <= 0.0:
             break
-        _, _, _, bad_s, over = tm.run("check", sn.checked, geom, phys, steps, task.a, task.b,
-                                      js, jv, jt)
+        _, _, _, bad_s, over, worst = tm.run("check", sn.checked, geom, phys, steps, task.a,
+                                             task.b, js, jv, jt)
         if len(bad_s) == 0:
             break
         over = -1
@@ -157,13 +161,15 @@ def plan_one(tm, rows, geom, phys, steps, task, info):
             task = Task(task.a, task.b, task.env.copy(), task.ceiling)
             own_env = True
         task = tm.run("repair.acon", driver._repaired, rows, geom.s, task, js, jv, bad_s)
-        js, jv, jt, left, _ = shape(tm, "repair", rows, geom.s, task, phys.jerk, steps, info)
+        js, jv, jt, left, kind = shape(tm, "repair", rows, geom.s, task, phys.jerk, steps,
+                                       info)
         info["repairs"] = info.get("repairs", 0) + 1
     T = jt[-1]
     if not np.isfinite(T) or T <= 0.0:
         return -1.0, left, False
     sv, st, dur = sn.to_quantum(jv, jt, steps.quantum)
-    dur, over, fell = safety(tm, rows, geom, phys, steps, task, (js, sv, st), dur, over, info)
+    dur, over, fell = safety(tm, rows, geom, phys, steps, task, (js, sv, st), dur,
+                             (over, worst), kind, info)
     info["jcon_left_final"] = 0 if fell else left
     return dur, (0 if fell else left + over), fell
 
@@ -199,10 +205,14 @@ def outcome(r):
     else:
         base = "sweeps + JCON"
     if r.get("net_entered"):
-        if r.get("scurve_ok"):
+        if r.get("stretch_ok"):
+            base += " | net: stretched"
+        elif r.get("scurve_ok"):
             base += " | net: S-curve fallback"
-        elif r["fell"]:
+        elif "reshape_ok_f" in r:
             base += " | net: reshape fallback"
+        elif r["fell"]:
+            base += " | net: stretched, after the re-plans"
         else:
             base += " | net: unresolved"
     elif r.get("jcon_left_final"):

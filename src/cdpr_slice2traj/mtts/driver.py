@@ -83,8 +83,9 @@ def _repaired(rows, s_all, task, js, jv, bad_s):
 def _plan_one(rows, geom, phys, steps, task, record):
     """Steps 1-4 on one subpath: (s, v, t of its law, duration (-1: none finite),
     jerk excesses unresolved, repairs, fell back, AREST's s, v)."""
-    js, jv, jt, left, ms, mv, _ = shape(rows, geom.s, task, phys.jerk, steps, record)
+    js, jv, jt, left, ms, mv, kind = shape(rows, geom.s, task, phys.jerk, steps, record)
     over = -1
+    worst = 0.0
     repairs = 0
     # the chunk's envelope is copied only when a repair lowers it (a copy per subpath
     # would move the whole chunk's array 10^4 times)
@@ -93,7 +94,7 @@ def _plan_one(rows, geom, phys, steps, task, record):
         T = jt[-1]
         if not np.isfinite(T) or T <= 0.0:
             break
-        _, _, _, bad_s, over = checked(geom, phys, steps, task.a, task.b, js, jv, jt)
+        _, _, _, bad_s, over, worst = checked(geom, phys, steps, task.a, task.b, js, jv, jt)
         if len(bad_s) == 0:
             break
         over = -1
@@ -101,14 +102,14 @@ def _plan_one(rows, geom, phys, steps, task, record):
             task = Task(task.a, task.b, task.env.copy(), task.ceiling)
             own_env = True
         task = _repaired(rows, geom.s, task, js, jv, bad_s)
-        js, jv, jt, left, ms, mv, _ = shape(rows, geom.s, task, phys.jerk, steps, record)
+        js, jv, jt, left, ms, mv, kind = shape(rows, geom.s, task, phys.jerk, steps, record)
         repairs += 1
     T = jt[-1]
     if not np.isfinite(T) or T <= 0.0:
         return js, jv, jt, -1.0, left, repairs, False, ms, mv
     sv, st, dur = to_quantum(jv, jt, steps.quantum)
     fs, fv, ft, dur, over, fell = safety_net(rows, geom, phys, steps, task, (js, sv, st), dur,
-                                             over)
+                                             (over, worst), kind)
     return fs, fv, ft, dur, 0 if fell else left + over, repairs, fell, ms, mv
 
 

@@ -2,20 +2,32 @@
 stretched to whole quanta (``to_quantum``), read at its samples for speed, acceleration,
 tension (verify.excess) and the tangential jerk as the output check reads it
 (verify.sampled_jerk), and where the jerk reads above the limit the fastest candidate
-that reads within it."""
+that reads within it: the law itself slowed uniformly, the subpath planned again at a
+lower jerk, or the secondary technique's S-curve."""
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
 
 from .jcon import secondary
-from .shape import shape
+from .shape import SCURVE_FOR_WINDOWS, SWEEPS, shape
 from .sampled_jerk import SAMPLED_JERK_TOL
 from .verify import excess, output_check, sampled_jerk
 
-# the safety net's candidates, fastest first: AREST and JCON again at these fractions of
-# the jerk limit (near rest on a curl of the path the check's |p'''| holds curvature
-# terms that grow with the jerk squared), then the S-curve at these
+# the safety net's first candidate: the law itself slowed uniformly in time by k, which
+# divides every jerk by k^3 and keeps every speed, acceleration and tension limit (the
+# tension set is convex and contains rest), with k the cube root of its worst reading over
+# the limit, up to STRETCH_TRIES times (each from the last try's reading: the samples'
+# stencil is fixed in time, so a stretch does not scale the reading exactly). Where it
+# costs at most STRETCH_TAKEN_UP_TO of the law's time it is taken as it is: a re-plan at a
+# lower jerk slows the whole subpath, and is rarely faster. It is only the best so far
+# where the law is the S-curve in place of JCON's unresolved windows: at a lower jerk JCON
+# often resolves them, and on the vase those re-plans are 40 % faster than the S-curve
+STRETCH_TRIES = 3
+STRETCH_TAKEN_UP_TO = 0.02
+# then AREST and JCON again at these fractions of the jerk limit (near rest on a curl of
+# the path the check's |p'''| holds curvature terms that grow with the jerk squared), then
+# the S-curve at these
 RESHAPE_JERK = (0.8, 0.6, 0.45, 0.3, 0.2)
 FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
 # each reshape re-plans the whole subpath: on one longer than this (s) only the first is
@@ -23,10 +35,7 @@ FALLBACK_JERK = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
 RESHAPE_ALL_UP_TO_S = 5.0
 # a lower jerk is not always slower (JCON's windows, and its hand-over to the S-curve,
 # differ from one jerk to the next), so the candidates go on past a passing one; they stop
-# once the best is the sweeps' and JCON's (not an S-curve) and the next does not beat it.
-# On the shared prints that skips 15-32 % of the re-plans (0.5 % on benchy arcs) for at
-# most 0.02 % of a print's time (the vase's; trying every candidate, the other prints lose
-# at most 0.004 %)
+# once the best is the sweeps' and JCON's (not an S-curve) and the next does not beat it
 
 
 @nb.njit(cache=True, inline="always")
@@ -40,18 +49,19 @@ def to_quantum(jv, jt, quantum):
 
 @nb.njit(cache=True, inline="always")
 def jerk_reading(geom, a, b, law, quantum, limit):
-    """Output samples (every ``quantum``) of ``law`` (s, v, t) whose tangential jerk reads
-    above ``limit`` (verify.sampled_jerk)."""
+    """(output samples (every ``quantum``) of ``law`` (s, v, t) whose tangential jerk reads
+    above ``limit``, the worst reading) (verify.sampled_jerk)."""
     s, v, t = law
-    _, over = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, quantum, limit)
-    return over
+    worst, over = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, quantum,
+                               limit)
+    return over, worst
 
 
 @nb.njit(cache=True, inline="always")
 def _excess_at(geom, phys, a, b, law, dt, limit):
     """(s of the samples every dt (with the jerk read: those exceeding a limit), their
     excess over speed, acceleration or tension, the samples reading above the jerk
-    ``limit`` or -1 if not read)."""
+    ``limit`` or -1 if not read, the worst jerk reading or 0 if not read)."""
     s, v, t = law
     if limit > -np.inf:
         return output_check(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt,
@@ -59,7 +69,7 @@ def _excess_at(geom, phys, a, b, law, dt, limit):
                             phys.vmax, phys.check_tol, limit)
     ss, ex = excess(geom.points, geom.u, geom.s, geom.d2u, a, b, t, s, v, dt, phys.anchors,
                     phys.gravity, phys.tau_min, phys.tau_max, phys.amax, phys.vmax, phys.check_tol)
-    return ss, ex, -1
+    return ss, ex, -1, 0.0
 
 
 @nb.njit(cache=True, inline="always")
@@ -67,12 +77,13 @@ def checked(geom, phys, steps, a, b, js, jv, jt):
     """The output profile of (js, jv, jt), stretched to whole quanta, checked by the
     planner: (v, t, duration, s of the samples exceeding speed, acceleration or tension,
     samples whose tangential jerk reads above the limit (with SAMPLED_JERK_TOL) or -1 if
-    not read). The check samples at the planner step; where that is the quantum (the
-    output period) one evaluation of the samples also gives the jerk reading."""
+    not read, the worst jerk reading (0 if not read)). The check samples at the planner
+    step; where that is the quantum (the output period) one evaluation of the samples also
+    gives the jerk reading."""
     sv, st, dur = to_quantum(jv, jt, steps.quantum)
     one_pass = abs(steps.quantum - steps.dt) <= 1e-12 * steps.dt
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL) if one_pass else -np.inf
-    ss, ex, over = _excess_at(geom, phys, a, b, (js, sv, st), steps.dt, limit)
+    ss, ex, over, worst = _excess_at(geom, phys, a, b, (js, sv, st), steps.dt, limit)
     n_bad = 0
     for q in range(len(ex)):
         if ex[q] > 0.0:
@@ -83,63 +94,93 @@ def checked(geom, phys, steps, a, b, js, jv, jt):
         if ex[q] > 0.0:
             bad_s[w] = ss[q]
             w += 1
-    return sv, st, dur, bad_s, over
+    return sv, st, dur, bad_s, over, worst
 
 
 @nb.njit(cache=True, inline="always")
-def _best_reshape(rows, geom, phys, steps, task, dur):
-    """The fastest of AREST + JCON again at RESHAPE_JERK fractions of the limit whose
-    output reads within the jerk limit and passes the planner's check, the candidates
-    tried until the rule above stops them: (s, v, t, duration) (duration inf: none)."""
+def _reading(geom, phys, steps, task, law):
+    """The law (s, v, t) stretched to whole quanta and checked by the planner, with its
+    jerk read: (v, t, duration, passes every limit, samples over the jerk limit, the
+    worst jerk reading)."""
+    js, jv, jt = law
+    sv, st, dur, bad_s, over, worst = checked(geom, phys, steps, task.a, task.b, js, jv, jt)
+    if over < 0:
+        over, worst = jerk_reading(geom, task.a, task.b, (js, sv, st), steps.quantum,
+                                   phys.jerk * (1.0 + SAMPLED_JERK_TOL))
+    return sv, st, dur, over == 0 and len(bad_s) == 0, over, worst
+
+
+@nb.njit(cache=True, inline="always")
+def _stretched(geom, phys, steps, task, law, worst):
+    """The law (s, v, t; whole quanta) with its worst jerk reading ``worst`` slowed
+    uniformly until it passes (STRETCH_TRIES times at most): (v, t, duration) (duration
+    inf: none passed)."""
+    js, jv, jt = law
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
-    best_s = np.zeros(0)
-    best_v = best_s
-    best_t = best_s
-    best_d = np.inf
+    k = 1.0
+    for _ in range(STRETCH_TRIES):
+        k *= max(worst / limit, 1.0) ** (1.0 / 3.0) * (1.0 + 1e-6)
+        sv, st, d, ok, _, worst = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
+        if ok:
+            return sv, st, d
+        k = d / jt[-1]      # the stretch the quanta gave
+    return jv, jt, np.inf
+
+
+@nb.njit(cache=True, inline="always")
+def _best_reshape(rows, geom, phys, steps, task, dur, best):
+    """The fastest of ``best`` (s, v, t, duration: the best so far, duration inf: none)
+    and AREST + JCON again at RESHAPE_JERK fractions of the limit whose output reads within
+    the jerk limit and passes the planner's check, the candidates tried until the rule
+    above stops them: (s, v, t, duration) (duration inf: none)."""
+    best_s, best_v, best_t, best_d = best
     settled = False         # the best is the sweeps' and JCON's
     for q, f in enumerate(RESHAPE_JERK):
         if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
             break
         # np.bool_: a literal False would compile shape a second time
-        rs, rv, rt, _, _, _, scurve = shape(rows, geom.s, task, phys.jerk * f, steps,
-                                            np.bool_(False))
+        rs, rv, rt, _, _, _, kind = shape(rows, geom.s, task, phys.jerk * f, steps,
+                                          np.bool_(False))
         better = False
         T = rt[-1]
         if np.isfinite(T) and T > 0.0 and to_quantum(rv, rt, steps.quantum)[2] < best_d:
-            rv2, rt2, d2, bad_s, o2 = checked(geom, phys, steps, task.a, task.b, rs, rv, rt)
-            if o2 < 0:
-                o2 = jerk_reading(geom, task.a, task.b, (rs, rv2, rt2), steps.quantum, limit)
-            if o2 == 0 and len(bad_s) == 0:
+            rv2, rt2, d2, ok, _, _ = _reading(geom, phys, steps, task, (rs, rv, rt))
+            if ok:
                 best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
                 better = True
-                settled = settled or not scurve
+                settled = settled or kind == SWEEPS
         if settled and not better:
             break
     return best_s, best_v, best_t, best_d
 
 
 @nb.njit(cache=True, inline="always")
-def safety_net(rows, geom, phys, steps, task, law, dur, over):
-    """The final law (s, v, t) of the task's rows (stretched, lasting ``dur``), read at its
-    output samples as the output check reads the tangential jerk (sampled_jerk.py). Where
-    it exceeds the limit, the fastest of the candidates that read within it: AREST + JCON
-    again at a lower jerk (RESHAPE_JERK; kept only if the planner's check of speed,
-    acceleration and tensions passes too), and the secondary technique's jerk-limited
-    S-curve (within every limit by construction) at the limit or lower (FALLBACK_JERK: the
-    first that reads within). ``over``: the law's samples read above the limit by
-    ``checked``, or -1 (not read). Returns (s, v, t, duration, samples still over, fell
-    back)."""
+def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind):
+    """The final law (s, v, t) of the task's rows (stretched, lasting ``dur``; ``kind``:
+    shape's), read at its output samples as the output check reads the tangential jerk
+    (sampled_jerk.py). Where it exceeds the limit, the fastest of the candidates that read
+    within it: the law slowed uniformly (_stretched), AREST + JCON again at a lower jerk
+    (RESHAPE_JERK; kept only if the planner's check of speed, acceleration and tensions
+    passes too), and the secondary technique's jerk-limited S-curve (within every limit
+    by construction) at the limit or lower (FALLBACK_JERK: the first that reads within).
+    ``reading``: (the law's samples read above the limit by ``checked``, or -1: not read;
+    its worst reading). Returns (s, v, t, duration, samples still over, fell back)."""
     js, jv, jt = law
     if not phys.jerk < np.inf:
         return js, jv, jt, dur, 0, False
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
     a = task.a
     b = task.b
+    over, worst = reading
     if over < 0:
-        over = jerk_reading(geom, a, b, law, steps.quantum, limit)
+        over, worst = jerk_reading(geom, a, b, law, steps.quantum, limit)
     if over == 0:
         return js, jv, jt, dur, 0, False
-    best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur)
+    sv, st, sd = _stretched(geom, phys, steps, task, law, worst)
+    if sd <= (1.0 + STRETCH_TAKEN_UP_TO) * dur and kind != SCURVE_FOR_WINDOWS:
+        return js, sv, st, sd, 0, True
+    best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur,
+                                                   (js, sv, st, sd))
     L = geom.s[b - 1] - geom.s[a]
     for f in FALLBACK_JERK:
         ss, sv, st = secondary(rows.A, rows.B, rows.C, rows.Q, rows.R, a, b, L, task.env,
@@ -149,10 +190,9 @@ def safety_net(rows, geom, phys, steps, task, law, dur, over):
         sv2, st2, d2 = to_quantum(sv, st, steps.quantum)
         if d2 >= best_d:
             break       # a lower jerk is slower still
-        if jerk_reading(geom, a, b, (ss, sv2, st2), steps.quantum, limit) == 0:
+        if jerk_reading(geom, a, b, (ss, sv2, st2), steps.quantum, limit)[0] == 0:
             best_s, best_v, best_t, best_d = ss, sv2, st2, d2
             break
     if best_d < np.inf:
         return best_s, best_v, best_t, best_d, 0, True
     return js, jv, jt, dur, over, False
-

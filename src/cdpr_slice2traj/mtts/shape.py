@@ -11,6 +11,13 @@ from .jcon import _jcon
 from .profile import knot_times
 from .secondary import _unbeatable_secondary, _use_secondary
 
+# what a law of ``shape`` is: the sweeps' with JCON's windows; the secondary technique's
+# S-curve (unbeatable, or a planner step faster); that S-curve in place of the windows
+# JCON left unresolved
+SWEEPS = 0
+SCURVE = 1
+SCURVE_FOR_WINDOWS = 2
+
 
 @nb.njit(cache=True)
 def lifted(xb, env):
@@ -50,7 +57,7 @@ def arest(rows, s_all, a, b, ceiling, dt, jmax):
 def shape(rows, s_all, task, jmax, steps, record):
     """AREST, JCON and the secondary technique on the task's rows under its ceiling, at
     jerk limit ``jmax`` (inf: none): (s, v, knot times, jerk excesses left, AREST's s, v,
-    whether the law is the secondary technique's S-curve).
+    what the law is: SWEEPS, SCURVE or SCURVE_FOR_WINDOWS).
     Where the secondary S-curve is unbeatable the sweeps are skipped; with ``record`` they
     run all the same for AREST's curve (else it is empty), and the result is the same."""
     a = task.a
@@ -61,8 +68,8 @@ def shape(rows, s_all, task, jmax, steps, record):
         if ok:
             if record:
                 ms, mv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
-                return ss, sv, st, 0, ms, mv, True
-            return ss, sv, st, 0, empty, empty, True
+                return ss, sv, st, 0, ms, mv, SCURVE
+            return ss, sv, st, 0, empty, empty, SCURVE
     fs, fv = arest(rows, s_all, a, b, task.ceiling, steps.dt, jmax)
     ms = fs if record else empty
     mv = fv if record else empty
@@ -70,6 +77,7 @@ def shape(rows, s_all, task, jmax, steps, record):
         js, jv, left = _jcon(fs, fv, steps.dt, jmax, steps.jcon_tol,
                              (rows.A, rows.B, rows.C, rows.Q, rows.R, s_all, a, b))
         L = s_all[b - 1] - s_all[a]
-        rs, rv, rt, left, scurve = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
-        return rs, rv, rt, left, ms, mv, scurve
-    return fs, fv, knot_times(fs, fv), 0, ms, mv, False
+        rs, rv, rt, left2, scurve = _use_secondary(rows, task, L, jmax, steps.dt, js, jv, left)
+        kind = SWEEPS if not scurve else (SCURVE_FOR_WINDOWS if left > 0 else SCURVE)
+        return rs, rv, rt, left2, ms, mv, kind
+    return fs, fv, knot_times(fs, fv), 0, ms, mv, SWEEPS

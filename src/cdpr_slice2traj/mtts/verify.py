@@ -73,13 +73,13 @@ def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, a
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
     samples are k dt, k = 0 .. n. Returns (s, excess of the samples exceeding a limit,
-    samples whose jerk reads above ``jerk_limit``)."""
+    samples whose jerk reads above ``jerk_limit``, the worst jerk reading)."""
     # np.bool_ (here and below), as the tests pass it from Python: a literal False would
     # compile the whole check once more for them
-    ss, ex, _, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
+    ss, ex, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                     dt, anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
                                     jerk_limit, np.bool_(False))
-    return ss, ex, over
+    return ss, ex, over, worst
 
 
 @nb.njit(cache=True, inline="always")

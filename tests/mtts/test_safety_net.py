@@ -1,0 +1,105 @@
+"""The safety net's first candidate (safety_net._stretched): the law itself slowed
+uniformly in time until its output samples read within the jerk limit.
+
+A law the planner made (within every limit) is played 6 % faster: every jerk grows by
+1.06^3, so its samples read over the limit. Slowing it by the cube root of its worst
+reading gives it back: a law of the same shape, no longer than the planner's own (to a
+quantum), whose samples read within the limit, by the planner's reading and by
+docs/model.md's reading written out on its own (test_sampled_jerk.team_reading) at the
+positions the geometry gives. (The net stretches laws within every other limit; the law
+played faster is over the acceleration limit too, so here the check holds the jerk
+alone.)
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cdpr_slice2traj.mtts import safety_net as sn
+from cdpr_slice2traj.mtts.geometry import evaluate
+from cdpr_slice2traj.mtts.jcon import JCON_TOL
+from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of
+from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.timelaw import sample
+from cdpr_slice2traj.mtts.verify import CHECK_TOL
+
+from test_sampled_jerk import LAVAL, team_reading
+
+Q = 0.001       # the quantum and the planner step (s)
+FASTER = 1.06
+
+
+@pytest.fixture(scope="module")
+def arc_plan(helpers):
+    """The paper's limits on a 90 degree arc of 20 mm radius: (cfg, plan)."""
+    cfg = helpers.make_config(LAVAL)
+    pts = helpers.circle_arc((0.0, 0.05, 5.0), 0.02, 90.0)
+    return cfg, plan_subpaths(helpers.subpaths_of(pts, cfg), cfg, quantum_s=Q)
+
+
+def _jerk_only(cfg):
+    """The planner's Physics with the jerk limit alone."""
+    inf = np.full(3, np.inf)
+    return physics_of(cfg, CHECK_TOL)._replace(amax=np.inf, vmax=np.inf, tau_min=-inf,
+                                               tau_max=inf)
+
+
+def _read(geom, phys, task, law):
+    """(samples over the jerk limit, worst reading) of law (s, v, t), the planner's way."""
+    return sn.jerk_reading(geom, task.a, task.b, law, Q, phys.jerk)
+
+
+def _positions(plan, law):
+    """The law's samples every Q (padded with rest as the writers join subpaths), (K, 3)."""
+    s, v, t = law
+    tq = np.arange(int(round(t[-1] / Q)) + 1) * Q
+    sq = sample((t, s, v), tq)[0]
+    P = evaluate(plan.geom, 0, sq)
+    pad = 10
+    return np.vstack([np.repeat(P[:1], pad, 0), P, np.repeat(P[-1:], pad, 0)])
+
+
+def test_a_law_played_faster_is_slowed_back_within_the_limit(arc_plan):
+    cfg, plan = arc_plan
+    geom, phys = geom_of(plan.geom), _jerk_only(cfg)
+    steps = Steps(Q, Q, JCON_TOL, 3)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    task = Task(a, b, np.zeros(0), np.zeros(0))
+    t, s, v = plan.law(0)
+    assert _read(geom, phys, task, (s, v, t))[0] == 0
+    fv, ft, T = sn.to_quantum(v * FASTER, t / FASTER, Q)
+    over, worst = _read(geom, phys, task, (s, fv, ft))
+    assert over > 0 and worst > 1.1 * phys.jerk
+
+    sv, st, d = sn._stretched.py_func(geom, phys, steps, task, (s, fv, ft), worst)
+    # the cube root of the reading, rounded up to a quantum (and one more, should a
+    # second try be needed): no more than the planner's own law
+    assert T < d <= np.ceil(T * (worst / phys.jerk) ** (1 / 3) / Q) * Q + Q <= t[-1]
+    assert abs(d / Q - round(d / Q)) < 1e-9
+    # the same law, slowed uniformly: its times and speeds scaled by one factor
+    k = st[-1] / ft[-1]
+    np.testing.assert_allclose(st, ft * k, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(sv, fv / k, rtol=1e-12, atol=1e-15)
+    assert _read(geom, phys, task, (s, sv, st))[0] == 0
+    assert team_reading(_positions(plan, (s, sv, st)), Q).max() <= phys.jerk * (1 + 1e-9)
+    # while the law played faster reads over by the same reading
+    assert team_reading(_positions(plan, (s, fv, ft)), Q).max() > 1.1 * phys.jerk
+
+
+def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
+    """A law cut off at full speed meets the rest after it with a jump in speed: its
+    reading falls only as 1/k with the stretch k, so the tries (each by the cube root of
+    what it reads) never bring it within the limit: duration inf."""
+    cfg, plan = arc_plan
+    geom, phys = geom_of(plan.geom), _jerk_only(cfg)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    task = Task(a, b, np.zeros(0), np.zeros(0))
+    t, s, v = plan.law(0)
+    half = len(t) // 2
+    cv, ct, _ = sn.to_quantum(v[:half], t[:half], Q)
+    assert cv[-1] > 0.05
+    over, worst = _read(geom, phys, task, (s[:half], cv, ct))
+    assert over > 0
+    _, _, d = sn._stretched.py_func(geom, phys, Steps(Q, Q, JCON_TOL, 3), task,
+                                    (s[:half], cv, ct), worst)
+    assert d == np.inf
