@@ -7,9 +7,10 @@ Runs the front end and PATHSPLIT as ``cdpr-plan`` does, then plans the streamed 
 (geometry, bounds, VCON, ACON) timed as they are, and every subpath through a Python
 copy of driver._plan_one whose steps call the same compiled kernels (shape's AREST,
 JCON, secondary technique; the planner's check and its repairs; the safety net's jerk
-reading, reshapes and S-curves), each timed. Per subpath it records its cost, print
-time, length and outcome, and prints the time per stage, per outcome class, and the
-share of the costliest 1 % / 10 % of subpaths. Each kernel call from Python costs a few
+reading, stretch, reshapes and S-curves), each timed. Per subpath it records its cost,
+print time, length and outcome, and prints the time per stage, per outcome class, the
+share of the costliest 1 % / 10 % of subpaths, and the subpaths whose first law comes to
+rest between its ends (a sweep that stalled). Each kernel call from Python costs a few
 microseconds of argument unboxing more than in the compiled loop; the durations match
 the driver's (with --reference the sum is printed beside plan_subpaths' own).
 """
@@ -145,6 +146,8 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
 def plan_one(tm, rows, geom, phys, steps, task, info):
     """driver._plan_one, step by step: (duration, unresolved, fell back)."""
     js, jv, jt, left, kind = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
+    # a first law that comes to rest between its ends (a sweep that stalled)
+    info["rests_inside"] = bool(np.any(jv[1:-1] <= 1e-9))
     over = -1
     worst = 0.0
     own_env = False
@@ -256,6 +259,10 @@ def report(tm, recs, chunk_cpu, total_cpu, ref_dur):
             print(f"  {lo:>5g}..{hi:<5g} s: {m.sum():>6} subpaths, CPU {cpu[m].sum():>7.2f} s, "
                   f"print {dur[m].sum():>8.1f} s, {cpu[m].sum() * 1e3 / dur[m].sum():>6.2f} ms/s, "
                   f"CPU per subpath {cpu[m].mean() * 1e3:.2f} ms")
+    rest = [r for r in recs if r.get("rests_inside")]
+    print(f"\nfirst laws at rest between their ends: {len(rest)} subpaths, CPU "
+          f"{sum(r['cpu'] for r in rest):.2f} s, print {sum(r['dur'] for r in rest):.1f} s, "
+          f"{sum(1 for r in rest if r.get('net_entered'))} of them in the safety net")
     print("\ncostliest 10 subpaths:")
     for i in order[:10]:
         r = recs[i]
