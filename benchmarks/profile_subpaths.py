@@ -94,8 +94,8 @@ def best_reshape(tm, rows, geom, phys, steps, task, dur, best, info):
         better = False
         T = rt[-1]
         if np.isfinite(T) and T > 0.0 and sn.to_quantum(rv, rt, steps.quantum)[2] < best[3]:
-            rv2, rt2, d2, ok, _, _ = tm.run("net.check", sn._reading, geom, phys, steps, task,
-                                            (rs, rv, rt))
+            rv2, rt2, d2, ok, _ = tm.run("net.check", sn._reading, geom, phys, steps, task,
+                                         (rs, rv, rt))
             if ok:
                 best = (rs, rv2, rt2, d2)
                 info["reshape_ok_f"] = f

@@ -100,14 +100,13 @@ def checked(geom, phys, steps, a, b, js, jv, jt):
 @nb.njit(cache=True, inline="always")
 def _reading(geom, phys, steps, task, law):
     """The law (s, v, t) stretched to whole quanta and checked by the planner, with its
-    jerk read: (v, t, duration, passes every limit, samples over the jerk limit, the
-    worst jerk reading)."""
+    jerk read: (v, t, duration, passes every limit, the worst jerk reading)."""
     js, jv, jt = law
     sv, st, dur, bad_s, over, worst = checked(geom, phys, steps, task.a, task.b, js, jv, jt)
     if over < 0:
         over, worst = jerk_reading(geom, task.a, task.b, (js, sv, st), steps.quantum,
                                    phys.jerk * (1.0 + SAMPLED_JERK_TOL))
-    return sv, st, dur, over == 0 and len(bad_s) == 0, over, worst
+    return sv, st, dur, over == 0 and len(bad_s) == 0, worst
 
 
 @nb.njit(cache=True, inline="always")
@@ -120,7 +119,7 @@ def _stretched(geom, phys, steps, task, law, worst):
     k = 1.0
     for _ in range(STRETCH_TRIES):
         k *= max(worst / limit, 1.0) ** (1.0 / 3.0) * (1.0 + 1e-6)
-        sv, st, d, ok, _, worst = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
+        sv, st, d, ok, worst = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
         if ok:
             return sv, st, d
         k = d / jt[-1]      # the stretch the quanta gave
@@ -144,7 +143,7 @@ def _best_reshape(rows, geom, phys, steps, task, dur, best):
         better = False
         T = rt[-1]
         if np.isfinite(T) and T > 0.0 and to_quantum(rv, rt, steps.quantum)[2] < best_d:
-            rv2, rt2, d2, ok, _, _ = _reading(geom, phys, steps, task, (rs, rv, rt))
+            rv2, rt2, d2, ok, _ = _reading(geom, phys, steps, task, (rs, rv, rt))
             if ok:
                 best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
                 better = True
