@@ -114,3 +114,33 @@ def test_arest_stage_starts_and_ends_at_rest(helpers, case):
         bound = np.minimum(v_up(s, 4.0, 50.0), v_up(lengths[j] - s, 4.0, 50.0))
         assert np.all(v <= bound * (1 + 1e-6) + 1e-9), (j, float(np.max(v - bound)))
         assert v.max() <= 2.0 * (1 + 1e-9)
+
+
+def test_a_ceiling_that_stops_falling_is_followed_without_coming_to_rest(helpers):
+    """The ceiling falls (towards the start) at the acceleration limit from vmax to a slow
+    stretch, where ending that braking at the jerk limit would take a^2 / 2j = 0.2 m/s of
+    speed, more than the 0.05 m/s there: the end curve brakes early enough instead, so
+    that it arrives at the slow stretch at its speed, and neither sweep comes to rest
+    between the ends. Over the rise it is the jerk-limited acceleration out of the slow
+    stretch: v = v0 + j t^2 / 2 after d = v0 t + j t^3 / 6 (RELEASE_JERK of the sweeps' jerk)."""
+    L, vmax, amax, jmax, v0, s0 = 0.6, 0.5, 2.0, 10.0, 0.05, 0.3
+    bd, s = line_bounds(helpers, {"speed_mps": vmax, "accel_mps2": amax,
+                                  "tangential_jerk_mps3": jmax}, L)
+    n = len(s)
+    cs = np.linspace(0.0, L, 6001)
+    cv = np.minimum(vmax, np.sqrt(v0 ** 2 + 2.0 * amax * np.maximum(cs - s0, 0.0)))
+    es, ev, tail = arest.end_curve(bd, s, 0, n, cs, cv, DT, jmax)
+    assert np.all(ev[1:-1] > 0.0)
+    assert np.all(ev <= np.interp(es, cs, cv) * (1 + 1e-9) + 1e-12)
+    flat = (es > 0.02) & (es < s0)
+    assert np.all(ev[flat] >= 0.99 * v0)
+    j = arest.RELEASE_JERK * arest.SWEEP_JERK_MARGIN * jmax
+    t = np.linspace(0.0, 0.15, 3001)
+    d, v_rise = v0 * t + j * t ** 3 / 6.0, v0 + j * t ** 2 / 2.0
+    rise = (es > s0) & (es < s0 + d[-1]) & (ev < 0.95 * np.interp(es, cs, cv))
+    assert rise.sum() > 20
+    assert np.allclose(ev[rise], np.interp(es[rise] - s0, d, v_rise), rtol=0.02)
+    fs, fv = arest.forward_curve(bd, s, 0, n, es, ev, DT, jmax, splice_from_s=tail)
+    assert_rest_to_rest(fs, fv, L)
+    assert np.all(fv[1:-1] > 0.0)
+    assert np.all(fv[(fs > 0.02) & (fs < s0)] >= 0.98 * v0)

@@ -27,6 +27,13 @@ full jerk up and down:
   step the look-ahead refuses at full jerk takes the ceiling's own acceleration with
   the gap below it closed over TRACK_TAU_S (_track), where the look-ahead accepts that,
   and ramps down at full jerk only where it does not.
+
+A sweep that follows a falling ceiling down to where it stops falling arrives there still
+braking; where ending that braking at the jerk limit takes more speed than it has
+(a^2 / 2j > v), it comes to rest mid-path, and the other sweep with it. The look-ahead
+only sees the ceiling being crossed, so such a sweep runs again under its ceiling lowered
+there by a braking that ends at that point (_released): it then leaves the ceiling
+early enough to arrive without stopping.
 """
 from __future__ import annotations
 
@@ -330,13 +337,15 @@ def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt,
 
 
 @nb.njit(cache=True)
-def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
-    """One time-domain sweep from rest. Returns (s, v), s increasing along the path.
+def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
+    """One time-domain sweep from rest: (s, v) with s increasing along the path, the
+    distance r at which it first touched its ceiling (L if never), the distance at which it
+    first came to rest between its ends (-1: nowhere) and the last distance before that
+    at which it was free of a braking that the jerk ramp cannot end before rest.
 
     Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
     (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
-    beyond ``splice_r`` on, the ceiling's own knots are taken to the end. Also returns
-    the distance r at which the sweep first touched its ceiling (L if never).
+    beyond ``splice_r`` on, the ceiling's own knots are taken to the end.
 
     A compiled integrator, one time step per pass of its loop: the state it carries from
     step to step (r, v, the acceleration, the grid and ceiling cursors, the
@@ -363,6 +372,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
     for q in range(len(cx)):
         x_top = max(x_top, cx[q])
     floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
+    stall_r = -1.0
+    safe_r = 0.0
     for _ in range(MAX_SWEEP_STEPS):
         if n + 24 > len(out_r):
             out_r = _grown(out_r, 2 * len(out_r))
@@ -515,6 +526,8 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
                 first_touch = r if first_touch < 0.0 else first_touch
                 break   # at the end curve's stop: the splice below takes it from here
             # stalled short of the end: come to rest here and start again from rest
+            if stall_r < 0.0:
+                stall_r = r_new
             v_new = 0.0
             a_new = 0.0
             if r_new <= r:
@@ -538,6 +551,9 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
         out_r[n] = r_new
         out_v[n] = v_new
         n += 1
+        # a braking the jerk ramp can still end before rest (v > a^2 / 2j)
+        if stall_r < 0.0 and not (a_new < 0.0 and v_new * 2.0 * jmax < a_new * a_new):
+            safe_r = r_new
         r, v, acc = r_new, v_new, a_new
     if n + len(cs) + 2 > len(out_r):
         out_r = _grown(out_r, max(2 * len(out_r), n + len(cs) + 2))
@@ -569,7 +585,127 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
             rs[q] = out_r[q]
             rv[q] = out_v[q]
     rs, rv = _drop_rest_runs(rs, rv)
-    return rs, rv, first_touch
+    return rs, rv, first_touch, stall_r, safe_r
+
+
+# a sweep that comes to rest between its ends is run again under its ceiling lowered
+# before that point (_released), at most this often
+STALL_RESTARTS = 4
+# the lowered ceiling's jerk, a fraction of the sweeps' own (so that they can follow it)
+RELEASE_JERK = 0.9
+# the release curve's length in steps (4 s at 1 ms: far longer than any release)
+RELEASE_STEPS = 4096
+
+
+@nb.njit(cache=True)
+def _release_curve(cs, cx, s_stall, s_safe, dt, j, reverse):
+    """(s, x) in increasing s: the motion that leaves the ceiling (cs, cx) at s_stall at zero
+    acceleration, integrated against the sweep's direction with its acceleration ramping
+    up at jerk j, and back at the ceiling with zero acceleration wherever it meets it;
+    it ends where it meets the ceiling again beyond s_safe, having been below it.
+    Followed in the sweep's direction, it is a braking that ends at s_stall."""
+    d = 1.0 if reverse else -1.0
+    f = 1.0 - 1e-3
+    kc = 0
+    xc, _, kc = _ceil(cs, cx, kc, s_stall)
+    v = np.sqrt(max(xc * f, 0.0))
+    acc = 0.0
+    s = s_stall
+    ms = np.empty(RELEASE_STEPS)
+    mx = np.empty(RELEASE_STEPS)
+    ms[0] = s
+    mx[0] = v * v
+    m = 1
+    below = False
+    while m < RELEASE_STEPS:
+        a2 = acc + j * dt
+        v2 = v + 0.5 * (acc + a2) * dt
+        s2 = s + d * (v * dt + (2.0 * acc + a2) * dt * dt / 6.0)
+        if s2 <= cs[0] or s2 >= cs[len(cs) - 1]:
+            break
+        xc, _, kc = _ceil(cs, cx, kc, s2)
+        met = v2 * v2 > xc * f
+        if met:
+            v2 = np.sqrt(max(xc * f, 0.0))
+            a2 = 0.0
+        ms[m] = s2
+        mx[m] = v2 * v2
+        m += 1
+        s, v, acc = s2, v2, a2
+        below = below or not met
+        if met and below and (s2 >= s_safe if reverse else s2 <= s_safe):
+            break
+    if reverse:
+        return ms[:m].copy(), mx[:m].copy()
+    return ms[:m][::-1].copy(), mx[:m][::-1].copy()
+
+
+@nb.njit(cache=True)
+def _lowered(cs, cx, ms, mx):
+    """The ceiling (cs, cx) under the curve (ms, mx) over the curve's span: knots of both
+    there (each the lower of the two), the ceiling's own elsewhere."""
+    n = len(cs)
+    m = len(ms)
+    out_s = np.empty(n + m)
+    out_x = np.empty(n + m)
+    q = 0
+    k = 0
+    p = 0
+    kc = 0
+    km = 0
+    while k < n or p < m:
+        take_m = p < m and (k >= n or ms[p] <= cs[k])
+        if take_m:
+            sq = ms[p]
+            xc, _, kc = _ceil(cs, cx, kc, sq)
+            xq = min(mx[p], xc)
+            p += 1
+        else:
+            sq = cs[k]
+            xq = cx[k]
+            if ms[0] <= sq <= ms[m - 1]:
+                xm, _, km = _ceil(ms, mx, km, sq)
+                xq = min(xq, xm)
+            k += 1
+        if q > 0 and sq <= out_s[q - 1]:
+            out_x[q - 1] = min(out_x[q - 1], xq)
+        else:
+            out_s[q] = sq
+            out_x[q] = xq
+            q += 1
+    return out_s[:q].copy(), out_x[:q].copy()
+
+
+@nb.njit(cache=True)
+def _released(cs, cx, L, stall_r, safe_r, dt, jmax, reverse):
+    """The ceiling lowered before a sweep's stall at its distance stall_r (last free of
+    a braking it could not end before rest at safe_r), so that the sweep brakes early
+    enough to end its braking at the stall point (_release_curve at RELEASE_JERK x the
+    sweeps' jerk jmax)."""
+    s_stall = (L - stall_r) if reverse else stall_r
+    s_safe = (L - safe_r) if reverse else safe_r
+    ms, mx = _release_curve(cs, cx, s_stall, s_safe, dt, RELEASE_JERK * jmax, reverse)
+    if len(ms) < 2:
+        return cs, cx
+    return _lowered(cs, cx, ms, mx)
+
+
+@nb.njit(cache=True)
+def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
+    """One time-domain sweep from rest (_sweep_pass: (s, v, first touch)). Where it comes to
+    rest between its ends (a braking followed along a falling ceiling that it cannot end
+    before rest, at the jerk limit, where the ceiling stops falling), it runs again under
+    the ceiling lowered before that point (_released), up to STALL_RESTARTS times."""
+    L = s_grid[b - 1] - s_grid[a]
+    rs, rv, touch, stall_r, safe_r = _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax,
+                                                 reverse, splice_r)
+    for _ in range(STALL_RESTARTS):
+        if stall_r < 0.0:
+            break
+        cs, cx = _released(cs, cx, L, stall_r, safe_r, dt, jmax * SWEEP_JERK_MARGIN, reverse)
+        rs, rv, touch, stall_r, safe_r = _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt,
+                                                     jmax, reverse, splice_r)
+    return rs, rv, touch
 
 
 @nb.njit(cache=True)
