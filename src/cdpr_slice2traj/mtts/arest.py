@@ -337,11 +337,12 @@ def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt,
 
 
 @nb.njit(cache=True)
-def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
+def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, stop_at_stall):
     """One time-domain sweep from rest: (s, v) with s increasing along the path, the
     distance r at which it first touched its ceiling (L if never), the distance at which it
     first came to rest between its ends (-1: nowhere) and the last distance before that
-    at which it was free of a braking that the jerk ramp cannot end before rest.
+    at which it was free of a braking that the jerk ramp cannot end before rest. With
+    ``stop_at_stall`` it returns at that rest, with no curve (it is to be run again).
 
     Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
     (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
@@ -528,6 +529,8 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
             # stalled short of the end: come to rest here and start again from rest
             if stall_r < 0.0:
                 stall_r = r_new
+                if stop_at_stall:
+                    return np.zeros(0), np.zeros(0), L, stall_r, safe_r
             v_new = 0.0
             a_new = 0.0
             if r_new <= r:
@@ -698,13 +701,14 @@ def _sweep(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r):
     the ceiling lowered before that point (_released), up to STALL_RESTARTS times."""
     L = s_grid[b - 1] - s_grid[a]
     rs, rv, touch, stall_r, safe_r = _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax,
-                                                 reverse, splice_r)
-    for _ in range(STALL_RESTARTS):
-        if stall_r < 0.0:
-            break
+                                                 reverse, splice_r, STALL_RESTARTS > 0)
+    restarts = 0
+    while stall_r >= 0.0 and restarts < STALL_RESTARTS:
+        restarts += 1
         cs, cx = _released(cs, cx, L, stall_r, safe_r, dt, jmax * SWEEP_JERK_MARGIN, reverse)
         rs, rv, touch, stall_r, safe_r = _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt,
-                                                     jmax, reverse, splice_r)
+                                                     jmax, reverse, splice_r,
+                                                     restarts < STALL_RESTARTS)
     return rs, rv, touch
 
 
