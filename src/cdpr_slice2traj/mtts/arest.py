@@ -608,6 +608,7 @@ def _release_curve(cs, cx, s_stall, s_safe, dt, j, reverse):
     it ends where it meets the ceiling again beyond s_safe, having been below it.
     Followed in the sweep's direction, it is a braking that ends at s_stall."""
     d = 1.0 if reverse else -1.0
+    # just under the ceiling: where the curve meets it, a sweep on the curve stays below it
     f = 1.0 - 1e-3
     kc = 0
     xc, _, kc = _ceil(cs, cx, kc, s_stall)
