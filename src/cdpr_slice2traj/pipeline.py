@@ -8,6 +8,7 @@ Everything here is a plain library call; the CLI is a thin layer over ``plan_job
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
 import itertools
@@ -114,7 +115,6 @@ def _run_chunks(work, jobs, fn):
     more than one of each (at most CHUNKS_AHEAD_PER_WORKER per worker submitted beyond
     the one taken last), else in this process."""
     if jobs > 1 and len(work) > 1:
-        import collections
         import multiprocessing as mp
         _warm_up(work[0], fn)
         n = min(jobs, len(work))
