@@ -60,7 +60,8 @@ def _grid_index(s_grid, a, b, i, sg):
     return i
 
 
-@reader
+# inlined: most callers use x or the slope, and the other one's division then drops out
+@nb.njit(cache=True, inline="always")
 def _ceil(cs, cx, k, sq):
     """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
     n = len(cs)
@@ -197,11 +198,10 @@ def _track(cs, cx, kc, r, v, acc, dt, L, reverse):
 
 
 @nb.njit(cache=True, inline="always")
-def _blend(A, B, C, Q, R, s_grid, k, sq, x):
-    """The u-interval at distance sq between knots k and k + 1, linear between theirs (the
-    stricter of the two where either is empty or unbounded)."""
-    l0, h0 = u_interval(A, B, C, Q, R, k, x)
-    l1, h1 = u_interval(A, B, C, Q, R, k + 1, x)
+def _blend(s_grid, k, sq, l0, h0, l1, h1):
+    """The u-interval at distance sq between knots k and k + 1 whose intervals are
+    (l0, h0) and (l1, h1), linear between them (the stricter of the two where either is
+    empty or unbounded)."""
     lo = max(l0, l1)
     hi = min(h0, h1)
     if l0 <= h0 and l1 <= h1:
@@ -219,20 +219,30 @@ def _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, x):
     """u-interval valid along s0..s1 (s0 <= s1) at x: the bounds linear between knots,
     read at both ends and at every knot between, so that it moves continuously with the
     step (a knot counts as an end reaches it: no stairs at the grid's spacing). Empty:
-    span_interval's hardest braking over the knots around. ``i``: a grid search hint."""
+    span_interval's hardest braking over the knots around. ``i``: a grid search hint.
+    Each knot's interval is evaluated once (both ends often lie between the same two)."""
     k0 = _grid_index(s_grid, a, b, i, s0)
     k1 = k0
-    lo, hi = _blend(A, B, C, Q, R, s_grid, k0, s0, x)
+    l0, h0 = u_interval(A, B, C, Q, R, k0, x)
+    l1, h1 = u_interval(A, B, C, Q, R, k0 + 1, x)
+    lo, hi = _blend(s_grid, k0, s0, l0, h0, l1, h1)
     if s1 > s0:
-        # (a point, as the look-ahead reads, is its own stretch: half the work)
         k1 = _grid_index(s_grid, a, b, k0, s1)
-        l2, h2 = _blend(A, B, C, Q, R, s_grid, k1, s1, x)
+        if k1 == k0:
+            l2, h2 = _blend(s_grid, k0, s1, l0, h0, l1, h1)
+        else:
+            m0, n0 = u_interval(A, B, C, Q, R, k1, x)
+            m1, n1 = u_interval(A, B, C, Q, R, k1 + 1, x)
+            l2, h2 = _blend(s_grid, k1, s1, m0, n0, m1, n1)
+            # every knot between: k0 + 1 and k1 are read already
+            for k in range(k0 + 2, k1):
+                l3, h3 = u_interval(A, B, C, Q, R, k, x)
+                lo = max(lo, l3)
+                hi = min(hi, h3)
+            lo = max(lo, max(l1, m0))
+            hi = min(hi, min(h1, n0))
         lo = max(lo, l2)
         hi = min(hi, h2)
-        for k in range(k0 + 1, k1 + 1):
-            l3, h3 = u_interval(A, B, C, Q, R, k, x)
-            lo = max(lo, l3)
-            hi = min(hi, h3)
     if lo <= hi:
         return lo, hi
     return span_interval(A, B, C, Q, R, k0, min(k1 + 1, b - 1), x)
