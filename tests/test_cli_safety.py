@@ -448,12 +448,19 @@ def test_absurd_worker_counts_are_refused(work, jobs):
     assert "-j must be between 1 and" in line and temporaries(work) == []
 
 
-def test_plot_figures_all_or_none_and_not_clobbered(work):
+def test_plot_figures_all_or_none_and_not_clobbered(work, monkeypatch):
     pytest.importorskip("matplotlib")
+    from cdpr_slice2traj import pipeline
     figs = work / "figs"
     figs.mkdir()
     (figs / "timeseries.png").write_bytes(b"mine")
-    line = one_error(cli("plot", "p.csv", "-c", "robot.yaml", "-o", figs), 6)
+
+    def not_planned(*args, **kw):
+        raise AssertionError("planned before the outputs were checked")
+    # refused before anything is planned (a whole print would be planned for nothing)
+    with monkeypatch.context() as m:
+        m.setattr(pipeline, "plan_file", not_planned)
+        line = one_error(cli("plot", "p.csv", "-c", "robot.yaml", "-o", figs), 6)
     assert "timeseries.png: exists; use --overwrite" in line
     assert os.listdir(figs) == ["timeseries.png"] and (figs / "timeseries.png").read_bytes() == b"mine"
     res = cli("plot", "p.csv", "-c", "robot.yaml", "-o", figs, "--overwrite")

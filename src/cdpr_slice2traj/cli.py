@@ -510,26 +510,28 @@ def plot_cmd(input, config_path, outdir, window, subpaths, overwrite, verbose):
 
 def _plot(input, config_path, outdir, window, subpaths, overwrite) -> list[str]:
     """The figures are drawn into a temporary directory, then written into ``outdir`` by
-    the same rules as every output (all of them or none, no file read or clobbered)."""
+    the same rules as every output (all of them or none, no file read or clobbered);
+    in an existing ``outdir`` the files are checked before anything is planned."""
     from .output.atomic import Outputs, temporary_dir
-    from .plots.figures import plot_main
+    from .plots.figures import figure_names, plot_main
     cfg = load_config(config_path)
     out = Path(outdir)
     if out.exists() and not out.is_dir():
         raise OutputError("is not a directory", file=str(out))
-    with temporary_dir() as tmp:
+    dests = [out / f for f in figure_names(input)]
+    with temporary_dir() as tmp, Outputs(overwrite=overwrite, inputs=(input, config_path)) as outs:
+        streams = [outs.add(d, binary=True) for d in dests] if out.is_dir() else None
         drawn = plot_main(input, cfg, tmp, window=window, subpaths=subpaths)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OutputError(f"cannot create the directory: {exc.strerror}", file=str(out)) from None
-        with Outputs(overwrite=overwrite, inputs=(input, config_path)) as outs:
-            written = []
-            for f in drawn:
-                dest = out / Path(f).name
-                outs.add(dest, binary=True).write(Path(f).read_bytes())
-                written.append(str(dest))
-    return written
+        if streams is None:
+            try:
+                out.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OutputError(f"cannot create the directory: {exc.strerror}",
+                                  file=str(out)) from None
+            streams = [outs.add(d, binary=True) for d in dests]
+        for stream, f in zip(streams, drawn, strict=True):
+            stream.write(Path(f).read_bytes())
+    return [str(d) for d in dests]
 
 
 if __name__ == "__main__":  # pragma: no cover

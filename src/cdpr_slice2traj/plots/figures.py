@@ -27,6 +27,10 @@ from .series import Series
 from .stages import plot_stages
 from .timeseries import check_window, draw_timeseries, ts_title
 
+# the figures of a G-code or path input, and of a written trajectory, in plot_main's order
+GCODE_FIGURES = ("stages.png", "timeseries.png", "path_feature.png", "path_speed.png")
+TRAJECTORY_FIGURES = ("timeseries.png",)
+
 
 def _is_trajectory(path: str) -> bool:
     """A trajectory written by the tool (.mcap, or .csv whose header starts with t_s)."""
@@ -112,6 +116,13 @@ def _trajectory_series(path: str, cfg: Config, window) -> Series:
     return ser
 
 
+def figure_names(input) -> tuple[str, ...]:
+    """The files ``plot_main`` writes for ``input``: TRAJECTORY_FIGURES for a written
+    trajectory, else GCODE_FIGURES (known before anything is planned or drawn)."""
+    name = str(input)
+    return TRAJECTORY_FIGURES if name != "-" and _is_trajectory(name) else GCODE_FIGURES
+
+
 def plot_main(input, cfg: Config, outdir, window=None, subpaths=(0,)) -> list[str]:
     """``cdpr-plan plot``: write the figures of ``input`` into ``outdir``; their paths.
 
@@ -130,16 +141,17 @@ def plot_main(input, cfg: Config, outdir, window=None, subpaths=(0,)) -> list[st
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = str(input)
-    if name != "-" and _is_trajectory(name):
+    if figure_names(name) == TRAJECTORY_FIGURES:
         ser = _trajectory_series(name, cfg, window)
-        return [draw_timeseries(ser, cfg, outdir / "timeseries.png", ts_title(name, ser))]
+        return [draw_timeseries(ser, cfg, outdir / TRAJECTORY_FIGURES[0], ts_title(name, ser))]
 
+    stages, timeseries, feature, speed = (outdir / f for f in GCODE_FIGURES)
     data = None
     if name == "-":
         from ..frontend.encoding import read_input
         data, name = read_input("-", "G-code")
     job = pipeline.plan_file(name, cfg, keep_stages=True, jobs=pipeline.default_jobs(), data=data)
-    out = [plot_stages(job, list(subpaths) if subpaths else [0], outdir / "stages.png")]
+    out = [plot_stages(job, list(subpaths) if subpaths else [0], stages)]
     ser = Series(1.0 / job.rate_hz, cfg, window, written_tensions=cfg.n_cables > 3)
     coll = PathSamples(expected_samples(job))
     for blk in pipeline.iter_samples(job):
@@ -147,7 +159,6 @@ def plot_main(input, cfg: Config, outdir, window=None, subpaths=(0,)) -> list[st
 
         coll.add(blk.position_m, blk.speed_mps)
     ser.finish()
-    out.append(draw_timeseries(ser, cfg, outdir / "timeseries.png", ts_title(job.name, ser)))
-    out.extend(plot_path(job, cfg, outdir / "path_feature.png", speed_path=outdir / "path_speed.png",
-                         samples=coll.result()))
+    out.append(draw_timeseries(ser, cfg, timeseries, ts_title(job.name, ser)))
+    out.extend(plot_path(job, cfg, feature, speed_path=speed, samples=coll.result()))
     return out
