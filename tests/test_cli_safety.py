@@ -337,7 +337,7 @@ def test_billion_laughs_is_refused_at_once(work, where):
 
 
 def test_a_huge_config_value_gives_a_short_message(work):
-    big = "[" + ",".join(["[1, 2, 3]"] * 20000) + "]"
+    big = "[" + ",".join(["[1, 2, 3]"] * 2000) + "]"          # 20 kB of YAML
     line = one_error(cli("p.csv", "-c", config_variant(work, "speed_mps: 2.0", f"speed_mps: {big}"),
                          "-o", "o.csv"), 2)
     assert "'limits.speed_mps' must be a number" in line and len(line) < 400

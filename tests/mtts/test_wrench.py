@@ -164,14 +164,19 @@ def test_no_upper_limit_rows_open_on_one_side():
     rng = np.random.default_rng(5)
     p, d1, d2 = random_states(rng, (-0.6, -0.6, 1.0), (0.6, 0.6, 2.5), 60)
     A, B, C = wrench.zonotope_rows(p, d1, d2, an, gz, np.full(4, 1.0), np.full(4, np.inf))
+    Ms, ws, rows = [], [], []
     for m in range(60):
         M = unit_columns(p[m], an)
         for uq, xq in zip(rng.uniform(-60, 60, 30), rng.uniform(0, 5, 30)):
             slack = np.min(C[m] - A[m] * uq - B[m] * xq)
             if abs(slack) < 1e-6:
                 continue
-            w = np.array([0.0, 0.0, gz]) - d1[m] * uq - d2[m] * xq
-            assert (lp_slack(M, w, 1.0, None) <= 1e-9) == (slack > 0)
+            Ms.append(M)
+            ws.append(np.array([0.0, 0.0, gz]) - d1[m] * uq - d2[m] * xq)
+            rows.append(slack > 0)
+    lp = np.concatenate([lp_slack_batch(Ms[a:a + 500], ws[a:a + 500], 1.0, None) <= 1e-9
+                         for a in range(0, len(Ms), 500)])
+    assert len(rows) > 1700 and np.array_equal(lp, rows)
 
 
 def test_static_margin_is_the_distance_to_the_boundary():
