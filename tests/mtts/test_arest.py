@@ -18,6 +18,7 @@ import pytest
 from cdpr_slice2traj.mtts import arest
 from cdpr_slice2traj.mtts.bounds import build_bounds
 from cdpr_slice2traj.mtts.geometry import fit_geometry
+from cdpr_slice2traj.mtts.jcon import jcon
 from cdpr_slice2traj.mtts.profile import duration_s
 
 DT = 0.001
@@ -114,6 +115,24 @@ def test_arest_stage_starts_and_ends_at_rest(helpers, case):
         bound = np.minimum(v_up(s, 4.0, 50.0), v_up(lengths[j] - s, 4.0, 50.0))
         assert np.all(v <= bound * (1 + 1e-6) + 1e-9), (j, float(np.max(v - bound)))
         assert v.max() <= 2.0 * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("L", [1e-3, 1.5e-3, 2e-3])
+def test_a_short_moves_sweeps_meet_on_a_kink_jcon_spreads(helpers, L):
+    """On a short move the reverse sweep's stop is the forward sweep's ceiling, and its
+    acceleration falls ahead of the forward sweep's ramp (both ramp at SWEEP_JERK_MARGIN
+    of the limit). Caught up with at CATCH_UP_JERK of the limit, the forward sweep meets
+    it on a kink that JCON's cubic windows spread; met at the sweep's own jerk, the
+    acceleration stepped down between two ramps at that jerk, which no cubic window
+    spreads (a cubic's jerk is linear in time), and 1 to 2 mm moves kept 2 excesses."""
+    jmax = LAVAL["tangential_jerk_mps3"]
+    bd, s = line_bounds(helpers, LAVAL, L)
+    n = len(s)
+    es, ev, tail = arest.end_curve(bd, s, 0, n, s, np.full(n, 2.0), DT, jmax)
+    fs, fv = arest.forward_curve(bd, s, 0, n, es, ev, DT, jmax, splice_from_s=tail)
+    assert_rest_to_rest(fs, fv, L)
+    assert np.all(fv ** 2 <= np.interp(fs, es, ev ** 2) * (1 + 1e-9) + 1e-12)
+    assert jcon(fs, fv, DT, jmax)[2] == 0
 
 
 def test_a_ceiling_that_stops_falling_is_followed_without_coming_to_rest(helpers):

@@ -350,9 +350,9 @@ def test_planner_leaves_no_jerk_excess(key):
 
 
 def test_the_secondary_technique_is_exercised(helpers, laval):
-    """On the 1 mm move JCON's cubic windows alone leave an excess; the planner's final
+    """On the 3 mm move JCON's cubic windows alone leave an excess; the planner's final
     profile (with the secondary technique) has none and costs <= SECONDARY_MAX_SLOWDOWN."""
-    plan = helpers.plan_points(straight(1e-3), laval, keep_stages=True)
+    plan = helpers.plan_points(straight(3e-3), laval, keep_stages=True)
     ms, mv = plan.stages[0]["arest"]
     js, jv, left = jcon(ms, mv, laval.planner.time_step_s, JMAX)
     assert left > 0

@@ -350,7 +350,7 @@ def test_foxglove_schemas_match_mcap_protobuf():
 # sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
 # or the writer's output (or of the version string in the header) changes it: the failure
 # message prints the new value to record here
-PLANNED_JOB_SHA256 = "d2c1cffec1d880a42832199fd12167c9d1f1a9b6f85f0b3c4c640ea2dab5be27"
+PLANNED_JOB_SHA256 = "854cb34b780649cd13488c2d4e1dd08809a7e4ac831f4a40f0ac6a0881bc3bea"
 
 
 def test_planned_job_bytes():

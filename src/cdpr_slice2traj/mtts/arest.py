@@ -47,6 +47,9 @@ INF = np.inf
 # small kinks where a sweep meets its ceiling with short windows (with ramps at the full
 # limit on both sides of a kink, only a long and slow window could)
 SWEEP_JERK_MARGIN = 0.95
+# a sweep catches up with a ceiling that falls ahead of its ramp at this fraction of the
+# jerk limit (the rest keeps the output's jerk reading within the limit)
+CATCH_UP_JERK = 0.98
 # a sweep's step budget: far above any subpath's (1 ms steps: 5.5 h of motion)
 MAX_SWEEP_STEPS = 20_000_000
 
@@ -453,11 +456,17 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
                                                        floor_max, x_top):
             lower = max(acc - jmax * dt, amin)
             a_trk = _track(cs, cx, kc, r, v, acc, dt, L, reverse) if v > 0.0 else lower
+            if a_trk < lower:
+                # a ceiling that falls ahead of the sweep's own ramp is caught up with at
+                # up to the jerk limit itself: at the sweep's jerk it stays ahead, and
+                # where the two meet the acceleration steps down (a kink that no JCON
+                # window spreads between two ramps at the sweep's jerk)
+                a_new = max(a_trk, acc - CATCH_UP_JERK / SWEEP_JERK_MARGIN * jmax * dt, amin)
             # on a binding ceiling: follow it where that is safe, not full jerk down
-            if lower < a_trk < a_new and not _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx,
-                                                         kc, v, acc, a_trk, r, dt,
-                                                         TRACK_BRAKE * jmax, L, reverse,
-                                                         floor_max, x_top):
+            elif lower < a_trk < a_new and not _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs,
+                                                           cx, kc, v, acc, a_trk, r, dt,
+                                                           TRACK_BRAKE * jmax, L, reverse,
+                                                           floor_max, x_top):
                 a_new = a_trk
             else:
                 a_new = lower
