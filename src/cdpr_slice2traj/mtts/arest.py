@@ -458,7 +458,7 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
             a_trk = _track(cs, cx, kc, r, v, acc, dt, L, reverse) if v > 0.0 else lower
             if a_trk < lower:
                 # a ceiling that falls ahead of the sweep's own ramp is caught up with at
-                # up to the jerk limit itself: at the sweep's jerk it stays ahead, and
+                # up to CATCH_UP_JERK of the limit: at the sweep's jerk it stays ahead, and
                 # where the two meet the acceleration steps down (a kink that no JCON
                 # window spreads between two ramps at the sweep's jerk)
                 a_new = max(a_trk, acc - CATCH_UP_JERK / SWEEP_JERK_MARGIN * jmax * dt, amin)
