@@ -26,7 +26,9 @@ full jerk up and down:
 * under the ceiling (the reverse sweep's curve, or ACON's: themselves riding a limit), a
   step the look-ahead refuses at full jerk takes the ceiling's own acceleration with
   the gap below it closed over TRACK_TAU_S (_track), where the look-ahead accepts that,
-  and ramps down at full jerk only where it does not.
+  and ramps down at full jerk only where it does not; where that acceleration lies below
+  the sweep's own ramp (a ceiling falling ahead of it) it is caught up with at up to
+  CATCH_UP_JERK of the limit.
 
 A sweep that follows a falling ceiling down to where it stops falling arrives there still
 braking; where ending that braking at the jerk limit takes more speed than it has
