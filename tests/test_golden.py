@@ -99,14 +99,12 @@ def test_golden_files_are_small_and_well_formed(name):
 
 @pytest.mark.parametrize("name", CASES)
 def test_golden_files_respect_the_limits(name):
-    """What is committed as golden must itself be a valid trajectory: speed, acceleration
-    and tensions within the limits (tangential jerk is still being worked on)."""
+    """What is committed as golden must itself pass ``cdpr-plan check``: every limit."""
     rep = check_trajectory(GOLDEN / name, load_config(regen.CONFIG))
-    for key in ("speed", "accel", "tension_min", "tension_max", "static_tension_min",
-                "static_tension_max", "step", "fk_residual"):
-        q = rep.quantity(key)
-        assert q.ok, (f"{name}: {q.name} = {q.worst} at t = {q.t_s} s (G-code line "
-                      f"{q.gcode_line}), limit {q.limit}, {q.n_over} samples over")
+    assert any(q.key == "tangential_jerk" and q.limited for q in rep.quantities)
+    for q in rep.failures:
+        pytest.fail(f"{name}: {q.name} = {q.worst} at t = {q.t_s} s (G-code line "
+                    f"{q.gcode_line}), limit {q.limit}, {q.n_over} samples over")
 
 
 def test_excerpts_match_their_sources(tmp_path):

@@ -36,11 +36,15 @@ def _compare(P: np.ndarray, rate: float, planner):
     mo = motion(np.ascontiguousarray(P.T), dt, h)
     mine = np.abs(mo.jerk_t_mps3)
     theirs = np.asarray(planner(P, dt, h))[2 * h:len(P) - 2 * h]
-    # where the stride-h speed sits on the 1 mm/s switch, rounding may pick either branch
+    # where a stride-h speed at k-h, k or k+h sits on the 1 mm/s switch, rounding may pick
+    # either branch
     v = np.linalg.norm(P[2 * h:] - P[:-2 * h], axis=1) / (2 * h * dt)
-    far = np.abs(v[h:len(v) - h] - SLOW_MPS) > 1e-9
+    near = np.abs(v - SLOW_MPS) <= 1e-9
+    far = ~(near[:len(v) - 2 * h] | near[h:len(v) - h] | near[2 * h:])
     assert far.mean() > 0.99
-    assert np.count_nonzero(v < SLOW_MPS) > 0            # the slow branch is exercised
+    mid, lo = v[h:len(v) - h] < SLOW_MPS, v[:len(v) - 2 * h] < SLOW_MPS
+    assert np.count_nonzero(mid) > 0                     # the slow branch is exercised
+    assert np.count_nonzero(lo & ~mid) > 0               # and the one-sided one
     np.testing.assert_allclose(theirs[far], mine[far], rtol=1e-9, atol=1e-6)
     return mine
 
@@ -85,14 +89,65 @@ def team_definition(P, dt, h):
         return float(v(k) @ a) / float(np.linalg.norm(v(k)))
 
     for k in range(2 * h, m - 2 * h):
-        if np.linalg.norm(v(k)) >= SLOW_MPS:
-            out[k] = abs(at(k + h) - at(k - h)) / (2 * H)
-        else:
+        slow_before, slow, slow_after = (np.linalg.norm(v(i)) < SLOW_MPS for i in (k - h, k, k + h))
+        if slow or (slow_before and slow_after):
             out[k] = np.linalg.norm(P[k + 2 * h] - 2 * P[k + h] + 2 * P[k - h] - P[k - 2 * h]) \
                 / (2 * H ** 3)
+        elif slow_before:
+            out[k] = abs(at(k + h) - at(k)) / H
+        elif slow_after:
+            out[k] = abs(at(k) - at(k - h)) / H
+        else:
+            out[k] = abs(at(k + h) - at(k - h)) / (2 * H)
     return out
 
 
 @pytest.mark.parametrize("rate", [250.0, 1000.0, 2000.0])
 def test_the_checkers_reading_is_the_team_definition(rate):
     _compare(trajectory(11, rate, duration_s=0.5), rate, team_definition)
+
+
+def _s_curve(t, j, T):
+    """A rest-to-rest move of jerk +j, -j, -j, +j for T each: s(t) (exact piecewise cubic)."""
+    t = np.clip(t, 0.0, 4 * T)
+    phase = np.minimum((t // T).astype(int), 3)
+    knots = [(0.0, 0.0, 0.0)]                     # s, v, a at the start of each phase
+    for jj in (j, -j, -j):
+        s0, v0, a0 = knots[-1]
+        knots.append((s0 + v0 * T + a0 * T * T / 2 + jj * T ** 3 / 6,
+                      v0 + a0 * T + jj * T * T / 2, a0 + jj * T))
+    s0, v0, a0 = (np.array(c)[phase] for c in zip(*knots))
+    jj = np.array([j, -j, -j, j])[phase]
+    u = t - phase * T
+    return s0 + v0 * u + a0 * u ** 2 / 2 + jj * u ** 3 / 6
+
+
+def _turn_at_a_stop(rate, j, T, angle_deg):
+    """(m, 3) exact samples of two rest-to-rest moves (jerk j) meeting at a stop on a sample,
+    the second turned by angle_deg from the first (180: back along the same line)."""
+    n_stop = int(round((0.15 + 4 * T) * rate))
+    t = np.arange(n_stop + int(round((4 * T + 0.15) * rate))) / rate
+    th = np.radians(angle_deg)
+    d1 = np.array([0.6, 0.8, 0.0])
+    d2 = np.array([[np.cos(th), -np.sin(th), 0.0], [np.sin(th), np.cos(th), 0.0], [0, 0, 1]]) @ d1
+    t_stop = n_stop / rate
+    s1, s2 = _s_curve(t - (t_stop - 4 * T), j, T), _s_curve(t - t_stop, j, T)
+    return np.array([0.03, -0.05, 5.0]) + s1[:, None] * d1 + s2[:, None] * d2
+
+
+@pytest.mark.parametrize("rate", [100.0, 200.0, 500.0, 1000.0])
+@pytest.mark.parametrize("j", [47.0, 300.0])
+def test_a_turn_at_a_stop_reads_no_more_than_its_jerk(rate, j):
+    """Where the path turns at a stop (as between two subpaths), the tangent at the stop's
+    sample points nowhere; a central difference through it read 52 m/s^3 on a 47 m/s^3
+    reversal at 100 Hz. Read with the samples of both sides, the reading stays within the
+    true jerk, on both sides of the wall, and still sees it."""
+    dt, h = 1.0 / rate, jerk_stride(rate)
+    for angle in range(0, 181, 30):
+        for T in (0.02, 0.1):
+            P = _turn_at_a_stop(rate, j, T, angle)
+            mine = np.abs(motion(np.ascontiguousarray(P.T), dt, h).jerk_t_mps3)
+            theirs = np.asarray(stride_reading(P, dt, h))[2 * h:len(P) - 2 * h]
+            assert mine.max() <= j * (1 + 1e-6), (angle, T, mine.max())
+            assert theirs.max() <= j * (1 + 1e-6), (angle, T, theirs.max())
+            assert mine.max() >= 0.9 * j

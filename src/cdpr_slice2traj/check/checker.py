@@ -313,7 +313,8 @@ class _Checker:
                               "geometry is l (1 + tau / (U EA)) with the written tensions")
         self.notes.append(f"tangential jerk = rate of the tangential acceleration v.a/|v| "
                           f"(d^3 s/dt^3) read at a stride of {self.h} sample(s), |p'''| below "
-                          f"1 mm/s; the machine is taken at rest before and after the file")
+                          f"1 mm/s, one-sided next to it; the machine is taken at rest "
+                          f"before and after the file")
         for q in self.q:
             if q.limited and q.noise_sigma is not None and q.limit and \
                     tol.noise_sigmas * q.noise_sigma > 0.05 * abs(q.limit):

@@ -9,8 +9,10 @@ H = h dt (2 ms at 1 kHz and above):
 - acceleration     a_k = (p_{k+1} - 2 p_k + p_{k-1}) / dt^2 (its magnitude; tensions use it)
 - tangential jerk  with v_k = (p_{k+h} - p_{k-h}) / (2H), A_k = (p_{k+h} - 2 p_k + p_{k-h}) / H^2
                    and the tangential acceleration at_k = v_k . A_k / |v_k|:
-                   |at_{k+h} - at_{k-h}| / (2H) where |v_k| >= SLOW_MPS, and below it, where the
-                   tangent is undefined, the jerk |p'''| (which bounds it)
+                   |at_{k+h} - at_{k-h}| / (2H) where |v| >= SLOW_MPS at k-h, k and k+h; below
+                   it the tangent is undefined: where it is below at k-h (k+h) alone,
+                   |at_{k+h} - at_k| / H (|at_k - at_{k-h}| / H), and elsewhere the jerk
+                   |p'''| (which bounds it)
 - jerk             |p_{k+2h} - 2 p_{k+h} + 2 p_{k-h} - p_{k-2h}| / (2 H^3)
 - cable speed, acceleration, jerk: the stencils of speed, acceleration and jerk on each length
 - position step    |p_k - p_{k-1}|
@@ -67,11 +69,16 @@ def motion(P: np.ndarray, dt: float, h: int) -> Motion:
     A2 = (P[:, 2 * h:] - 2.0 * P[:, h:m - h] + P[:, :-2 * h]) * (1.0 / (H * H))
     with np.errstate(invalid="ignore", divide="ignore"):
         at = _dot(dv, A2) * (0.5 / H) / np.maximum(sig, 1e-300)
-    jt = (at[2 * h:] - at[:-2 * h]) * (0.5 / H)
+    am, a0, ap = at[:m - 4 * h], at[h:m - 3 * h], at[2 * h:m - 2 * h]
     jv = (P[:, 4 * h:] - 2.0 * P[:, 3 * h:m - h] + 2.0 * P[:, h:m - 3 * h] - P[:, :m - 4 * h]) \
         * (0.5 / H ** 3)
     jerk = np.sqrt(_dot(jv, jv))
-    jt = np.where(sig[h:m - 3 * h] < SLOW_MPS, jerk, jt)
+    # the central difference needs the tangents at k-h and k+h: where one is undefined
+    # (slow), the one-sided difference from k; where k's is, |p'''|
+    lo, hi = sig[:m - 4 * h] < SLOW_MPS, sig[2 * h:m - 2 * h] < SLOW_MPS
+    jt = np.where(lo, (ap - a0) / H, (ap - am) * (0.5 / H))
+    jt = np.where(hi, (a0 - am) / H, jt)
+    jt = np.where((sig[h:m - 3 * h] < SLOW_MPS) | (lo & hi), jerk, jt)
     stepv = p0 - pm1
     return Motion(p0, speed, acc, at[h:m - 3 * h], jt, jerk, np.sqrt(_dot(stepv, stepv)))
 

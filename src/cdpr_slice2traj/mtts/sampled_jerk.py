@@ -9,7 +9,8 @@ rounding noise of 9-decimal lengths stays well below the limit's last half perce
     v_k = (P_k+h - P_k-h) / 2H,   a_k = (P_k+h - 2 P_k + P_k-h) / H^2,
     a_t,k = v_k . a_k / |v_k|,    jerk_k = |a_t,k+h - a_t,k-h| / 2H,
 
-and, where |v_k| < 1 mm/s (the tangent undefined), the 5-point
+where |v_k-h| < 1 mm/s alone (its tangent undefined) |a_t,k+h - a_t,k| / H, where
+|v_k+h| alone |a_t,k - a_t,k-h| / H, and where |v_k| < 1 mm/s, or both, the 5-point
 |P_k+2h - 2 P_k+h + 2 P_k-h - P_k-2h| / 2H^3 instead. Near rest that magnitude includes
 the path's curvature (3 kappa s' s'' + kappa' s'^3 ...), which on a curl of a tiny
 G-code segment (kappa ~ 10^5 /m) is larger than the tangential jerk itself. So this
@@ -81,13 +82,19 @@ def stride_reading(P, dt, h):
         at[k] = dot * 0.5 / H / max(sig[k], 1e-300)
     jt = np.zeros(m)
     for k in range(2 * h, m - 2 * h):
-        if sig[k] < SLOW_MPS:
+        lo = sig[k - h] < SLOW_MPS
+        hi = sig[k + h] < SLOW_MPS
+        if sig[k] < SLOW_MPS or (lo and hi):
             jj = 0.0
             for c in range(3):
                 x = (P[k + 2 * h, c] - 2.0 * P[k + h, c] + 2.0 * P[k - h, c]
                      - P[k - 2 * h, c]) * 0.5 / H ** 3
                 jj += x * x
             jt[k] = np.sqrt(jj)
+        elif lo:
+            jt[k] = abs(at[k + h] - at[k]) / H
+        elif hi:
+            jt[k] = abs(at[k] - at[k - h]) / H
         else:
             jt[k] = abs(at[k + h] - at[k - h]) * 0.5 / H
     return jt
