@@ -31,6 +31,7 @@ from cdpr_slice2traj.check.checker import check_arrays
 from cdpr_slice2traj.mtts.kinematics import cable_lengths
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.sampled_jerk import own_share, stride, stride_reading
 from cdpr_slice2traj.mtts.verify import sampled_jerk
 from cdpr_slice2traj.types import Toolpaths
 
@@ -171,3 +172,27 @@ def test_chunk_samples_match_subpath_samples(helpers):
             np.testing.assert_allclose(acc[i0:i1], ac, rtol=1e-12, atol=1e-10)
             np.testing.assert_allclose(e[i0:i1], ee, rtol=0, atol=1e-12)
             np.testing.assert_array_equal(line[i0:i1], ln)
+
+
+@pytest.mark.parametrize("rate", [200.0, 250.0, 1000.0])
+def test_own_share_is_what_the_stencil_reads_of_a_start_at_full_jerk(rate):
+    """A straight line that starts at rest at t0 with jerk J (p = J (t - t0)^3 / 6 after
+    t0, rest before): the reading at a sample near t0 is J times the share of its stencil
+    that lies after t0, which is own_share's for a subpath starting at t0."""
+    dt, J = 1.0 / rate, 40.0
+    h = stride(dt)
+    n0 = 20                                        # the start's sample
+    t = (np.arange(60) - n0) * dt
+    u = np.array([0.6, 0.8, 0.0])
+    P = np.array([0.0, 0.0, 5.0]) + (J * np.maximum(t, 0.0) ** 3 / 6)[:, None] * u
+    jt = stride_reading(P, dt, h)
+    for k in range(n0 - 2 * h, n0 + 2 * h + 1):
+        # the 5-point |p'''| where slow, the tangential reading beyond: both J on the line
+        expect = J * own_share(k - n0, 1000, dt, h)
+        jj = np.linalg.norm(P[k + 2 * h] - 2 * P[k + h] + 2 * P[k - h] - P[k - 2 * h]) / (2 * (h * dt) ** 3)
+        assert jj == pytest.approx(expect, rel=1e-9, abs=1e-9)
+        if k < n0 + h:
+            assert jt[k] == pytest.approx(expect, rel=1e-9, abs=1e-9)
+    assert own_share(0, 1000, dt, h) == pytest.approx(0.5)
+    assert own_share(h, 1000, dt, h) == pytest.approx(11 / 12)
+    assert own_share(2 * h, 1000, dt, h) == 1.0 and own_share(-2 * h, 1000, dt, h) == 0.0

@@ -20,7 +20,7 @@ import pytest
 from cdpr_slice2traj.mtts import verify
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
-from cdpr_slice2traj.mtts.sampled_jerk import check_reading, pad_rows, stride
+from cdpr_slice2traj.mtts.sampled_jerk import check_reading, held, pad_rows, stride
 from cdpr_slice2traj.types import Toolpaths
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
@@ -64,7 +64,8 @@ def _both(cfg, plan, amax):
                                     K, *args, P, pad)
     P[:pad] = P[pad]
     P[pad + K:] = P[pad + K - 1]
-    worst_all = check_reading(P, DT)[pad - 2 * h:pad + K + 2 * h].max()
+    jt, j1 = check_reading(P, DT)
+    worst_all = max(held(jt[r], j1[r], r - pad, K - 1, DT) for r in range(pad - 2 * h, pad + K + 2 * h))
     # the cruise: away from the ends, where the S-curve accelerates (every sample is read)
     L = s_law[-1]
     mid, mid_all = (ss > 3e-3) & (ss < L - 3e-3), (ss_all > 3e-3) & (ss_all < L - 3e-3)

@@ -350,7 +350,7 @@ def test_foxglove_schemas_match_mcap_protobuf():
 # sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
 # or the writer's output (or of the version string in the header) changes it: the failure
 # message prints the new value to record here
-PLANNED_JOB_SHA256 = "854cb34b780649cd13488c2d4e1dd08809a7e4ac831f4a40f0ac6a0881bc3bea"
+PLANNED_JOB_SHA256 = "c748be0cc4359a16c190fbbd3ee17606138a1ef513e29ec4c40aeb085ca89e43"
 
 
 def test_planned_job_bytes():

@@ -50,15 +50,54 @@ def pad_rows(dt):
 
 @nb.njit(cache=True)
 def check_reading(P, dt):
-    """The tangential jerk the planner holds at every row 2h .. m-2h-1 of P (m, 3), 0
-    elsewhere: the larger of the stride-h reading and the 1-sample reading over
-    (1 + ONE_SAMPLE_TOL)."""
+    """The stride-h reading and the 1-sample reading (which the planner holds to
+    (1 + ONE_SAMPLE_TOL) times the limit) at every row 2h .. m-2h-1 of P (m, 3), 0
+    elsewhere: two (m,) arrays."""
     jt = stride_reading(P, dt, stride(dt))
     # np.int64: a literal 1 would compile stride_reading a second time
-    j1 = stride_reading(P, dt, np.int64(1))
-    for k in range(len(jt)):
-        jt[k] = max(jt[k], j1[k] / (1.0 + ONE_SAMPLE_TOL))
-    return jt
+    return jt, stride_reading(P, dt, np.int64(1))
+
+
+@nb.njit(cache=True)
+def held(jt, j1, k, n, dt):
+    """The readings jt (stride h) and j1 (1 sample) at sample k of a subpath whose samples
+    are 0 .. n, as the planner holds them against the limit. At its own samples each is
+    taken over the share of its stencil that lies on them (own_share): in the written
+    file a reading near a junction adds the neighbour's first or last samples to the
+    subpath's own, so the subpath holds its part to its share of the limit. Before its
+    start and after its end (the neighbour's own samples) the reading is held as it is:
+    over the few percent of the stencil the subpath holds there, the net would slow laws
+    for readings the written files do not show."""
+    if k < 0 or k > n:
+        return max(jt, j1 / (1.0 + ONE_SAMPLE_TOL))
+    share = own_share(k, n, dt, stride(dt))
+    share1 = own_share(k, n, dt, np.int64(1))
+    return max(jt / share, j1 / ((1.0 + ONE_SAMPLE_TOL) * share1))
+
+
+@nb.njit(cache=True)
+def own_share(k, n, dt, h):
+    """The share of the stride-h reading at sample k that lies on the samples 0 .. n: its
+    stencil averages the third derivative with a kernel of unit mass over k dt -+ 2H (H = h dt), so at a
+    resting end (the neighbour's samples padded with rest) the subpath's own part of the
+    reading is this share of the true average."""
+    H = h * dt
+    before = k * dt                 # the kernel's centre, after the subpath's start
+    after = (n - k) * dt            # and before its end
+    left = _beyond(before, H) if before >= 0.0 else 1.0 - _beyond(-before, H)
+    right = _beyond(after, H) if after >= 0.0 else 1.0 - _beyond(-after, H)
+    return max(1.0 - left - right, 0.0)
+
+
+@nb.njit(cache=True)
+def _beyond(x, H):
+    """The kernel's mass more than x >= 0 (s) past its centre on one side: 1/2 at 0,
+    1/12 at H, none from 2H on."""
+    if x >= 2.0 * H:
+        return 0.0
+    if x >= H:
+        return (2.0 * H - x) ** 3 / (12.0 * H ** 3)
+    return (H ** 3 - H * H * x + x ** 3 / 6.0) / (2.0 * H ** 3)
 
 
 @nb.njit(cache=True)

@@ -19,7 +19,7 @@ import numpy as np
 from .bounds import BLOCK_POINTS
 from .geometry import eval_arcs
 from .wrench import tension_excess
-from .sampled_jerk import check_reading, pad_rows, stride
+from .sampled_jerk import check_reading, held, pad_rows, stride
 from .timelaw import eval_hermite
 
 # rows the check evaluates at once
@@ -211,17 +211,19 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
         P = np.empty((w1 - w0, 3))
         for r in range(w0, w1):
             P[r - w0] = pos[_clip(r - pad, m) - lo]
-        jt = check_reading(P, dt)
+        jt, j1 = check_reading(P, dt)
         for r in range(r0, r1):
             q = r - pad
             # the reading at a sample needs 2h neighbours on each side: read where they
             # are its neighbours among the samples (the resting rows around them
             # included: the readings whose stencils reach into the subpath from either side)
+            k = _sample_of(widx, lo, m, last, q)
             if (_sample_of(widx, lo, m, last, q + 2 * h)
                     - _sample_of(widx, lo, m, last, q - 2 * h) != 4 * h):
                 continue
-            worst = max(worst, jt[r - w0])
-            if jt[r - w0] > jerk_limit:
+            reading = held(jt[r - w0], j1[r - w0], k, n, dt)
+            worst = max(worst, reading)
+            if reading > jerk_limit:
                 over += 1
         # the window's own samples
         e0, e1 = max(r0 - pad, 0), min(r1 - pad, m)
