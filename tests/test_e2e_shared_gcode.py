@@ -189,3 +189,31 @@ def test_shared_gcode_plans_end_to_end(path, tmp_path):
     assert s["duration_s"] >= 0.98 * naive - 1e-3, (s["duration_s"], naive)
     assert s["duration_s"] <= 2.0 * naive + 0.2 * s["subpaths"], (s["duration_s"], naive)
     assert wall < WALL_S, f"{path.name}: {wall:.1f} s to plan, write and check"
+
+
+# Layer 4 of cura_slicer.gcode: a wall with a 10 um G-code segment between two turns (line
+# 12565), split into micro subpaths that start at rest where the wall before them stops
+LAYER4_LINES = (10918, 12700)
+LAYER4_STATE = b"G90\nM82\nG92 E707.59366\nG0 F300 X140.214 Y175.438 Z1\n"   # as of line 10917
+
+
+@pytest.mark.parametrize("rate", [200.0, 250.0])
+def test_junctions_of_a_cura_layer_read_within_the_jerk_limit(rate, tmp_path):
+    """At 200 and 250 Hz the jerk stencil spans 16-20 ms, and at the junction of line 12565
+    its reading adds the micro subpath's first samples to the end of the wall before it:
+    that sum read 50.88 m/s^3 at 250 Hz (allowed 50.32) while each side read within the
+    limit on its own."""
+    d = shared_gcode_dir()
+    if d is None or not (d / "cura_slicer.gcode").exists():
+        pytest.skip("cura_slicer.gcode is not here (shared/gcode)")
+    lines = (d / "cura_slicer.gcode").read_bytes().split(b"\n")
+    data = LAYER4_STATE + b"\n".join(lines[LAYER4_LINES[0] - 1:LAYER4_LINES[1]]) + b"\n"
+    src = tmp_path / "layer4.gcode"
+    src.write_bytes(data)
+    cfg_path, cfg, _ = placed_config(data, src.name, tmp_path)
+    out = tmp_path / "out.csv"
+    res = CliRunner().invoke(main, [str(src), "-c", str(cfg_path), "-o", str(out), "-j", "1",
+                                    "--rate", str(rate), "--columns", "gcode_line", "-q"])
+    assert res.exit_code == 0, res.stderr
+    report = check_trajectory(out, cfg)
+    assert report.ok, format_report(report)
