@@ -214,12 +214,19 @@ def test_the_noise_floor_bounds_the_rounding_noise_it_models():
     ex, ro = motion(fk_columns(L, A)[0], 1e-3, h), motion(fk_columns(Lr, A)[0], 1e-3, h)
     r = check_arrays(t, Lr.T, CFG)
     moving = ex.speed_mps > 0.01
-    for key, a, b in (("tangential_jerk", ex.jerk_t_mps3, ro.jerk_t_mps3),
-                      ("accel", np.linalg.norm(ex.accel_mps2, axis=0),
-                       np.linalg.norm(ro.accel_mps2, axis=0)),
-                      ("cable_jerk", cable_rates(L, 1e-3, h)[2][0], cable_rates(Lr, 1e-3, h)[2][0])):
-        d = (b - a)[moving]
-        sigma = r.quantity(key).noise_sigma_max
+    # the tangential jerk's one-sided samples (next to the rests) have a noisier stencil:
+    # their floor is jerk_t_noise times the 5-point one's
+    one_sided = ro.jerk_t_noise > 1.0
+    assert 0 < np.count_nonzero(one_sided) < 40
+    for key, a, b, f in (("tangential_jerk", ex.jerk_t_mps3, ro.jerk_t_mps3, ro.jerk_t_noise),
+                         ("accel", np.linalg.norm(ex.accel_mps2, axis=0),
+                          np.linalg.norm(ro.accel_mps2, axis=0), 1.0),
+                         ("cable_jerk", cable_rates(L, 1e-3, h)[2][0],
+                          cable_rates(Lr, 1e-3, h)[2][0], 1.0)):
+        d = ((b - a) / f)[moving]
+        sigma = r.quantity(key).noise_sigma_max / np.max(f)
         rms = float(np.sqrt(np.mean(d * d)))
         assert sigma / 4 < rms <= 1.15 * sigma, (key, rms, sigma)
         assert np.abs(d).max() < 5 * sigma, key
+    d1 = (ro.jerk_t_mps3 - ex.jerk_t_mps3)[one_sided]
+    assert np.abs(d1).max() < 5 * r.quantity("tangential_jerk").noise_sigma_max

@@ -346,7 +346,7 @@ class _Checker:
         where = (p0, G, I, gain)
         up(q["speed"], mo.speed_mps, None, where)
         up(q["accel"], np.sqrt(np.einsum("ij,ij->j", mo.accel_mps2, mo.accel_mps2)), None, where)
-        up(q["tangential_jerk"], np.abs(mo.jerk_t_mps3), None, where)
+        up(q["tangential_jerk"], np.abs(mo.jerk_t_mps3), None, where, noise=mo.jerk_t_noise)
         up(q["jerk"], mo.jerk_mps3, None, where)
         up(q["cable_speed"], ls.max(axis=0), ls, where)
         up(q["cable_accel"], la.max(axis=0), la, where)
@@ -406,15 +406,18 @@ class _Checker:
         self._update(q["written_tension_force"], np.sqrt(np.einsum("ij,ij->j", r, r)), None,
                      where, extra=extra)
 
-    def _update(self, q: Quantity, vals, per, where, extra=None):
+    def _update(self, q: Quantity, vals, per, where, extra=None, noise=None):
         """Fold one window into the quantity's worst value and count of samples over
-        (``extra``: an allowance per sample on top of the slack and the noise)."""
+        (``extra``: an allowance per sample on top of the slack and the noise; ``noise``:
+        per sample, the stencil's noise over the one noise.py gives)."""
         p0, G, I, gain = where
         hi = q.kind == "max"
         sig = None
         if q.key in self.scale:
             s, power = self.scale[q.key]
             sig = s * gain ** power if power else np.full(len(vals), s)
+            if noise is not None:
+                sig = sig * noise
             top = float(np.max(sig)) if len(sig) else 0.0
             q.noise_sigma_max = top if q.noise_sigma_max is None else max(q.noise_sigma_max, top)
         k = int(np.argmax(vals) if hi else np.argmin(vals))   # a nan, if any, comes first

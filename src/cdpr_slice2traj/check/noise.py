@@ -11,7 +11,8 @@ each reading at sample k is, with H = h dt:
 
     speed, step            s_l G sqrt(2) / (2 dt),   s_l G sqrt(2)
     acceleration           s_l G sqrt(6) / dt^2
-    tangential, total jerk s_l G sqrt(10) / (2 H^3)
+    tangential, total jerk s_l G sqrt(10) / (2 H^3)  (the tangential jerk's one-sided
+                           difference next to a slow tangent: s_l G sqrt(20) / H^3)
     cable speed, accel,    s_l sqrt(2) / (2 dt),  s_l sqrt(6) / dt^2,  s_l sqrt(10) / (2 H^3)
       jerk
     tension (per kg)       s_l G^2 sqrt(6) / dt^2    (tau = W (g - a), ||W||_F = G)
