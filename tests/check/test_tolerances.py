@@ -205,6 +205,7 @@ def test_the_noise_floor_bounds_the_rounding_noise_it_models():
     rms over ~1000 correlated samples; a position's: below it, G bounding every direction)
     and no sample differs by the allowed 5 sigma."""
     from cdpr_slice2traj.check.kinematics import fk_columns
+    from cdpr_slice2traj.check.noise import ONE_SIDED_JERK_NOISE
     from cdpr_slice2traj.check.readings import cable_rates, jerk_stride, motion
 
     t, s = scurve()
@@ -215,10 +216,11 @@ def test_the_noise_floor_bounds_the_rounding_noise_it_models():
     r = check_arrays(t, Lr.T, CFG)
     moving = ex.speed_mps > 0.01
     # the tangential jerk's one-sided samples (next to the rests) have a noisier stencil:
-    # their floor is jerk_t_noise times the 5-point one's
-    one_sided = ro.jerk_t_noise > 1.0
+    # their floor is ONE_SIDED_JERK_NOISE times the 5-point one's
+    one_sided = ro.jerk_t_one_sided
+    f_jt = np.where(one_sided, ONE_SIDED_JERK_NOISE, 1.0)
     assert 0 < np.count_nonzero(one_sided) < 40
-    for key, a, b, f in (("tangential_jerk", ex.jerk_t_mps3, ro.jerk_t_mps3, ro.jerk_t_noise),
+    for key, a, b, f in (("tangential_jerk", ex.jerk_t_mps3, ro.jerk_t_mps3, f_jt),
                          ("accel", np.linalg.norm(ex.accel_mps2, axis=0),
                           np.linalg.norm(ro.accel_mps2, axis=0), 1.0),
                          ("cable_jerk", cable_rates(L, 1e-3, h)[2][0],

@@ -62,7 +62,7 @@ from ..errors import ConfigError, InputError, OutputError
 from .block import Block, format_of
 from .kinematics import (fk_columns, geometric_lengths, implied_accel, position_noise_gain,
                          tension_margins, tensions_from_motion)
-from .noise import length_resolution_m, noise_scale
+from .noise import ONE_SIDED_JERK_NOISE, length_resolution_m, noise_scale
 from .read_csv import CSV_CHUNK_BYTES, csv_blocks
 from .read_mcap import MCAP_BATCH, mcap_blocks
 from .readings import cable_rates, jerk_stride, motion
@@ -346,7 +346,8 @@ class _Checker:
         where = (p0, G, I, gain)
         up(q["speed"], mo.speed_mps, None, where)
         up(q["accel"], np.sqrt(np.einsum("ij,ij->j", mo.accel_mps2, mo.accel_mps2)), None, where)
-        up(q["tangential_jerk"], np.abs(mo.jerk_t_mps3), None, where, noise=mo.jerk_t_noise)
+        up(q["tangential_jerk"], np.abs(mo.jerk_t_mps3), None, where,
+           noise=np.where(mo.jerk_t_one_sided, ONE_SIDED_JERK_NOISE, 1.0))
         up(q["jerk"], mo.jerk_mps3, None, where)
         up(q["cable_speed"], ls.max(axis=0), ls, where)
         up(q["cable_accel"], la.max(axis=0), la, where)

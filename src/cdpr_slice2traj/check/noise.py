@@ -45,6 +45,10 @@ import math
 
 import numpy as np
 
+# the tangential jerk's one-sided difference, (1, -3, 3, -1) / H^3, over the 5-point
+# stencil (1, -2, 0, 2, -1) / 2H^3: sqrt(20) / (sqrt(10) / 2)
+ONE_SIDED_JERK_NOISE = 2.0 * math.sqrt(2.0)
+
 # key -> (stencil norm ||c||_2 as a function of (dt, H), power of the FK gain G)
 _STENCILS = {
     "speed": (lambda dt, H: math.sqrt(2) / (2 * dt), 1),

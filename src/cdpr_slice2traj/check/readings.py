@@ -31,7 +31,6 @@ import numpy as np
 
 SLOW_MPS = 1e-3              # below this speed the tangent is undefined (tangential jerk)
 JERK_SPAN_S = 0.002          # the jerk stencil's stride, in seconds
-ONE_SIDED_NOISE = 2.0 * 2.0 ** 0.5   # sqrt(20) / (sqrt(10) / 2): see Motion.jerk_t_noise
 
 
 def jerk_stride(rate_hz: float) -> int:
@@ -51,7 +50,7 @@ class Motion(NamedTuple):
     accel_mps2: np.ndarray       # (3, n) the acceleration vector
     accel_t_mps2: np.ndarray     # (n,) tangential acceleration at stride h, signed
     jerk_t_mps3: np.ndarray      # (n,) tangential jerk, signed (|p'''| where slow)
-    jerk_t_noise: np.ndarray     # (n,) its stencil's rounding noise over the 5-point one's
+    jerk_t_one_sided: np.ndarray # (n,) bool: read by the one-sided difference
     jerk_mps3: np.ndarray        # (n,) |p'''| at stride h
     step_m: np.ndarray           # (n,) |p_k - p_{k-1}|
 
@@ -82,10 +81,9 @@ def motion(P: np.ndarray, dt: float, h: int) -> Motion:
     jt = np.where(hi, (a0 - am) / H, jt)
     slow = (sig[h:m - 3 * h] < SLOW_MPS) | (lo & hi)
     jt = np.where(slow, jerk, jt)
-    # the one-sided stencil (1, -3, 3, -1) / H^3 against the 5-point (1, -2, 0, 2, -1) / 2H^3
-    noise = np.where((lo | hi) & ~slow, ONE_SIDED_NOISE, 1.0)
     stepv = p0 - pm1
-    return Motion(p0, speed, acc, at[h:m - 3 * h], jt, noise, jerk, np.sqrt(_dot(stepv, stepv)))
+    return Motion(p0, speed, acc, at[h:m - 3 * h], jt, (lo | hi) & ~slow, jerk,
+                  np.sqrt(_dot(stepv, stepv)))
 
 
 def cable_rates(L: np.ndarray, dt: float, h: int):

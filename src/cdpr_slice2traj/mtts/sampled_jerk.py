@@ -77,10 +77,10 @@ def held(jt, j1, k, n, dt):
 
 @nb.njit(cache=True)
 def own_share(k, n, dt, h):
-    """The share of the stride-h reading at sample k that lies on the samples 0 .. n: its
-    stencil averages the third derivative with a kernel of unit mass over k dt -+ 2H (H = h dt), so at a
-    resting end (the neighbour's samples padded with rest) the subpath's own part of the
-    reading is this share of the true average."""
+    """The share of the stride-h reading at sample k that lies on the samples 0 .. n: the
+    stencil averages the third derivative with a kernel of unit mass over k dt -+ 2H
+    (H = h dt), so at a resting end (the neighbour's samples padded with rest) the
+    subpath's own part of the reading is this share of the true average."""
     H = h * dt
     before = k * dt                 # the kernel's centre, after the subpath's start
     after = (n - k) * dt            # and before its end

@@ -217,11 +217,10 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
             # the reading at a sample needs 2h neighbours on each side: read where they
             # are its neighbours among the samples (the resting rows around them
             # included: the readings whose stencils reach into the subpath from either side)
-            k = _sample_of(widx, lo, m, last, q)
             if (_sample_of(widx, lo, m, last, q + 2 * h)
                     - _sample_of(widx, lo, m, last, q - 2 * h) != 4 * h):
                 continue
-            reading = held(jt[r - w0], j1[r - w0], k, n, dt)
+            reading = held(jt[r - w0], j1[r - w0], _sample_of(widx, lo, m, last, q), n, dt)
             worst = max(worst, reading)
             if reading > jerk_limit:
                 over += 1
