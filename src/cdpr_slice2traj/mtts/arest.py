@@ -86,7 +86,7 @@ def _ceil(cs, cx, k, sq):
 def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
                 reverse, floor_max, x_top):
     """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
-    (``floor_max``, rows a:b, bounds the floor at any x up to ``x_top``: _floor_bounds.)
+    (``floor_max``, rows a:b, bounds the floor at any x up to ``x_top``: _edge_bounds.)
 
     The braking ramps the acceleration down at jmax until it reaches the hardest braking
     the bounds allow where it is (which can lie well below today's: the ceiling may be a
@@ -134,21 +134,39 @@ def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt
 
 
 @nb.njit(cache=True)
-def _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse):
-    """Per row a:b, an upper bound of the look-ahead's (clipped) floor at any x in
-    [0, x_top]: the feasible (u, x) set of a row is convex, so its lower u edge (upper,
-    in reverse) is convex in x and largest at an end of the interval (an end outside the
-    set gives no bound)."""
-    out = np.empty(b - a)
+def _edge_bounds(A, B, C, Q, R, a, b, x_top, reverse):
+    """Per row a:b, from its u-intervals at x = 0 and x_top, bounds of its u edges at any
+    x in [0, x_top] (the feasible (u, x) set of a row is convex, so its lower u edge is
+    convex in x and its upper one concave: each is at most, or at least, its value at an
+    end of the interval). In the sweep's direction: (an upper bound of the look-ahead's
+    clipped floor (20 where an end lies outside the set), a lower bound of the upper edge
+    (-inf unless the row is finite at both ends with UP_BOUND_ROOM between its edges:
+    then it is so between, and read there within rounding))."""
+    floor_max = np.empty(b - a)
+    up_min = np.empty(b - a)
     for i in range(a, b):
         lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
         lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
         m = max(-hi0, -hi1) if reverse else max(lo0, lo1)
         if lo0 > hi0 or lo1 > hi1 or not m <= 20.0:
-            out[i - a] = 20.0
+            floor_max[i - a] = 20.0
         else:
-            out[i - a] = max(m, -20.0)
-    return out
+            floor_max[i - a] = max(m, -20.0)
+        room = (np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1)
+                and np.isfinite(hi1) and hi0 - lo0 > UP_BOUND_ROOM
+                and hi1 - lo1 > UP_BOUND_ROOM)
+        if room:
+            up_min[i - a] = min(-lo0, -lo1) if reverse else min(hi0, hi1)
+        else:
+            up_min[i - a] = -INF
+    return floor_max, up_min
+
+
+# the room (m/s^2) _edge_bounds wants between a row's u edges at both ends for a bound of
+# its upper edge, and the margin by which that bound must clear an acceleration for
+# _ahead_clear to take it without reading the row: far above the rounding of the edges
+UP_BOUND_ROOM = 1e-6
+UP_BOUND_MARGIN = 1e-8
 
 
 # relative error allowed in a knot interval's time (see _sub_steps)
@@ -316,10 +334,12 @@ def _allows(A, B, C, Q, R, k, x0, x1, reverse, need):
 
 
 @reader
-def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse):
+def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse, up_min, x_top):
     """Whether _bound_ahead surely leaves a_new as it is, so the sweep may skip it (the
     most of a step's cost): every row its look-ahead can read allows a_new at every speed
-    it projects (a bound linear between two such rows does too)."""
+    it projects (a bound linear between two such rows does too). A row whose _edge_bounds
+    bound ``up_min`` (rows a:b, for x up to ``x_top``) clears a_new allows it without
+    being read."""
     T = AHEAD_STEPS * dt
     v1 = v + acc * T
     x0 = max(min(v, v1), 0.0) ** 2
@@ -329,7 +349,10 @@ def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse)
     k1 = _grid_index(s_grid, a, b, k0, sg if reverse else min(sg + d, s_grid[b - 1]))
     # room for round-off in the blend between knots
     need = a_new + 1e-9 * (1.0 + abs(a_new))
+    fast = need + UP_BOUND_MARGIN * (1.0 + abs(need)) if x1 <= x_top else INF
     for k in range(k0, k1 + 2):
+        if up_min[k - a] >= fast:
+            continue
         if not _allows(A, B, C, Q, R, k, x0, x1, reverse, need):
             return False
     return True
@@ -366,7 +389,7 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
     A compiled integrator, one time step per pass of its loop: the state it carries from
     step to step (r, v, the acceleration, the grid and ceiling cursors, the
     following-the-ceiling flag, the growing output) is what makes it long; the work of a
-    step is in the helpers it calls (_grid_index, _floor_bounds, the look-ahead).
+    step is in the helpers it calls (_grid_index, _edge_bounds, the look-ahead).
     """
     jmax = jmax * SWEEP_JERK_MARGIN
     first_touch = -1.0
@@ -387,7 +410,7 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
     x_top = 0.0
     for q in range(len(cx)):
         x_top = max(x_top, cx[q])
-    floor_max = _floor_bounds(A, B, C, Q, R, a, b, x_top, reverse)
+    floor_max, up_min = _edge_bounds(A, B, C, Q, R, a, b, x_top, reverse)
     stall_r = -1.0
     safe_r = 0.0
     for _ in range(MAX_SWEEP_STEPS):
@@ -435,7 +458,8 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
             if a_new > amax:
                 a_new = amax
         if jmax < INF and a_new > amin and not _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v,
-                                                            acc, dt, a_new, reverse):
+                                                            acc, dt, a_new, reverse, up_min,
+                                                            x_top):
             a_new = min(a_new, _bound_ahead(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, jmax,
                                             reverse))
         if a_new < amin:
