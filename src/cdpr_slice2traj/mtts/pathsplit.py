@@ -72,6 +72,22 @@ def _dedup(points, offsets, tol):
     return keep
 
 
+@nb.njit(cache=True, inline="always")
+def _dot(points, i0, i1, j0, j1):
+    """(p_i1 - p_i0) . (p_j1 - p_j0), one coordinate at a time: the sums of np.sum over
+    the difference arrays, without allocating them at every vertex."""
+    acc = 0.0
+    for k in range(3):
+        acc += (points[i1, k] - points[i0, k]) * (points[j1, k] - points[j0, k])
+    return acc
+
+
+@nb.njit(cache=True, inline="always")
+def _dist(points, i, j):
+    """|p_j - p_i|."""
+    return np.sqrt(_dot(points, i, j, i, j))
+
+
 @nb.njit(cache=True)
 def _split_marks(points, offsets, cos_beta, window_m):
     """Per point: True where a path must split: an interior vertex turning more than beta,
@@ -83,21 +99,18 @@ def _split_marks(points, offsets, cos_beta, window_m):
         a, b = offsets[p], offsets[p + 1]
         i = a + 1
         while i < b - 1:
-            d0 = points[i] - points[i - 1]
-            n0 = np.sqrt(np.sum(d0 * d0))
-            d1 = points[i + 1] - points[i]
-            n1 = np.sqrt(np.sum(d1 * d1))
-            if np.sum(d0 * d1) < cos_beta * n0 * n1:
+            n0 = _dist(points, i - 1, i)
+            n1 = _dist(points, i, i + 1)
+            if _dot(points, i - 1, i, i, i + 1) < cos_beta * n0 * n1:
                 split[i] = True
                 i += 1
                 continue
             # the direction leaving the run of vertices within window_m ahead
             j = i + 1
-            while j < b - 1 and np.sqrt(np.sum((points[j] - points[i]) ** 2)) < window_m:
+            while j < b - 1 and _dist(points, i, j) < window_m:
                 j += 1
-            d2 = points[j] - points[j - 1]
-            n2 = np.sqrt(np.sum(d2 * d2))
-            if j > i + 1 and np.sum(d0 * d2) < cos_beta * n0 * n2:
+            n2 = _dist(points, j - 1, j)
+            if j > i + 1 and _dot(points, i - 1, i, j - 1, j) < cos_beta * n0 * n2:
                 split[i] = True     # every vertex of such a turn: it is passed at rest
             i += 1
     return split
@@ -117,7 +130,7 @@ def _resample(points, offsets, kept, e, line, cap, h):
         n_out += 1
         acc = 0.0
         for i in range(a + 1, b):
-            acc += np.sqrt(np.sum((points[i] - points[i - 1]) ** 2))
+            acc += _dist(points, i - 1, i)
             if kept[i] or i == b - 1:
                 n_out += max(1, int(np.ceil(acc / h - 1e-9)))
                 acc = 0.0
@@ -144,21 +157,22 @@ def _resample(points, offsets, kept, e, line, cap, h):
             # piece from vertex `start` to vertex `i` (with free vertices between)
             total = 0.0
             for j in range(start + 1, i + 1):
-                total += np.sqrt(np.sum((points[j] - points[j - 1]) ** 2))
+                total += _dist(points, j - 1, j)
             m = max(1, int(np.ceil(total / h - 1e-9)))
             step = total / m
             j = start + 1
             seg_start = 0.0
-            seg_len = np.sqrt(np.sum((points[j] - points[j - 1]) ** 2))
+            seg_len = _dist(points, j - 1, j)
             for q in range(1, m):
                 target = q * step
                 while seg_start + seg_len < target and j < i:
                     seg_start += seg_len
                     j += 1
-                    seg_len = np.sqrt(np.sum((points[j] - points[j - 1]) ** 2))
+                    seg_len = _dist(points, j - 1, j)
                 f = (target - seg_start) / seg_len if seg_len > 0 else 0.0
                 f = min(max(f, 0.0), 1.0)
-                out_p[w] = points[j - 1] + f * (points[j] - points[j - 1])
+                for k in range(3):
+                    out_p[w, k] = points[j - 1, k] + f * (points[j, k] - points[j - 1, k])
                 out_e[w] = e[j - 1] + f * (e[j] - e[j - 1])
                 out_line[w] = line[j]
                 out_cap[w] = cap[j]
@@ -197,8 +211,9 @@ def pathsplit(tp: Toolpaths, beta_max_rad: float, segment_length_m: float,
     sub_start = bounds
     nxt = np.searchsorted(np.sort(np.concatenate([split_idx, ends_of_paths])), sub_start, side="right")
     stops = np.sort(np.concatenate([split_idx, ends_of_paths]))[nxt]
-    idx = np.concatenate([np.arange(s, t + 1) for s, t in zip(sub_start, stops)]) if len(sub_start) else np.zeros(0, np.int64)
     sub_off = np.concatenate([[0], np.cumsum(stops - sub_start + 1)]).astype(np.int64)
+    # the points of every subpath, sub_start[q] .. stops[q] at rows sub_off[q] .. on
+    idx = np.arange(sub_off[-1]) - np.repeat(sub_off[:-1] - sub_start, stops - sub_start + 1)
     sub_kept = exact[idx].copy()
     p2, e2, l2, c2, x2, off2 = _resample(pts[idx], sub_off, sub_kept, e[idx], line[idx], cap[idx],
                                          float(segment_length_m))
