@@ -50,7 +50,11 @@ def _natural_spline(points, offsets):
         a, b = offsets[p], offsets[p + 1]
         m = b - a
         for i in range(a + 1, b):
-            s[i] = s[i - 1] + np.sqrt(np.sum((points[i] - points[i - 1]) ** 2))
+            # the squares summed from zero in order, as np.sum of the difference would
+            d = 0.0
+            for k in range(3):
+                d += (points[i, k] - points[i - 1, k]) ** 2
+            s[i] = s[i - 1] + np.sqrt(d)
         if m < 2:
             continue
         if m == 2:
