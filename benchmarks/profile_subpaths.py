@@ -89,18 +89,23 @@ def best_reshape(tm, rows, geom, phys, steps, task, dur, best, info):
     for q, f in enumerate(sn.RESHAPE_JERK):
         if q > 0 and dur > sn.RESHAPE_ALL_UP_TO_S:
             break
-        info["reshapes"] = info.get("reshapes", 0) + 1
-        rs, rv, rt, _, kind = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps, info)
         better = False
-        T = rt[-1]
-        if np.isfinite(T) and T > 0.0 and sn.to_quantum(rv, rt, steps.quantum)[2] < best[3]:
-            rv2, rt2, d2, ok, _ = tm.run("net.check", sn._reading, geom, phys, steps, task,
-                                         (rs, rv, rt))
-            if ok:
-                best = (rs, rv2, rt2, d2)
-                info["reshape_ok_f"] = f
-                better = True
-                settled = settled or kind == sh.SWEEPS
+        if tm.run("net.quickest", sn._quickest, rows, geom, steps, task,
+                  phys.jerk * f) >= best[3]:
+            info["reshapes_skipped"] = info.get("reshapes_skipped", 0) + 1
+        else:
+            info["reshapes"] = info.get("reshapes", 0) + 1
+            rs, rv, rt, _, kind = shape(tm, "net", rows, geom.s, task, phys.jerk * f, steps,
+                                        info)
+            T = rt[-1]
+            if np.isfinite(T) and T > 0.0 and sn.to_quantum(rv, rt, steps.quantum)[2] < best[3]:
+                rv2, rt2, d2, ok, _ = tm.run("net.check", sn._reading, geom, phys, steps, task,
+                                             (rs, rv, rt))
+                if ok:
+                    best = (rs, rv2, rt2, d2)
+                    info["reshape_ok_f"] = f
+                    better = True
+                    settled = settled or kind == sh.SWEEPS
         if settled and not better:
             break
     return best

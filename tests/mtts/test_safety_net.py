@@ -18,9 +18,10 @@ import pytest
 from cdpr_slice2traj.mtts import safety_net as sn
 from cdpr_slice2traj.mtts.geometry import evaluate
 from cdpr_slice2traj.mtts.jcon import JCON_TOL
-from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of
+from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
 from cdpr_slice2traj.mtts.planner import plan_subpaths
 from cdpr_slice2traj.mtts.timelaw import sample
+from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.mtts.verify import CHECK_TOL
 
 from test_sampled_jerk import LAVAL, team_reading
@@ -103,3 +104,34 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
     _, _, d = sn._stretched.py_func(geom, phys, Steps(Q, Q, JCON_TOL, 3), task,
                                     (s[:half], cv, ct), worst)
     assert d == np.inf
+
+
+LOWER_JERK_PATHS = {"line-3mm": lambda h: [LINE_P0, LINE_P0 + [0.003, 0.0, 0.0]],
+                    "line-50mm": lambda h: [LINE_P0, LINE_P0 + [0.05, 0.0, 0.0]],
+                    "arc-r5mm": lambda h: h.circle_arc((0.0, 0.05, 5.0), 0.005, 90.0),
+                    "arc-r20mm": lambda h: h.circle_arc((0.0, 0.05, 5.0), 0.02, 180.0)}
+LINE_P0 = np.array([-0.01, 0.05, 5.0])
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, 250.0])
+@pytest.mark.parametrize("f", (1.0,) + sn.RESHAPE_JERK)
+@pytest.mark.parametrize("name", sorted(LOWER_JERK_PATHS))
+def test_no_law_at_a_lower_jerk_beats_quickest(helpers, name, f, rate_hz):
+    """The net re-plans a subpath at f x the jerk limit only where _quickest at that jerk is
+    below its best so far: every subpath planned whole with that jerk limit (to whole
+    output quanta) takes at least _quickest's duration, and a straight one exactly that."""
+    cfg = helpers.make_config({**LAVAL, "tangential_jerk_mps3": f * LAVAL["tangential_jerk_mps3"]})
+    quantum = 1.0 / rate_hz
+    plan = plan_subpaths(helpers.subpaths_of(np.asarray(LOWER_JERK_PATHS[name](helpers)), cfg),
+                         cfg, quantum_s=quantum)
+    x_env, _ = vcon(plan.bounds, plan.sub.offsets)
+    steps = Steps(cfg.planner.time_step_s, quantum, JCON_TOL, 3)
+    for j in range(plan.sub.n):
+        a, b = int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1])
+        bound = sn._quickest(rows_of(plan.bounds), geom_of(plan.geom), steps,
+                             Task(a, b, x_env, x_env[a:b]), cfg.limits.tangential_jerk_mps3)
+        assert 0.0 < bound <= plan.duration_s[j] + 1e-12, (j, bound, plan.duration_s[j])
+        assert abs(bound / quantum - round(bound / quantum)) < 1e-9
+        if name.startswith("line"):
+            # a straight move's law is that S-curve: the bound is attained
+            assert plan.duration_s[j] == pytest.approx(bound, abs=1e-12)

@@ -10,6 +10,7 @@ import numba as nb
 import numpy as np
 
 from .jcon import secondary
+from .secondary import _fewest_steps
 from .shape import SCURVE_FOR_WINDOWS, SWEEPS, shape
 from .sampled_jerk import SAMPLED_JERK_TOL
 from .verify import excess, output_check, sampled_jerk
@@ -127,27 +128,40 @@ def _stretched(geom, phys, steps, task, law, worst):
 
 
 @nb.njit(cache=True, inline="always")
+def _quickest(rows, geom, steps, task, jmax):
+    """A lower bound (s, whole quanta) of the duration of any law of the task's rows at jerk
+    limit ``jmax``: the rest-to-rest S-curve over their length at the highest envelope
+    speed and the largest tangential acceleration their limits allow
+    (secondary._fewest_steps). A re-plan at that jerk cannot beat a best this fast."""
+    L = geom.s[task.b - 1] - geom.s[task.a]
+    t = _fewest_steps(rows.Q, rows.R, task.a, task.b, L, task.env, jmax, steps.dt) * steps.dt
+    return np.ceil(t / steps.quantum - 1e-9) * steps.quantum
+
+
+@nb.njit(cache=True, inline="always")
 def _best_reshape(rows, geom, phys, steps, task, dur, best):
     """The fastest of ``best`` (s, v, t, duration: the best so far, duration inf: none)
     and AREST + JCON again at RESHAPE_JERK fractions of the limit whose output reads within
     the jerk limit and passes the planner's check, the candidates tried until the rule
-    above stops them: (s, v, t, duration) (duration inf: none)."""
+    above stops them (a jerk at which not even _quickest beats the best is not planned):
+    (s, v, t, duration) (duration inf: none)."""
     best_s, best_v, best_t, best_d = best
     settled = False         # the best is the sweeps' and JCON's
     for q, f in enumerate(RESHAPE_JERK):
         if q > 0 and dur > RESHAPE_ALL_UP_TO_S:
             break
-        # np.bool_: a literal False would compile shape a second time
-        rs, rv, rt, _, _, _, kind = shape(rows, geom.s, task, phys.jerk * f, steps,
-                                          np.bool_(False))
         better = False
-        T = rt[-1]
-        if np.isfinite(T) and T > 0.0 and to_quantum(rv, rt, steps.quantum)[2] < best_d:
-            rv2, rt2, d2, ok, _ = _reading(geom, phys, steps, task, (rs, rv, rt))
-            if ok:
-                best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
-                better = True
-                settled = settled or kind == SWEEPS
+        if _quickest(rows, geom, steps, task, phys.jerk * f) < best_d:
+            # np.bool_: a literal False would compile shape a second time
+            rs, rv, rt, _, _, _, kind = shape(rows, geom.s, task, phys.jerk * f, steps,
+                                              np.bool_(False))
+            T = rt[-1]
+            if np.isfinite(T) and T > 0.0 and to_quantum(rv, rt, steps.quantum)[2] < best_d:
+                rv2, rt2, d2, ok, _ = _reading(geom, phys, steps, task, (rs, rv, rt))
+                if ok:
+                    best_s, best_v, best_t, best_d = rs, rv2, rt2, d2
+                    better = True
+                    settled = settled or kind == SWEEPS
         if settled and not better:
             break
     return best_s, best_v, best_t, best_d
