@@ -37,6 +37,11 @@ def eval_hermite(t, y, dy, tq):
     j = np.empty(q)
     k = 0
     n = len(t)
+    # the piece whose coefficients c2, c3 hold (queries are sorted: each piece's are
+    # computed once)
+    kc = -1
+    c2 = 0.0
+    c3 = 0.0
     for i in range(q):
         x = tq[i]
         while k < n - 2 and t[k + 1] <= x:
@@ -48,7 +53,9 @@ def eval_hermite(t, y, dy, tq):
             a[i] = 0.0
             j[i] = 0.0
             continue
-        c2, c3 = _hermite_coefs(t, y, dy, k)
+        if k != kc:
+            c2, c3 = _hermite_coefs(t, y, dy, k)
+            kc = k
         tau = min(max(x - t[k], 0.0), h)
         s[i] = y[k] + tau * (dy[k] + tau * (c2 + tau * c3))
         v[i] = dy[k] + tau * (2.0 * c2 + 3.0 * tau * c3)
