@@ -106,11 +106,11 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
     assert d == np.inf
 
 
+LINE_P0 = np.array([-0.01, 0.05, 5.0])
 LOWER_JERK_PATHS = {"line-3mm": lambda h: [LINE_P0, LINE_P0 + [0.003, 0.0, 0.0]],
                     "line-50mm": lambda h: [LINE_P0, LINE_P0 + [0.05, 0.0, 0.0]],
                     "arc-r5mm": lambda h: h.circle_arc((0.0, 0.05, 5.0), 0.005, 90.0),
                     "arc-r20mm": lambda h: h.circle_arc((0.0, 0.05, 5.0), 0.02, 180.0)}
-LINE_P0 = np.array([-0.01, 0.05, 5.0])
 
 
 @pytest.mark.parametrize("rate_hz", [1000.0, 250.0])

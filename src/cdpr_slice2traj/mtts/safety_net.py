@@ -129,10 +129,11 @@ def _stretched(geom, phys, steps, task, law, worst):
 
 @nb.njit(cache=True, inline="always")
 def _quickest(rows, geom, steps, task, jmax):
-    """A lower bound (s, whole quanta) of the duration of any law of the task's rows at jerk
-    limit ``jmax``: the rest-to-rest S-curve over their length at the highest envelope
-    speed and the largest tangential acceleration their limits allow
-    (secondary._fewest_steps). A re-plan at that jerk cannot beat a best this fast."""
+    """A lower bound (s, whole quanta) of the duration of any law within the task's limits
+    whose jerk stays within ``jmax``: the rest-to-rest S-curve over its length at the
+    highest envelope speed and the largest tangential acceleration its limits allow
+    (secondary._fewest_steps). A re-plan at that jerk is no faster, so where this does not
+    beat the best so far it is not made."""
     L = geom.s[task.b - 1] - geom.s[task.a]
     t = _fewest_steps(rows.Q, rows.R, task.a, task.b, L, task.env, jmax, steps.dt) * steps.dt
     return np.ceil(t / steps.quantum - 1e-9) * steps.quantum
