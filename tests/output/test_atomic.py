@@ -123,7 +123,9 @@ def test_sigint_mid_write_leaves_nothing(tmp_path):
         assert len(os.listdir(tmp_path)) == 1          # the temporary file, mid-write
         time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        # generous: the child's writes wait behind other processes' writeback on a busy
+        # disk (a concurrent 6 GB write makes this test take 5 s instead of 1)
+        _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
