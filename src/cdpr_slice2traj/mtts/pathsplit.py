@@ -206,14 +206,13 @@ def pathsplit(tp: Toolpaths, beta_max_rad: float, segment_length_m: float,
     starts = offsets[:-1][good]
     split_idx = np.flatnonzero(split & in_good)
     # build subpath index lists: each split vertex ends one subpath and starts the next
-    bounds = np.sort(np.concatenate([starts, split_idx]))
-    ends_of_paths = offsets[1:][good] - 1
-    sub_start = bounds
-    nxt = np.searchsorted(np.sort(np.concatenate([split_idx, ends_of_paths])), sub_start, side="right")
-    stops = np.sort(np.concatenate([split_idx, ends_of_paths]))[nxt]
-    sub_off = np.concatenate([[0], np.cumsum(stops - sub_start + 1)]).astype(np.int64)
+    sub_start = np.sort(np.concatenate([starts, split_idx]))
+    ends = np.sort(np.concatenate([split_idx, offsets[1:][good] - 1]))
+    stops = ends[np.searchsorted(ends, sub_start, side="right")]
+    n_pts = stops - sub_start + 1
+    sub_off = np.concatenate([[0], np.cumsum(n_pts)]).astype(np.int64)
     # the points of every subpath, sub_start[q] .. stops[q] at rows sub_off[q] .. on
-    idx = np.arange(sub_off[-1]) - np.repeat(sub_off[:-1] - sub_start, stops - sub_start + 1)
+    idx = np.arange(sub_off[-1]) - np.repeat(sub_off[:-1] - sub_start, n_pts)
     sub_kept = exact[idx].copy()
     p2, e2, l2, c2, x2, off2 = _resample(pts[idx], sub_off, sub_kept, e[idx], line[idx], cap[idx],
                                          float(segment_length_m))
