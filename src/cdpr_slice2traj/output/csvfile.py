@@ -198,23 +198,53 @@ def _scaled(a: float) -> int:
 
 
 @njit(cache=True, inline="always")
+def _put_pair(out, pos: int, p) -> None:
+    """The two digits of the uint32 0 <= p < 100 at out[pos], out[pos + 1]."""
+    t = (p * np.uint32(205)) >> np.uint32(11)          # p // 10 for p < 1029
+    out[pos] = np.uint8(48) + np.uint8(t)
+    out[pos + 1] = np.uint8(48) + np.uint8(p - np.uint32(10) * t)
+
+
+@njit(cache=True, inline="always")
 def _put_uint(out, pos: int, u) -> int:
     """Write the decimal digits of the int64 u >= 0 at out[pos]; return the new pos."""
-    if u == 0:
-        out[pos] = 48
-        return pos + 1
-    m = u
-    nd = 0
-    while m > 0:
-        m //= 10
+    # the digit count by comparisons (a chain of divisions is slower), then two digits a step
+    nd = 1
+    p10 = 10
+    while u >= p10:
         nd += 1
-    end = pos + nd
-    i = end - 1
-    while u > 0:
-        out[i] = 48 + u % 10
-        u //= 10
-        i -= 1
-    return end
+        if nd == 19:
+            break
+        p10 *= 10
+    i = pos + nd
+    while u >= 100:
+        q = u // 100
+        _put_pair(out, i - 2, np.uint32(u - 100 * q))
+        u = q
+        i -= 2
+    if u >= 10:
+        _put_pair(out, i - 2, np.uint32(u))
+    else:
+        out[i - 1] = np.uint8(48) + np.uint8(u)
+    return pos + nd
+
+
+@njit(cache=True, inline="always")
+def _put_fraction(out, pos: int, f) -> None:
+    """The 9 digits of the int64 0 <= f < 10**9, zero-padded, at out[pos]: in 32 bits, in two
+    halves whose divisions are independent (they overlap in the pipeline)."""
+    f = np.uint32(f)
+    hi = f // np.uint32(100000)                 # digits 1-4
+    lo = f - hi * np.uint32(100000)             # digits 5-9
+    h1 = hi // np.uint32(100)
+    _put_pair(out, pos, h1)
+    _put_pair(out, pos + 2, hi - np.uint32(100) * h1)
+    l1 = lo // np.uint32(1000)
+    l2 = lo - l1 * np.uint32(1000)
+    l3 = l2 // np.uint32(10)
+    _put_pair(out, pos + 4, l1)
+    _put_pair(out, pos + 6, l3)
+    out[pos + 8] = np.uint8(48) + np.uint8(l2 - np.uint32(10) * l3)
 
 
 @njit(cache=True)
@@ -236,12 +266,14 @@ def _render(fvals, ivals, order, out) -> int:
                     pos += 1
                     v = -v
                 n = _scaled(v)
-                pos = _put_uint(out, pos, n // 1000000000)
+                ip = n // 1000000000
+                if ip < 10:                         # most values: one digit, no loop
+                    out[pos] = np.uint8(48) + np.uint8(ip)
+                    pos += 1
+                else:
+                    pos = _put_uint(out, pos, ip)
                 out[pos] = 46                       # '.'
-                f = n % 1000000000
-                for i in range(8, -1, -1):
-                    out[pos + 1 + i] = 48 + f % 10
-                    f //= 10
+                _put_fraction(out, pos + 1, n - ip * 1000000000)
                 pos += 10
             else:
                 x = ivals[r, -code - 1]
