@@ -255,9 +255,9 @@ def _segment_data(points, u, s, d2u, j):
 
 
 @nb.njit(cache=True, inline="always")
-def _on_segment(points, u, s, d2u, j, seg, sq, out):
-    """Point, dp/ds and d2p/ds2 at arc length sq on segment j (seg: its _segment_data)
-    into out = (p (3,), d1 (3,), d2 (3,))."""
+def _on_segment(points, u, s, d2u, j, seg, sq, out, with_d2):
+    """Point, dp/ds and (``with_d2``) d2p/ds2 at arc length sq on segment j (seg: its
+    _segment_data) into out = (p (3,), d1 (3,), d2 (3,))."""
     c, gk, steps = seg
     out_p, out_d1, out_d2 = out
     h = u[j + 1] - u[j]
@@ -285,22 +285,23 @@ def _on_segment(points, u, s, d2u, j, seg, sq, out):
         c3 = c[3 + k]
         out_p[k] = points[j, k] + t * (c1 + t * (0.5 * d2u[j, k] + t * c3))
         d1u[k] = c1 + t * (d2u[j, k] + 3.0 * t * c3)
-        out_d2[k] = d2u[j, k] + 6.0 * t * c3
         sp += d1u[k] * d1u[k]
-        pp += d1u[k] * out_d2[k]
+        if with_d2:
+            out_d2[k] = d2u[j, k] + 6.0 * t * c3
+            pp += d1u[k] * out_d2[k]
     sp = np.sqrt(sp)
     # d/ds = (1/|p_u|) d/du:  p_s = p_u/|p_u|,  p_ss = (p_uu - (p_u.p_uu/|p_u|^2) p_u)/|p_u|^2
     if sp > 0.0:
         for k in range(3):
-            out_d2[k] = (out_d2[k] - pp / (sp * sp) * d1u[k]) / (sp * sp)
+            if with_d2:
+                out_d2[k] = (out_d2[k] - pp / (sp * sp) * d1u[k]) / (sp * sp)
             out_d1[k] = d1u[k] / sp
 
 
-@nb.njit(cache=True)
-def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
-    """Points, dp/ds and d2p/ds2 at the arc lengths sq (K,) (clipped to rows a:b) into the
-    out arrays (K, 3). Nondecreasing queries are fastest: each segment's data is then
-    computed once."""
+@nb.njit(cache=True, inline="always")
+def _eval(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2, with_d2):
+    """eval_arcs; without ``with_d2`` (a constant where inlined: the branches fold away)
+    out_d2 is neither computed nor written."""
     j = a
     jd = -1
     seg = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), 0)
@@ -313,11 +314,26 @@ def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
         if j != jd:
             seg = _segment_data(points, u, s, d2u, j)
             jd = j
-        _on_segment(points, u, s, d2u, j, seg, x, (p, d1, d2))
+        _on_segment(points, u, s, d2u, j, seg, x, (p, d1, d2), with_d2)
         for k in range(3):
             out_p[q, k] = p[k]
             out_d1[q, k] = d1[k]
-            out_d2[q, k] = d2[k]
+            if with_d2:
+                out_d2[q, k] = d2[k]
+
+
+@nb.njit(cache=True)
+def eval_arcs(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2):
+    """Points, dp/ds and d2p/ds2 at the arc lengths sq (K,) (clipped to rows a:b) into the
+    out arrays (K, 3). Nondecreasing queries are fastest: each segment's data is then
+    computed once."""
+    _eval(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d2, True)
+
+
+@nb.njit(cache=True)
+def eval_tangents(points, u, s, d2u, a, b, sq, out_p, out_d1):
+    """eval_arcs without d2p/ds2 (the writers need the points and dp/ds alone)."""
+    _eval(points, u, s, d2u, a, b, sq, out_p, out_d1, out_d1, False)
 
 
 @nb.njit(cache=True)

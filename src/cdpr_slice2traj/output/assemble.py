@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from ..mtts import timelaw
-from ..mtts.geometry import eval_arcs, evaluate
+from ..mtts.geometry import eval_tangents, evaluate
 from ..mtts.kinematics import cable_lengths, tensions_npkg
 from ..mtts.wrench import Tension, distribute, tension_of
 from ..mtts.planner import Plan
@@ -146,7 +146,7 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
         if b - a < 2:
             pos[r0:r0 + n] = points[a]
         else:
-            eval_arcs(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1, np.empty((n, 3)))
+            eval_tangents(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1)
         _interval_accelerations(tk, prof_s[k0:k1], prof_v[k0:k1], rate, points, u, s_knots, d2u,
                                 a, b, i0, acc[r0:r0 + n])
         for i in range(n):
@@ -172,7 +172,7 @@ def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, i0,
     sh, sdh, _, _ = eval_hermite(tk, sk, vk, th)
     d1 = np.zeros((n + 1, 3))
     if b - a >= 2:
-        eval_arcs(points, u, s_knots, d2u, a, b, sh, np.empty((n + 1, 3)), d1, np.empty((n + 1, 3)))
+        eval_tangents(points, u, s_knots, d2u, a, b, sh, np.empty((n + 1, 3)), d1)
     for i in range(n):
         h = th[i + 1] - th[i]
         for c in range(3):
