@@ -48,24 +48,31 @@ class Totals:
 
 @dataclass
 class _Columns:
-    k: list = field(default_factory=list)
+    """A block's samples as they are added, k0, k0 + 1, ... (each piece has one feature
+    code: its counts and codes make the column at the end)."""
+
+    k0: int = -1
     pos: list = field(default_factory=list)
     e: list = field(default_factory=list)
     feat: list = field(default_factory=list)
+    counts: list = field(default_factory=list)
     line: list = field(default_factory=list)
     speed: list = field(default_factory=list)
     acc: list = field(default_factory=list)
     n: int = 0
 
     def add(self, k, pos, e, feat, line, speed, acc):
-        self.k.append(k)
+        """The samples k, k + 1, ... (the next ones) of feature code ``feat``."""
+        if self.k0 < 0:
+            self.k0 = k
         self.pos.append(pos)
         self.e.append(e)
         self.feat.append(feat)
+        self.counts.append(len(e))
         self.line.append(line)
         self.speed.append(speed)
         self.acc.append(acc)
-        self.n += len(k)
+        self.n += len(e)
 
 
 def subpath_samples(plan: Plan, j: int, rate_hz: float):
@@ -197,7 +204,8 @@ class _Windows:
                 self.w0, self.w1 = i, min(i + self.size, int(self.start[-1]))
                 self.cols = chunk_samples(self.plan, self.rate_hz, self.w0, self.w1)[1:]
             e = min(end, self.w1)
-            yield tuple(c[i - self.w0:e - self.w0] for c in self.cols)
+            r0, r1 = i - self.w0, e - self.w0
+            yield tuple([c[r0:r1] for c in self.cols])
             i = e
 
 
@@ -318,7 +326,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
         nonlocal cols, pending_events, pending_paths
         if cols.n == 0:
             return None
-        kk = np.concatenate(cols.k)
+        kk = np.arange(cols.k0, cols.k0 + cols.n)
         pos = np.concatenate(cols.pos)
         acc = np.concatenate(cols.acc)
         speed = np.concatenate(cols.speed)
@@ -339,7 +347,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
         if lines is not None and lines.motor is not None:
             counts = motor_counts(lengths, lines)
         blk = SampleBlock(kk, kk / rate_hz, pos, lengths, np.concatenate(cols.e),
-                          np.concatenate(cols.feat).astype(np.int8), gline,
+                          np.repeat(np.array(cols.feat, np.int8), cols.counts), gline,
                           speed, tau, counts, tuple(pending_events), tuple(pending_paths))
         cols = _Columns()
         pending_events = []
@@ -368,8 +376,8 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                 line = dw.line[dwell_ptr]
                 for i0 in range(0, n, block_size):
                     m = min(block_size, n - i0)
-                    cols.add(np.arange(k, k + m), np.repeat(pos0[None], m, 0),
-                             e0 + np.arange(i0, i0 + m) / n * (e1 - e0), np.full(m, 2, np.int8),
+                    cols.add(k, np.repeat(pos0[None], m, 0),
+                             e0 + np.arange(i0, i0 + m) / n * (e1 - e0), 2,
                              np.full(m, line, np.int64), np.zeros(m), np.zeros((m, 3)))
                     k += m
                     if cols.n >= block_size:
@@ -390,8 +398,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                 last_path = p
             for c_pos, c_speed, c_acc, c_e, c_line in windows.pieces(j):
                 n = len(c_e)
-                cols.add(np.arange(k, k + n), c_pos, c_e, np.full(n, sub.kind[j], np.int8),
-                         c_line, c_speed, c_acc)
+                cols.add(k, c_pos, c_e, sub.kind[j], c_line, c_speed, c_acc)
                 k += n
                 if cols.n >= block_size:
                     yield flush()
@@ -400,7 +407,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
     yield from gap(None)
     if last is not None:
         pos0, e0, l0 = last
-        cols.add(np.array([k]), pos0[None].copy(), np.array([e0]), np.array([2], np.int8),
+        cols.add(k, pos0[None].copy(), np.array([e0]), 2,
                  np.array([l0]), np.zeros(1), np.zeros((1, 3)))
         k += 1
     blk = flush(final=True)
