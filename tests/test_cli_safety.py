@@ -483,6 +483,48 @@ def test_an_endless_input_is_refused_at_its_bound(work, monkeypatch):
     assert "/dev/zero: the G-code is larger than" in line
 
 
+@pytest.mark.parametrize("how", ["file", "pipe"])
+def test_the_input_bound_is_read_up_to_and_not_reserved(work, monkeypatch, how):
+    """Exactly MAX_INPUT_BYTES is read, one more is refused, and reading a file or a pipe
+    allocates about what it holds, not the bound (2 GiB at once is refused where memory
+    is not overcommitted or the address space is limited)."""
+    import io
+    import tracemalloc
+    from cdpr_slice2traj.errors import InputError
+    from cdpr_slice2traj.frontend import encoding
+    monkeypatch.setattr(encoding, "_READ_CHUNK_BYTES", 1000)
+    monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 5000)
+
+    def read(data):
+        if how == "file":
+            (work / "f.gcode").write_bytes(data)
+            return encoding.read_input(work / "f.gcode", "G-code")[0]
+        monkeypatch.setattr(sys, "stdin", type("In", (), {"buffer": io.BytesIO(data)})())
+        return encoding.read_input("-", "G-code")[0]
+
+    assert read(b"x" * 5000) == b"x" * 5000
+    with pytest.raises(InputError, match="larger than"):
+        read(b"x" * 5001)
+    monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 1 << 31)
+    data = EXCERPT.read_bytes()
+    tracemalloc.start()
+    try:
+        assert read(data) == data
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 3 * len(data) + (1 << 20), peak
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS as Linux has it")
+def test_a_run_fits_in_a_limited_address_space(work):
+    """1.5 GiB of address space holds a whole run (about 0.55 GiB here)."""
+    def limited():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 29, 3 << 29))
+    res = run(work / "in.gcode", "-c", CONFIG, "-o", work / "o.csv", preexec_fn=limited)
+    assert res.returncode == 0, res.stderr.decode()[-2000:]
+
+
 def test_closed_stdin_is_exit_3(work):
     res = run("-", "-c", CONFIG, "-o", work / "o.csv", stdin=subprocess.DEVNULL,
               preexec_fn=lambda: os.close(0))

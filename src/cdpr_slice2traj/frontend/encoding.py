@@ -7,11 +7,13 @@ first NUL byte, which no text file has.
 """
 from __future__ import annotations
 
+import os
 import sys
 
 from ..errors import InputError
 
 MAX_INPUT_BYTES = 1 << 31  # 2 GiB: a G-code or path file beyond it is not a print (/dev/zero)
+_READ_CHUNK_BYTES = 1 << 22  # a pipe is read this much at a time
 
 _BOMS = ((b"\xff\xfe\x00\x00", "UTF-32 text (little-endian byte order mark)"),
          (b"\x00\x00\xfe\xff", "UTF-32 text (big-endian byte order mark)"),
@@ -59,7 +61,7 @@ def read_input(path, what: str) -> tuple[bytes, str]:
         except OSError as exc:
             raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
     try:
-        data = stream.read(MAX_INPUT_BYTES + 1)
+        data = _read_at_most(stream, MAX_INPUT_BYTES)
     except OSError as exc:
         raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
     finally:
@@ -69,3 +71,25 @@ def read_input(path, what: str) -> tuple[bytes, str]:
         raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split it",
                          file=name)
     return data, name
+
+
+def _read_at_most(stream, limit: int) -> bytes:
+    """The stream's bytes up to ``limit`` + 1 (one more tells it is too long). A single
+    read(limit + 1) would allocate the whole limit first (2 GiB: refused where memory is
+    not overcommitted, or the address space is limited); a file is read at its size, a
+    pipe a chunk at a time."""
+    try:
+        size = os.fstat(stream.fileno()).st_size      # 0 for a pipe
+    except (AttributeError, OSError, ValueError):
+        size = 0
+    parts = []
+    total = 0
+    want = min(max(size + 1, _READ_CHUNK_BYTES), limit + 1)
+    while total <= limit:
+        chunk = stream.read(min(want, limit + 1 - total))
+        if not chunk:
+            break
+        parts.append(chunk)
+        total += len(chunk)
+        want = _READ_CHUNK_BYTES
+    return b"".join(parts)
