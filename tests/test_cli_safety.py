@@ -481,6 +481,10 @@ def test_an_endless_input_is_refused_at_its_bound(work, monkeypatch):
     monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 1 << 20)
     line = one_error(cli("/dev/zero", "-c", "robot.yaml", "-o", "o.csv"), 3)
     assert "/dev/zero: the G-code is larger than" in line
+    # the pre-flight too, of three cables and of more
+    for config in ("robot.yaml", ROOT / "configs" / "hangprinter-4.yaml"):
+        line = one_error(cli("check-config", config, "/dev/zero"), 3)
+        assert "/dev/zero: the G-code is larger than" in line
 
 
 @pytest.mark.parametrize("how", ["file", "pipe"])

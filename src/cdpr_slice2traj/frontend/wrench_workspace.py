@@ -84,6 +84,7 @@ def wrench_preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     import sys
 
     from ..preflight import PRINT_HEIGHTS_M
+    from .encoding import read_input
     from .gcode import parse_gcode
     from .segment import segment
 
@@ -102,8 +103,7 @@ def wrench_preflight_main(cfg: Config, gcode_path=None, stream=None) -> int:
     lines += sec
     ok = "empty" not in sec[0]
     if gcode_path is not None:
-        name = str(gcode_path)
-        data = sys.stdin.buffer.read() if name == "-" else open(name, "rb").read()
+        data, name = read_input(gcode_path, "G-code")
         moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                             arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
         tp = segment(moves, cfg, name)
