@@ -506,18 +506,26 @@ def test_the_input_bound_is_read_up_to_and_not_reserved(work, monkeypatch, how):
         monkeypatch.setattr(sys, "stdin", type("In", (), {"buffer": io.BytesIO(data)})())
         return encoding.read_input("-", "G-code")[0]
 
+    def peak_of(fn, *args):
+        tracemalloc.start()
+        try:
+            fn(*args)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    def refused(data):
+        with pytest.raises(InputError, match="larger than"):
+            read(data)
+
     assert read(b"x" * 5000) == b"x" * 5000
-    with pytest.raises(InputError, match="larger than"):
-        read(b"x" * 5001)
+    refused(b"x" * 5001)
+    # far beyond the bound: a file is refused by its size, a pipe once a chunk passes it
+    assert peak_of(refused, b"x" * (8 << 20)) < (8 << 20 if how == "pipe" else 1 << 20)
     monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 1 << 31)
     data = EXCERPT.read_bytes()
-    tracemalloc.start()
-    try:
-        assert read(data) == data
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert peak < 3 * len(data) + (1 << 20), peak
+    assert peak_of(read, data) < 3 * len(data) + (1 << 20)
+    assert read(data) == data
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS as Linux has it")

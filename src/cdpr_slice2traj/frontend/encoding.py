@@ -67,29 +67,33 @@ def read_input(path, what: str) -> tuple[bytes, str]:
     finally:
         if close:
             stream.close()
-    if len(data) > MAX_INPUT_BYTES:
+    if data is None:
         raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split it",
                          file=name)
     return data, name
 
 
-def _read_at_most(stream, limit: int) -> bytes:
-    """The stream's bytes up to ``limit`` + 1 (one more tells it is too long). A single
+def _read_at_most(stream, limit: int) -> bytes | None:
+    """The stream's bytes, or None if it holds more than ``limit``. A single
     read(limit + 1) would allocate the whole limit first (2 GiB: refused where memory is
-    not overcommitted, or the address space is limited); a file is read at its size, a
-    pipe a chunk at a time."""
+    not overcommitted, or the address space is limited); a file is read at its size (one
+    larger than the limit not at all), a pipe a chunk at a time, and none is kept whole
+    beyond the limit."""
     try:
         size = os.fstat(stream.fileno()).st_size      # 0 for a pipe
     except (AttributeError, OSError, ValueError):
         size = 0
+    if size > limit:
+        return None
     parts = []
     total = 0
-    want = min(max(size + 1, _READ_CHUNK_BYTES), limit + 1)
-    while total <= limit:
+    want = max(size + 1, _READ_CHUNK_BYTES)
+    while True:
         chunk = stream.read(min(want, limit + 1 - total))
         if not chunk:
-            break
-        parts.append(chunk)
+            return b"".join(parts)
         total += len(chunk)
+        if total > limit:
+            return None
+        parts.append(chunk)
         want = _READ_CHUNK_BYTES
-    return b"".join(parts)
