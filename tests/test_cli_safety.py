@@ -530,10 +530,15 @@ def test_the_input_bound_is_read_up_to_and_not_reserved(work, monkeypatch, how):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS as Linux has it")
 def test_a_run_fits_in_a_limited_address_space(work):
-    """1.5 GiB of address space holds a whole run (about 0.55 GiB here)."""
+    """1.5 GiB of address space holds a whole run (about 0.55 GiB here). numpy's BLAS,
+    which the run does not use, reserves address space per core for its threads: one
+    thread, so that the figure does not depend on the machine's cores."""
     def limited():
         resource.setrlimit(resource.RLIMIT_AS, (3 << 29, 3 << 29))
-    res = run(work / "in.gcode", "-c", CONFIG, "-o", work / "o.csv", preexec_fn=limited)
+    env = dict(ENV, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    res = subprocess.run([sys.executable, "-m", "cdpr_slice2traj.cli", str(work / "in.gcode"),
+                          "-c", str(CONFIG), "-o", str(work / "o.csv"), "-j", "2"],
+                         capture_output=True, timeout=120, env=env, preexec_fn=limited)
     assert res.returncode == 0, res.stderr.decode()[-2000:]
 
 
