@@ -43,9 +43,9 @@ def cli(*args, input=None):
 ENV = dict(os.environ, PYTHONPATH=str(Path(cdpr_slice2traj.__file__).resolve().parents[1]))
 
 
-def run(*args, timeout=120, **kw):
+def run(*args, timeout=120, env=ENV, **kw):
     return subprocess.run([sys.executable, "-m", "cdpr_slice2traj.cli", *map(str, args)],
-                          capture_output=True, timeout=timeout, env=ENV, **kw)
+                          capture_output=True, timeout=timeout, env=env, **kw)
 
 
 def one_error(res, code: int) -> str:
@@ -536,9 +536,8 @@ def test_a_run_fits_in_a_limited_address_space(work):
     def limited():
         resource.setrlimit(resource.RLIMIT_AS, (3 << 29, 3 << 29))
     env = dict(ENV, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    res = subprocess.run([sys.executable, "-m", "cdpr_slice2traj.cli", str(work / "in.gcode"),
-                          "-c", str(CONFIG), "-o", str(work / "o.csv"), "-j", "2"],
-                         capture_output=True, timeout=120, env=env, preexec_fn=limited)
+    res = run(work / "in.gcode", "-c", CONFIG, "-o", work / "o.csv", "-j", "2", env=env,
+              preexec_fn=limited)
     assert res.returncode == 0, res.stderr.decode()[-2000:]
 
 

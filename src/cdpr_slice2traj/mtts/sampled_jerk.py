@@ -68,11 +68,12 @@ def held(jt, j1, k, n, dt):
     start and after its end (the neighbour's own samples) the reading is held as it is:
     over the few percent of the stencil the subpath holds there, the net would slow laws
     for readings the written files do not show."""
-    H = stride(dt) * dt
+    h = stride(dt)
+    H = h * dt
     # outside, and in the interior (both shares 1: no stencil reaches past an end)
     if k < 0 or k > n or (k * dt >= 2.0 * H and (n - k) * dt >= 2.0 * H):
         return max(jt, j1 / (1.0 + ONE_SAMPLE_TOL))
-    share = own_share(k, n, dt, stride(dt))
+    share = own_share(k, n, dt, h)
     share1 = own_share(k, n, dt, np.int64(1))
     return max(jt / share, j1 / ((1.0 + ONE_SAMPLE_TOL) * share1))
 
