@@ -119,9 +119,14 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
     if over < 0:
         over, worst = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law,
                              steps.quantum, limit)
-    if over == 0:
+    if over == 0 and kind != sh.SCURVE_FOR_WINDOWS:
         return dur, 0, False
     info["net_entered"] = 1
+    if over == 0:
+        info["net_windows"] = 1     # re-plans that might beat the S-curve for the windows
+        best_d = best_reshape(tm, rows, geom, phys, steps, task, dur, (None, None, None, dur),
+                              info)[3]
+        return best_d, 0, best_d < dur
     _, _, sd = tm.run("net.stretch", sn._stretched, geom, phys, steps, task, law, worst)
     if sd <= (1.0 + sn.STRETCH_TAKEN_UP_TO) * dur and kind != sh.SCURVE_FOR_WINDOWS:
         info["stretch_ok"] = 1
@@ -219,6 +224,8 @@ def outcome(r):
             base += " | net: S-curve fallback"
         elif "reshape_ok_f" in r:
             base += " | net: reshape fallback"
+        elif r.get("net_windows"):
+            base += " | net: no re-plan beat it"
         elif r["fell"]:
             base += " | net: stretched, after the re-plans"
         else:

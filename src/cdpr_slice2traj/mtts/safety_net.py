@@ -21,9 +21,10 @@ from .verify import excess, output_check, sampled_jerk
 # the limit, up to STRETCH_TRIES times (each from the last try's reading: the samples'
 # stencil is fixed in time, so a stretch does not scale the reading exactly). Where it
 # costs at most STRETCH_TAKEN_UP_TO of the law's time it is taken as it is: a re-plan at a
-# lower jerk slows the whole subpath, and is rarely faster. It is only the best so far
-# where the law is the S-curve in place of JCON's unresolved windows: at a lower jerk JCON
-# often resolves them, and on the vase those re-plans are 40 % faster than the S-curve
+# lower jerk slows the whole subpath, and is rarely faster. Where the law is the S-curve in
+# place of JCON's unresolved windows the re-plans are tried even if it reads within, and
+# a stretch of it is only the best so far: at a lower jerk JCON often resolves the
+# windows, and on the vase those re-plans are 40 % faster than the S-curve
 STRETCH_TRIES = 3
 STRETCH_TAKEN_UP_TO = 0.02
 # then AREST and JCON again at these fractions of the jerk limit (near rest on a curl of
@@ -177,6 +178,8 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind):
     (RESHAPE_JERK; kept only if the planner's check of speed, acceleration and tensions
     passes too), and the secondary technique's jerk-limited S-curve (within every limit
     by construction) at the limit or lower (FALLBACK_JERK: the first that reads within).
+    A law that is the S-curve in place of JCON's windows gets the re-plans even where it
+    reads within.
     ``reading``: (the law's samples read above the limit by ``checked``, or -1: not read;
     its worst reading). Returns (s, v, t, duration, samples still over, fell back)."""
     js, jv, jt = law
@@ -188,8 +191,12 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind):
     over, worst = reading
     if over < 0:
         over, worst = jerk_reading(geom, a, b, law, steps.quantum, limit)
-    if over == 0:
+    if over == 0 and kind != SCURVE_FOR_WINDOWS:
         return js, jv, jt, dur, 0, False
+    if over == 0:
+        # the S-curve in place of the windows (up to a second more on a short move)
+        best = _best_reshape(rows, geom, phys, steps, task, dur, (js, jv, jt, dur))
+        return best[0], best[1], best[2], best[3], 0, best[3] < dur
     sv, st, sd = _stretched(geom, phys, steps, task, law, worst)
     if sd <= (1.0 + STRETCH_TAKEN_UP_TO) * dur and kind != SCURVE_FOR_WINDOWS:
         return js, sv, st, sd, 0, True
