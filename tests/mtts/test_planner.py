@@ -233,11 +233,15 @@ def staged(helpers):
 PAIRS = [(a, b) for i, a in enumerate(STAGES) for b in STAGES[i + 1:] if a != "acon"]
 
 
-def _took_secondary(st):
-    """Whether the final profile is the secondary technique's S-curve rather than JCON's
-    windows on AREST; if so it must be faster than the windows, or they left an excess."""
+def _took_secondary(plan, j):
+    """Whether subpath j's final profile is the secondary technique's S-curve rather than
+    JCON's windows on AREST (windows that keep the subpath's bounds, as the driver's do);
+    if so it must be faster than the windows, or they left an excess."""
+    st = plan.stages[j]
     ms, mv = st["arest"]
-    js, jv, left = jcon(ms, mv, 1e-3, LAVAL["tangential_jerk_mps3"])
+    rows = (int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1]))
+    js, jv, left = jcon(ms, mv, 1e-3, LAVAL["tangential_jerk_mps3"], bounds=plan.bounds,
+                        s_grid=plan.geom.s_m, rows=rows)
     fs, fv = st["jcon"]     # stretched to whole output samples (1 ms)
     if len(fs) == len(js) and np.array_equal(fs, js):
         return False
@@ -247,7 +251,8 @@ def _took_secondary(st):
 
 def test_the_secondary_is_taken_where_faster(staged):
     """On the L corner's 5 mm legs the S-curve beats JCON's windows on AREST."""
-    assert any(_took_secondary(st) for st in staged["L_corner"].stages)
+    plan = staged["L_corner"]
+    assert any(_took_secondary(plan, j) for j in range(plan.sub.n))
 
 
 @pytest.mark.parametrize("upper, lower", PAIRS, ids=[f"{a}>={b}" for a, b in PAIRS])
@@ -261,7 +266,7 @@ def test_stages_only_slow_down(staged, path, upper, lower):
     rel = SLOWER_REL if (upper in ("arest", "jcon")) == (lower in ("arest", "jcon")) else 1e-4
     worst = []
     for j, st in enumerate(plan.stages):
-        if (upper, lower) == ("arest", "jcon") and _took_secondary(st):
+        if (upper, lower) == ("arest", "jcon") and _took_secondary(plan, j):
             continue        # a profile of its own, under VCON (the pairs with vcon check it)
         su, vu = st[upper]
         sl, vl = st[lower]
@@ -299,7 +304,7 @@ def test_stage_curves_cover_the_subpath_and_the_last_is_the_plan(staged, path):
         n = plan.duration_s[j] / Q
         assert abs(n - round(n)) < 1e-9
         assert pt[-1] == pytest.approx(plan.duration_s[j], abs=1e-9)
-        if not _took_secondary(st):
+        if not _took_secondary(plan, j):
             # a sweep's or JCON's profile: its times are its own (constant acceleration)
             assert np.allclose(pt, knot_times(ps, pv), rtol=1e-12, atol=1e-12)
 

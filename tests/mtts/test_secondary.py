@@ -349,15 +349,39 @@ def test_planner_leaves_no_jerk_excess(key):
     assert job.unresolved_jerk == 0
 
 
+def semicircle(r, n):
+    """n chords of a half circle of radius r, about CENTRE."""
+    th = np.linspace(0.0, math.pi, n + 1)
+    return CENTRE + np.c_[r * np.sin(th), r * (1 - np.cos(th)), np.zeros(n + 1)]
+
+
+# short moves on which JCON's cubic windows alone may leave an excess: which of them do
+# depends on where the sweeps meet their ceilings, so the test asks that some do
+WINDOW_EXCESS_PATHS = {"line-3mm": straight(3e-3), "semicircle-r3mm-4": semicircle(3e-3, 4),
+                       "semicircle-r3mm-16": semicircle(3e-3, 16),
+                       "arc-r10mm-270deg": CENTRE + np.c_[
+                           1e-2 * np.sin(np.linspace(0, 1.5 * math.pi, 9)),
+                           1e-2 * (1 - np.cos(np.linspace(0, 1.5 * math.pi, 9))), np.zeros(9)]}
+
+
 def test_the_secondary_technique_is_exercised(helpers, laval):
-    """On the 3 mm move JCON's cubic windows alone leave an excess; the planner's final
-    profile (with the secondary technique) has none and costs <= SECONDARY_MAX_SLOWDOWN."""
-    plan = helpers.plan_points(straight(3e-3), laval, keep_stages=True)
-    ms, mv = plan.stages[0]["arest"]
-    js, jv, left = jcon(ms, mv, laval.planner.time_step_s, JMAX)
-    assert left > 0
-    assert plan.unresolved_jerk == 0
-    assert float(plan.duration_s[0]) <= SECONDARY_MAX_SLOWDOWN * float(knot_times(js, jv)[-1]) + 0.001
+    """Where JCON's windows on AREST (keeping the bounds, as the driver's do) leave an
+    excess, the planner's final profile (with the secondary technique) has none and costs
+    <= SECONDARY_MAX_SLOWDOWN of the windows' time; on some of these paths they do."""
+    exercised = 0
+    for name, pts in WINDOW_EXCESS_PATHS.items():
+        plan = helpers.plan_points(pts, laval, keep_stages=True)
+        assert plan.unresolved_jerk == 0, name
+        for j in range(plan.sub.n):
+            ms, mv = plan.stages[j]["arest"]
+            rows = (int(plan.sub.offsets[j]), int(plan.sub.offsets[j + 1]))
+            js, jv, left = jcon(ms, mv, laval.planner.time_step_s, JMAX, bounds=plan.bounds,
+                                s_grid=plan.geom.s_m, rows=rows)
+            if left > 0:
+                exercised += 1
+                windows_s = float(knot_times(js, jv)[-1])
+                assert float(plan.duration_s[j]) <= SECONDARY_MAX_SLOWDOWN * windows_s + 0.001, name
+    assert exercised > 0
 
 
 # ------------------------------------------------------------------------- the bound that skips the sweeps

@@ -43,10 +43,12 @@ def test_a_bend_shorter_than_a_sample_passes_check_with_its_tensions(tmp_path):
     assert res.exit_code == 0, res.output
     d = np.loadtxt(out, delimiter=",", skiprows=1)
     tau = d[:, -5:-1]
-    # the bend is in the excerpt: one sample's tensions step off their neighbours' line
+    # the bend is in the excerpt: one sample's tensions step off their neighbours' line,
+    # at lines 14354-14358 of screw.gcode (the excerpt's lines count from 172 at 14231),
+    # by more than 1.5 x any step elsewhere in it
     off = np.abs(tau[1:-1] - 0.5 * (tau[:-2] + tau[2:])).max(axis=1)
-    assert off.max() > 0.3
-    # at lines 14354-14358 of screw.gcode (the excerpt's lines count from 172 at 14231)
-    assert d[1 + int(np.argmax(off)), -1] - 172 + 14231 in (14354, 14356, 14358)
+    at_bend = np.isin(d[1:-1, -1] - 172 + 14231, (14354, 14356, 14358))
+    assert at_bend[int(np.argmax(off))]
+    assert off.max() > 0.2 and off.max() > 1.5 * off[~at_bend].max()
     r = check_trajectory(out, load_config(CONFIG))
     assert r.ok, [(q.key, q.worst, q.allowed) for q in r.failures]
