@@ -21,8 +21,8 @@ front end and writing excluded); ms of that CPU per second of print; wall time o
 whole CLI process (interpreter start, imports, cache loads, front end, planning, sampling
 and writing the 1 kHz CSV) at each -j; peak RSS of each run (``ru_maxrss`` from
 ``os.wait4`` on the CLI process: the largest of the process and its pool workers; this
-parent imports no numpy so the figure is the CLI's own); and the unresolved JCON windows
-(the issue's lead). Below the table: the median of ms per print second over the prints
+parent imports no numpy so the figure is the CLI's own); the samples left above the jerk
+limit, and the JCON windows left where the samples read within it. Below the table: the median of ms per print second over the prints
 and the worst print's ratio to it (goal: median <= 0.5 ms, no print above 2x the median);
 prints shorter than ``--min-print-s`` (move.gcode) are left out of those two.
 
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
         wall_h = "".join(f" {'wall -j' + str(j) + ' s':>11}" for j in args.jobs)
         rss_h = "".join(f" {'RSS -j' + str(j):>9}" for j in args.jobs)
         print(f"\n{'print':<26} {'lines':>8} {'print s':>8} {'subpaths':>8} {'CPU s':>7} "
-              f"{'ms/s':>6}{wall_h}{rss_h} {'unres.':>6}")
+              f"{'ms/s':>6}{wall_h}{rss_h} {'j over':>6} {'windows':>7}")
         per_s, short = [], []
         for f, n_lines, runs in rows:
             r1 = runs[1]
@@ -235,11 +235,13 @@ def main(argv=None) -> int:
                   f"{_cell(r1, lambda r: format(r['report']['subpaths'], ',')):>8} "
                   f"{_cell(r1, lambda r: format(r['report']['plan_cpu_s'], '.2f')):>7} "
                   f"{(format(ms, '.3f') if ms is not None else '-'):>6}{walls}{rss} "
-                  f"{_cell(r1, lambda r: str(r['report']['unresolved_jerk_windows'])):>6}")
+                  f"{_cell(r1, lambda r: str(r['report']['jerk_excess_samples'])):>6} "
+                  f"{_cell(r1, lambda r: str(r['report']['jcon_windows_left'])):>7}")
         print("columns: print s = planned duration; CPU s = plan_cpu_s of the -j 1 run "
               "(PATHSPLIT + MTTS, every chunk); ms/s = CPU ms per second of print; wall = the "
-              "whole CLI process; RSS = ru_maxrss of the CLI and its workers; unres. = "
-              "unresolved JCON windows")
+              "whole CLI process; RSS = ru_maxrss of the CLI and its workers; j over = "
+              "samples above the jerk limit; windows = JCON windows left where the samples read "
+              "within it")
         if short:
             print(f"not in the median (print shorter than {args.min_print_s:g} s: start-up "
                   f"dominates): {', '.join(short)}")

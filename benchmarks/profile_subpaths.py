@@ -154,7 +154,8 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
 
 
 def plan_one(tm, rows, geom, phys, steps, task, info):
-    """driver._plan_one, step by step: (duration, unresolved, fell back)."""
+    """driver._plan_one, step by step: (duration, JCON windows left where the samples read
+    within the jerk limit, samples above it, fell back)."""
     js, jv, jt, left, kind = shape(tm, "shape", rows, geom.s, task, phys.jerk, steps, info)
     # a first law that comes to rest between its ends (a sweep that stalled)
     info["rests_inside"] = bool(np.any(jv[1:-1] <= 1e-9))
@@ -184,7 +185,7 @@ def plan_one(tm, rows, geom, phys, steps, task, info):
     dur, over, fell = safety(tm, rows, geom, phys, steps, task, (js, sv, st), dur,
                              (over, worst), kind, info)
     info["jcon_left_final"] = 0 if fell else left
-    return dur, (0 if fell else left + over), fell
+    return dur, (0 if fell or over > 0 else left), over, fell
 
 
 def plan_chunk(tm, sub, cfg, quantum, records, jcon_tol=JCON_TOL):
@@ -203,9 +204,9 @@ def plan_chunk(tm, sub, cfg, quantum, records, jcon_tol=JCON_TOL):
         t0 = clock()
         task = Task(a, b, x_env, sh.lifted(x_acon[a:b], x_env[a:b]))
         info = {}
-        dur, left, fell = plan_one(tm, rows, g, phys, steps, task, info)
+        dur, left, over, fell = plan_one(tm, rows, g, phys, steps, task, info)
         records.append({"cpu": clock() - t0, "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
-                        "pts": b - a, "left": int(left), "fell": bool(fell), **info,
+                        "pts": b - a, "left": int(left), "over": int(over), "fell": bool(fell), **info,
                         "stages": dict(tm.sub)})
 
 
@@ -231,7 +232,7 @@ def outcome(r):
         else:
             base += " | net: unresolved"
     elif r.get("jcon_left_final"):
-        base += " | JCON windows unresolved"
+        base += " | JCON windows left, samples within"
     if r.get("repairs"):
         base += " | repaired"
     return base

@@ -24,7 +24,7 @@ import pytest
 from click.testing import CliRunner
 
 from cdpr_slice2traj.check.checker import check_trajectory
-from cdpr_slice2traj.cli import COMPILE_NOTE, main
+from cdpr_slice2traj.cli import COMPILE_NOTE, format_summary, main
 from cdpr_slice2traj.config import load_config
 from shared_data import shared_gcode_dir
 
@@ -323,7 +323,8 @@ def test_report_json(planned):
     out, report, res = planned
     for key in ("input", "duration_s", "path_length_m", "path_length_by_feature_m", "paths",
                 "subpaths", "samples", "rate_hz", "peak_speed_mps", "peak_tension_n",
-                "min_tension_n", "active_limits_m", "warnings", "plan_time_s", "plan_cpu_s", "version"):
+                "min_tension_n", "active_limits_m", "warnings", "plan_time_s", "plan_cpu_s", "version",
+                "jerk_excess_samples", "jcon_windows_left"):
         assert key in report, key
     assert report["paths"] == 1 and report["subpaths"] == 2      # split at the 90 degree corner
     length = sum(math.dist(a, b) for a, b in zip(SMALL_PATH, SMALL_PATH[1:]))
@@ -333,6 +334,16 @@ def test_report_json(planned):
     assert report["duration_s"] > 0 and report["plan_time_s"] >= 0 and report["plan_cpu_s"] > 0
     # without -q the same figures are printed on stderr, and stdout stays empty
     assert res.stdout == "" and "print time" in res.stderr and f"{report['samples']} samples" in res.stderr
+
+
+def test_the_summary_names_samples_above_the_jerk_limit_not_jcons_windows(planned):
+    """The jerk line is for samples the safety net left above the limit; windows JCON left
+    where the samples read within it are in the report only."""
+    _, report, _ = planned
+    within = format_summary({**report, "jerk_excess_samples": 0, "jcon_windows_left": 5})
+    assert not [ln for ln in within.splitlines() if ln.startswith("  jerk ")]
+    over = format_summary({**report, "jerk_excess_samples": 3, "jcon_windows_left": 5})
+    assert "  jerk            3 sample(s) read above the limit" in over
 
 
 def test_report_duration_matches_the_samples_for_gcode(tmp_path):

@@ -180,6 +180,10 @@ def test_shared_gcode_plans_end_to_end(path, tmp_path):
         assert q.ok, f"{path.name}: {q.name} worst {q.worst} at t = {q.t_s} s (line " \
                      f"{q.gcode_line}), allowed {q.allowed}\n{table}"
     assert not report.failures, table
+    # the planner's own reading agrees: no sample left above the jerk limit (the windows
+    # JCON left, counted apart, read within it: on the vase's prefix one, which the check
+    # above passes)
+    assert s["jerk_excess_samples"] == 0
     # the summary's figures agree with the file
     assert s["peak_speed_mps"] <= cfg.limits.speed_mps * 1.001
     assert report.quantity("speed").worst == pytest.approx(s["peak_speed_mps"], rel=0.05)

@@ -370,8 +370,9 @@ def format_summary(s: dict) -> str:
         f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "
         f"(the writer waited {s['plan_time_s']:.2f} s for it)",
     ]
-    if s.get("unresolved_jerk_windows"):
-        lines.append(f"  jerk            {s['unresolved_jerk_windows']} place(s) where JCON could not spread the jerk")
+    if s.get("jerk_excess_samples"):
+        lines.append(f"  jerk            {s['jerk_excess_samples']} sample(s) read above the limit "
+                     "(no slower law read within it)")
     if s["warnings"]:
         lines.append(f"  warnings        {s['warnings']} (first: {s['warning_lines'][0]})")
     else:

@@ -63,9 +63,17 @@ class Job:
 
     @property
     def unresolved_jerk(self) -> int:
+        """Output samples still reading above the tangential-jerk limit (Plan.unresolved_jerk)."""
         if self.streaming:
             return self.plans.unresolved
         return int(sum(p.unresolved_jerk for p in self.plans))
+
+    @property
+    def jcon_windows_left(self) -> int:
+        """JCON windows left where the samples read within the limit (Plan.jcon_windows_left)."""
+        if self.streaming:
+            return self.plans.windows_left
+        return int(sum(p.jcon_windows_left for p in self.plans))
 
 
 class _LazyPlans:
@@ -77,6 +85,7 @@ class _LazyPlans:
         self.work, self.jobs, self.report, self.n_subpaths = work, jobs, report, n_subpaths
         self.durations: list[float] = []
         self.unresolved = 0
+        self.windows_left = 0
         self.active: dict[str, float] = {}
         self.wait_s = 0.0
         self.cpu_s = 0.0        # planning CPU time, summed over the chunks (any process)
@@ -84,6 +93,7 @@ class _LazyPlans:
     def _record(self, plan):
         self.durations.extend(float(d) for d in plan.duration_s)
         self.unresolved += int(plan.unresolved_jerk)
+        self.windows_left += int(plan.jcon_windows_left)
         self.cpu_s += plan.cpu_s
         for k, v in plan.active.items():
             self.active[k] = self.active.get(k, 0.0) + v
@@ -367,7 +377,10 @@ def summary(job: Job) -> dict:
         "flex_correction_at": t.peak_flex_at,
         "smoothing_deviation_mm": job.toolpaths.smoothing_deviation_m * 1000.0,
         "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
-        "unresolved_jerk_windows": job.unresolved_jerk,
+        # samples the safety net left above the jerk limit; windows JCON left where the
+        # samples read within it all the same (not an excess)
+        "jerk_excess_samples": job.unresolved_jerk,
+        "jcon_windows_left": job.jcon_windows_left,
         "warnings": len(job.warnings), "warning_lines": list(job.warnings[:20]),
         # streamed, planning overlaps writing: plan_time_s is the wall time it was not
         # hidden; plan_cpu_s the CPU time of planning the chunks, in whatever process

@@ -82,7 +82,8 @@ def _repaired(rows, s_all, task, js, jv, bad_s):
 @nb.njit(cache=True, inline="always")
 def _plan_one(rows, geom, phys, steps, task, record):
     """Steps 1-4 on one subpath: (s, v, t of its law, duration (-1: none finite),
-    jerk excesses unresolved, repairs, fell back, AREST's s, v)."""
+    JCON windows left (the samples read within the jerk limit there), samples still
+    reading above it, repairs, fell back, AREST's s, v)."""
     js, jv, jt, left, ms, mv, kind = shape(rows, geom.s, task, phys.jerk, steps, record)
     over = -1
     worst = 0.0
@@ -106,33 +107,38 @@ def _plan_one(rows, geom, phys, steps, task, record):
         repairs += 1
     T = jt[-1]
     if not np.isfinite(T) or T <= 0.0:
-        return js, jv, jt, -1.0, left, repairs, False, ms, mv
+        return js, jv, jt, -1.0, left, 0, repairs, False, ms, mv
     sv, st, dur = to_quantum(jv, jt, steps.quantum)
     fs, fv, ft, dur, over, fell = safety_net(rows, geom, phys, steps, task, (js, sv, st), dur,
                                              (over, worst), kind)
-    return fs, fv, ft, dur, 0 if fell else left + over, repairs, fell, ms, mv
+    # a law the net replaced has no windows; one still over counts its samples
+    windows = 0 if fell or over > 0 else left
+    return fs, fv, ft, dur, windows, over, repairs, fell, ms, mv
 
 
 @nb.njit(cache=True)
 def plan_all(rows, geom, phys, steps, offsets, x_env, x_ceil, record):
     """Final laws of every subpath (offsets (S + 1,) into the chunk's M points) on the
     envelope x_env (M,) under the ACON curve x_ceil (M,): (s, v, t, offsets: ragged laws;
-    durations (S,) (-1: none finite), jerk excesses unresolved, repairs, subpaths the
-    safety net replaced, AREST's s, v and their offsets (empty unless ``record``))."""
+    durations (S,) (-1: none finite), JCON windows left where the samples read within
+    the jerk limit, samples still reading above it, repairs, subpaths the safety net
+    replaced, AREST's s, v and their offsets (empty unless ``record``))."""
     n_sub = len(offsets) - 1
     out_s, out_v, out_t = List(), List(), List()
     rec_s, rec_v = List(), List()
     durations = np.zeros(n_sub)
-    unresolved = 0
+    windows_left = 0
+    jerk_over = 0
     repaired = 0
     fallbacks = 0
     for j in range(n_sub):
         a = offsets[j]
         b = offsets[j + 1]
         task = Task(a, b, x_env, lifted(x_ceil[a:b], x_env[a:b]))
-        fs, fv, ft, dur, left, repairs, fell, ms, mv = _plan_one(rows, geom, phys, steps, task,
-                                                                record)
-        unresolved += left
+        fs, fv, ft, dur, left, over, repairs, fell, ms, mv = _plan_one(rows, geom, phys, steps,
+                                                                      task, record)
+        windows_left += left
+        jerk_over += over
         repaired += repairs
         fallbacks += 1 if fell else 0
         durations[j] = dur
@@ -147,8 +153,8 @@ def plan_all(rows, geom, phys, steps, offsets, x_env, x_ceil, record):
     prof_t, _ = _flatten(out_t)
     arest_s, arest_off = _flatten(rec_s)
     arest_v, _ = _flatten(rec_v)
-    return (prof_s, prof_v, prof_t, prof_off, durations, unresolved, repaired, fallbacks,
-            arest_s, arest_v, arest_off)
+    return (prof_s, prof_v, prof_t, prof_off, durations, windows_left, jerk_over, repaired,
+            fallbacks, arest_s, arest_v, arest_off)
 
 
 @nb.njit(cache=True)

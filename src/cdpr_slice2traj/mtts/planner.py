@@ -44,9 +44,10 @@ class Plan:
     time law's (profile.py): rows prof_off[j]:prof_off[j+1].
 
     duration_s (S,) per subpath (a whole number of steps); stages: per subpath a dict
-    stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: JCON windows left as is plus
-    output samples still reading above the tangential-jerk limit (the safety net found no
-    S-curve that reads within it); fallbacks: subpaths given the safety net's S-curve.
+    stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: output samples still reading
+    above the tangential-jerk limit (the safety net found no candidate that reads within
+    it); jcon_windows_left: JCON windows left as they were where the output samples read
+    within the limit all the same; fallbacks: subpaths the safety net gave another law (a stretch, a re-plan, an S-curve).
     """
 
     sub: Subpaths
@@ -63,7 +64,8 @@ class Plan:
     repaired: int = 0           # re-plans after the planner's own check found an excess
     active: dict = field(default_factory=dict)   # path length each limit binds (streamed jobs)
     cpu_s: float = 0.0          # planning CPU time of the chunk (pipeline)
-    fallbacks: int = 0          # subpaths whose samples read above the jerk limit: S-curve
+    fallbacks: int = 0          # subpaths the safety net gave another law
+    jcon_windows_left: int = 0
 
     def profile(self, j: int) -> tuple[np.ndarray, np.ndarray]:
         """(s (K,), v (K,)) knots of subpath j."""
@@ -151,7 +153,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     x_acon, _ = acon(bounds, x_env, geom.s_m, sub.offsets, None)
     offsets = np.asarray(sub.offsets, np.int64)
     steps = Steps(float(dt), float(quantum_s or dt), JCON_TOL, int(repair_rounds))
-    (prof_s, prof_v, prof_t, off, durations, unresolved, repaired, fallbacks,
+    (prof_s, prof_v, prof_t, off, durations, windows_left, jerk_over, repaired, fallbacks,
      arest_s, arest_v, arest_off) = plan_all(rows_of(bounds), geom_of(geom),
                                              physics_of(cfg, check), steps, offsets, x_env,
                                              x_acon, bool(keep_stages))
@@ -163,7 +165,8 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     stages = (_stages(sub, geom, x_env, x_acon, (prof_t, prof_s, prof_v, off),
                       (arest_s, arest_v, arest_off), dt) if keep_stages else [])
     return Plan(sub, geom, bounds, prof_s, prof_v, prof_t, off, durations, dt, stages,
-                int(unresolved), int(repaired), fallbacks=int(fallbacks))
+                int(jerk_over), int(repaired), fallbacks=int(fallbacks),
+                jcon_windows_left=int(windows_left))
 
 
 def _stage_curve(t, s, v, dt):
