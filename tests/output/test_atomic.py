@@ -104,9 +104,12 @@ def test_dash_is_stdout(monkeypatch, binary):
 
 
 def test_sigint_mid_write_leaves_nothing(tmp_path):
+    # the child takes SIGINT as Ctrl-C does (Python leaves it ignored where it starts so,
+    # as under a shell's background job: then the test waited for an exit that never came)
     child = textwrap.dedent("""
-        import sys, time
+        import signal, sys, time
         from cdpr_slice2traj.output.atomic import atomic_output
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         with atomic_output(sys.argv[1], overwrite=False, binary=True) as f:
             f.write(b"x" * 100000)
             f.flush()
