@@ -128,8 +128,11 @@ def _interrupt(signum, frame):
 @contextlib.contextmanager
 def _handling_signals():
     """The interrupt handler for the command's duration; the caller's handlers (a Python
-    caller's, a test runner's) are given back on the way out."""
-    old = {sig: signal.signal(sig, _interrupt) for sig in _SIGNALS}
+    caller's, a test runner's) are given back on the way out. A signal the process was
+    started ignoring stays ignored: SIGHUP under ``nohup``, SIGINT in a script's
+    background job."""
+    old = {sig: signal.signal(sig, _interrupt) for sig in _SIGNALS
+           if signal.getsignal(sig) is not signal.SIG_IGN}
     try:
         yield
     finally:
