@@ -375,13 +375,15 @@ def _big_input() -> Path:
     return big
 
 
-def _start(big, out, env=None, ignoring=None):
-    """The CLI planning ``big`` to ``out``; ``ignoring``: a signal it starts ignoring (as
+def _start(big, out, env=None, ignoring=()):
+    """The CLI planning ``big`` to ``out``; ``ignoring``: signals it starts ignoring (as
     under nohup or in a script's background job)."""
-    pre = (lambda: signal.signal(ignoring, signal.SIG_IGN)) if ignoring else None
+    def pre():
+        for sig in ignoring:
+            signal.signal(sig, signal.SIG_IGN)
     return subprocess.Popen([sys.executable, "-m", "cdpr_slice2traj.cli", str(big), "-c", str(CONFIG),
                              "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env=env, preexec_fn=pre)
+                            env=env, preexec_fn=pre if ignoring else None)
 
 
 def _interrupted_cleanly(proc, out: Path):
@@ -446,21 +448,21 @@ def test_signal_while_writing_leaves_nothing(tmp_path, sig):
     assert "no output written" in err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGINT], ids=["SIGHUP", "SIGINT"])
-def test_a_signal_ignored_from_the_start_stays_ignored(tmp_path, sig):
+def test_signals_ignored_from_the_start_stay_ignored(tmp_path):
     """``nohup cdpr-plan ... &`` (SIGHUP ignored) survives the terminal closing, and a
     script's background job (SIGINT ignored) its Ctrl-C: the run writes its whole output."""
     big = tmp_path / "in" / "prefix.gcode"
     big.parent.mkdir()
     big.write_bytes(b"\n".join(_big_input().read_bytes().split(b"\n")[:12000]))
     out = tmp_path / "big.csv"
-    proc = _start(big, out, ignoring=sig)
+    proc = _start(big, out, ignoring=(signal.SIGHUP, signal.SIGINT))
     deadline = time.monotonic() + 90
     while not leftovers(tmp_path):
         assert proc.poll() is None, f"the run ended ({proc.returncode}) before writing started"
         assert time.monotonic() < deadline, "no temporary output file appeared"
         time.sleep(0.01)
-    proc.send_signal(sig)
+    proc.send_signal(signal.SIGHUP)
+    proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err.decode()
     assert out.exists() and leftovers(tmp_path) == []
