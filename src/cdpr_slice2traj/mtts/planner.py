@@ -47,7 +47,8 @@ class Plan:
     stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: output samples still reading
     above the tangential-jerk limit (the safety net found no candidate that reads within
     it); jcon_windows_left: JCON windows left as they were where the output samples read
-    within the limit all the same; fallbacks: subpaths the safety net gave another law (a stretch, a re-plan, an S-curve).
+    within the limit all the same; fallbacks: subpaths the safety net gave another law (a
+    stretch, a re-plan, an S-curve).
     """
 
     sub: Subpaths
