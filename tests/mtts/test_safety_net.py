@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from cdpr_slice2traj.config import load_config
-from cdpr_slice2traj.mtts import safety_net as sn, shape as sh
-from cdpr_slice2traj.mtts.acon import acon
+from cdpr_slice2traj.mtts import safety_net as sn
 from cdpr_slice2traj.mtts.geometry import evaluate
-from cdpr_slice2traj.mtts.jcon import JCON_TOL
+from cdpr_slice2traj.mtts.jcon import JCON_TOL, jcon
 from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
 from cdpr_slice2traj.mtts.planner import plan_subpaths
+from cdpr_slice2traj.mtts.secondary import _use_secondary
 from cdpr_slice2traj.mtts.timelaw import sample
 from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.mtts.verify import CHECK_TOL
@@ -109,25 +109,29 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
 
 
 def test_the_s_curve_in_place_of_jcons_windows_gives_way_to_a_faster_re_plan(helpers):
-    """On a 5 mm semicircle, JCON's windows on the sweeps leave an excess, and shape takes
-    the S-curve in their place: within every limit, and reading within the jerk limit.
-    The net still re-plans it at lower jerks, and one of those is faster: the planner's
-    law is that re-plan, and it reads within the limit too."""
+    """On a 5 mm semicircle, JCON's windows on the sweeps leave an excess, and the S-curve
+    is taken in their place: within every limit, and reading within the jerk limit. The
+    net still re-plans it at lower jerks, and one of those is faster: the planner's law is
+    that re-plan, and it reads within the limit too."""
     cfg = load_config(helpers.ROOT / "configs" / "laval-3dof.yaml")
     th = np.linspace(0.0, np.pi, 17)
     pts = np.c_[5e-3 * np.sin(th), 5e-3 * (1 - np.cos(th)), np.full(17, 4.5)]
-    plan = plan_subpaths(helpers.subpaths_of(pts, cfg), cfg, quantum_s=Q)
+    plan = plan_subpaths(helpers.subpaths_of(pts, cfg), cfg, quantum_s=Q, keep_stages=True)
     assert plan.sub.n == 1 and plan.unresolved_jerk == 0
     off = plan.sub.offsets
-    x_env, _ = vcon(plan.bounds, off)
-    x_acon, _ = acon(plan.bounds, x_env, plan.geom.s_m, off, None)
     a, b = int(off[0]), int(off[1])
-    geom, phys = geom_of(plan.geom), physics_of(cfg, CHECK_TOL)
-    task = Task(a, b, x_env, sh.lifted(x_acon[a:b], x_env[a:b]))
-    steps = Steps(cfg.planner.time_step_s, Q, JCON_TOL, 3)
-    rs, rv, rt, left, _, _, kind = sh.shape(rows_of(plan.bounds), geom.s, task, phys.jerk,
-                                            steps, np.bool_(False))
-    assert kind == sh.SCURVE_FOR_WINDOWS and left == 0
+    x_env, _ = vcon(plan.bounds, off)
+    geom, phys, dt = geom_of(plan.geom), physics_of(cfg, CHECK_TOL), cfg.planner.time_step_s
+    task = Task(a, b, x_env, x_env[a:b])
+    # JCON's windows on the AREST curve, as shape makes them, and the S-curve for them
+    ms, mv = plan.stages[0]["arest"]
+    js, jv, left = jcon(ms, mv, dt, phys.jerk, bounds=plan.bounds, s_grid=plan.geom.s_m,
+                        rows=(a, b))
+    assert left > 0
+    L = float(geom.s[b - 1] - geom.s[a])
+    rs, rv, rt, _, scurve = _use_secondary(rows_of(plan.bounds), task, L, phys.jerk, dt, js, jv,
+                                           left)
+    assert scurve
     sv, st, dur = sn.to_quantum(rv, rt, Q)
     assert _read(geom, phys, task, (rs, sv, st))[0] == 0
     assert plan.fallbacks == 1
