@@ -336,6 +336,16 @@ def test_report_json(planned):
     assert res.stdout == "" and "print time" in res.stderr and f"{report['samples']} samples" in res.stderr
 
 
+def test_a_terminal_is_no_place_for_the_trajectory(small_csv, monkeypatch):
+    """Without -o the CSV goes to stdout: into a pipe or a file, but a terminal would get a
+    row per sample (millions for a print) mixed with the progress. Refused at once."""
+    import cdpr_slice2traj.cli as cli_mod
+    monkeypatch.setattr(cli_mod, "_stdout_is_tty", lambda: True)
+    res = cli(small_csv, "-c", CONFIG)
+    line = assert_clean_failure(res, code=6)
+    assert "standard output is a terminal" in line and "-o print.csv" in line
+
+
 def test_the_summary_names_samples_above_the_jerk_limit_not_jcons_windows(planned):
     """The jerk line is for samples the safety net left above the limit; windows JCON left
     where the samples read within it are in the report only."""

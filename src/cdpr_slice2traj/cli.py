@@ -96,8 +96,16 @@ def _say(message: str) -> None:
 
 
 def _stderr_is_tty() -> bool:
+    return _is_tty(sys.stderr)
+
+
+def _stdout_is_tty() -> bool:
+    return _is_tty(sys.stdout)
+
+
+def _is_tty(stream) -> bool:
     try:
-        return sys.stderr.isatty()
+        return stream.isatty()
     except (AttributeError, ValueError):
         return False
 
@@ -152,7 +160,8 @@ def main():
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False),
               help="Robot config (YAML).")
 @click.option("-o", "--output", default="-", show_default=True,
-              help="Output file (.csv or .mcap); '-' writes CSV to stdout.")
+              help="Output file (.csv or .mcap); '-' writes CSV to stdout (a pipe or a file, "
+                   "not a terminal).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default=None,
               help="Output format (default: from the output file's suffix).")
 @click.option("--rate", "rate_hz", type=float, default=None, help="Controller rate in Hz (default: config).")
@@ -188,6 +197,10 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
     fmt = fmt or ("mcap" if str(output).lower().endswith(".mcap") else "csv")
     if fmt == "mcap" and output == "-":
         raise OutputError("MCAP needs an output file (-o print.mcap)")
+    if output == "-" and _stdout_is_tty():
+        # a row per sample: millions for a print, mixed with the progress on the terminal
+        raise OutputError("standard output is a terminal: give an output file (-o print.csv "
+                          "or -o print.mcap), or redirect it (> print.csv, | ...)")
     extra = tuple(c.strip() for c in columns.split(",") if c.strip()) or cfg.output.columns
     # every output checked and opened (as a temporary file) before the work starts; all
     # of them appear at the end, or none
