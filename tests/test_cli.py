@@ -344,6 +344,9 @@ def test_a_terminal_is_no_place_for_the_trajectory(small_csv, monkeypatch):
     res = cli(small_csv, "-c", CONFIG)
     line = assert_clean_failure(res, code=6)
     assert "standard output is a terminal" in line and "-o print.csv" in line
+    # asked for by name, it is written there all the same
+    res = cli(small_csv, "-c", CONFIG, "-o", "-", "-q")
+    assert res.exit_code == 0 and res.stdout_bytes.startswith((HEADER + "\n").encode())
 
 
 def test_the_summary_names_samples_above_the_jerk_limit_not_jcons_windows(planned):

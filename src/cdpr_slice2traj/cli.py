@@ -159,9 +159,9 @@ def main():
 @click.argument("input", metavar="INPUT")
 @click.option("-c", "--config", "config_path", required=True, type=click.Path(dir_okay=False),
               help="Robot config (YAML).")
-@click.option("-o", "--output", default="-", show_default=True,
-              help="Output file (.csv or .mcap); '-' writes CSV to stdout (a pipe or a file, "
-                   "not a terminal).")
+@click.option("-o", "--output", default=None,
+              help="Output file (.csv or .mcap), or '-' for CSV on stdout. Without -o: CSV on "
+                   "stdout where it is a pipe or a file, refused on a terminal.")
 @click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default=None,
               help="Output format (default: from the output file's suffix).")
 @click.option("--rate", "rate_hz", type=float, default=None, help="Controller rate in Hz (default: config).")
@@ -194,13 +194,15 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
     cfg = load_config(config_path)
     if rate_hz is not None:
         check_rate_hz(rate_hz, "--rate")
+    if output is None:
+        if _stdout_is_tty():
+            # a row per sample: millions for a print, mixed with the progress on the terminal
+            raise OutputError("standard output is a terminal: give an output file (-o print.csv "
+                              "or -o print.mcap), or redirect it (> print.csv, | ...)")
+        output = "-"
     fmt = fmt or ("mcap" if str(output).lower().endswith(".mcap") else "csv")
     if fmt == "mcap" and output == "-":
         raise OutputError("MCAP needs an output file (-o print.mcap)")
-    if output == "-" and _stdout_is_tty():
-        # a row per sample: millions for a print, mixed with the progress on the terminal
-        raise OutputError("standard output is a terminal: give an output file (-o print.csv "
-                          "or -o print.mcap), or redirect it (> print.csv, | ...)")
     extra = tuple(c.strip() for c in columns.split(",") if c.strip()) or cfg.output.columns
     # every output checked and opened (as a temporary file) before the work starts; all
     # of them appear at the end, or none
