@@ -125,6 +125,16 @@ def test_no_progress_into_a_pipe_or_a_file(tmp_path):
     assert err.startswith(b"cdpr-plan ")
 
 
+def test_no_progress_between_the_rows_on_a_terminal(monkeypatch):
+    """-o - with stdout and stderr both a terminal: the rows only, then the summary."""
+    monkeypatch.setattr(cli_mod, "_stderr_is_tty", lambda: True)
+    monkeypatch.setattr(cli_mod, "_stdout_is_tty", lambda: True)
+    res = cli(EXCERPT, "-c", GOLDEN_CONFIG, "-o", "-", "--rate", "200")
+    assert res.exit_code == 0, res.stderr
+    assert "planning and writing [" not in res.stderr and "\r" not in res.stderr
+    assert "print time" in res.stderr
+
+
 def test_progress_follows_planning_and_writing(monkeypatch, tmp_path):
     """In-process, with stderr taken for a terminal: the phases in order, and the chunk
     counter of planning and writing reaching its end."""

@@ -215,7 +215,9 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         from .frontend.encoding import read_input
         data, name = read_input("-", "G-code") if input == "-" else (None, input)
         n_jobs = _jobs(jobs, pipeline.default_jobs())
-        bar = _Progress(enabled=not quiet and _stderr_is_tty(), quiet=quiet)
+        # no bar between the rows of a trajectory written to the terminal (-o -)
+        bar = _Progress(enabled=not quiet and _stderr_is_tty()
+                        and not (output == "-" and _stdout_is_tty()), quiet=quiet)
         bar.status(f"reading {name} ...")
         with _compile_note(bar):
             # streamed: each chunk is planned, sampled, written and dropped in turn, so
