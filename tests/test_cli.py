@@ -436,23 +436,29 @@ def test_interrupt_handler_restored_after_plan(small_csv, tmp_path):
     assert [signal.getsignal(s) for s in sigs] == before
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
-                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
-def test_signal_while_writing_leaves_nothing(tmp_path, sig):
-    """Wait until the temporary output file exists (planning done, writing), then signal.
-
-    The first 12000 lines of the big file plan in about 2 s and take about as long to write
-    (1.2 million samples), so the signal lands while the CSV is being written."""
+def _writing(tmp_path, ignoring=()):
+    """The CLI on the big file's first 12000 lines (about 2 s to plan, as long to write:
+    1.2 million samples) to tmp_path/big.csv, once its temporary output file exists:
+    (process, output path)."""
     big = tmp_path / "in" / "prefix.gcode"
     big.parent.mkdir()
     big.write_bytes(b"\n".join(_big_input().read_bytes().split(b"\n")[:12000]))
     out = tmp_path / "big.csv"
-    proc = _start(big, out)
+    proc = _start(big, out, ignoring=ignoring)
     deadline = time.monotonic() + 90
     while not leftovers(tmp_path):
         assert proc.poll() is None, f"the run ended ({proc.returncode}) before writing started"
         assert time.monotonic() < deadline, "no temporary output file appeared"
         time.sleep(0.01)
+    return proc, out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
+def test_signal_while_writing_leaves_nothing(tmp_path, sig):
+    """Wait until the temporary output file exists (planning done, writing), then signal:
+    it lands while the CSV is being written."""
+    proc, out = _writing(tmp_path)
     time.sleep(0.2)
     assert proc.poll() is None, "the run finished before it could be interrupted"
     proc.send_signal(sig)
@@ -464,16 +470,7 @@ def test_signal_while_writing_leaves_nothing(tmp_path, sig):
 def test_signals_ignored_from_the_start_stay_ignored(tmp_path):
     """``nohup cdpr-plan ... &`` (SIGHUP ignored) survives the terminal closing, and a
     script's background job (SIGINT ignored) its Ctrl-C: the run writes its whole output."""
-    big = tmp_path / "in" / "prefix.gcode"
-    big.parent.mkdir()
-    big.write_bytes(b"\n".join(_big_input().read_bytes().split(b"\n")[:12000]))
-    out = tmp_path / "big.csv"
-    proc = _start(big, out, ignoring=(signal.SIGHUP, signal.SIGINT))
-    deadline = time.monotonic() + 90
-    while not leftovers(tmp_path):
-        assert proc.poll() is None, f"the run ended ({proc.returncode}) before writing started"
-        assert time.monotonic() < deadline, "no temporary output file appeared"
-        time.sleep(0.01)
+    proc, out = _writing(tmp_path, ignoring=(signal.SIGHUP, signal.SIGINT))
     proc.send_signal(signal.SIGHUP)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

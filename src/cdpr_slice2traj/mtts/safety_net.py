@@ -191,9 +191,9 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind):
     over, worst = reading
     if over < 0:
         over, worst = jerk_reading(geom, a, b, law, steps.quantum, limit)
-    if over == 0 and kind != SCURVE_FOR_WINDOWS:
-        return js, jv, jt, dur, 0, False
     if over == 0:
+        if kind != SCURVE_FOR_WINDOWS:
+            return js, jv, jt, dur, 0, False
         # the S-curve in place of the windows (up to a second more on a short move)
         best = _best_reshape(rows, geom, phys, steps, task, dur, (js, jv, jt, dur))
         return best[0], best[1], best[2], best[3], 0, best[3] < dur
