@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.config import load_config
 from cdpr_slice2traj.mtts import driver, safety_net as sn, shape as sh
 from cdpr_slice2traj.mtts.acon import acon
@@ -33,13 +34,12 @@ from cdpr_slice2traj.mtts.bounds import build_bounds
 from cdpr_slice2traj.mtts.geometry import fit_geometry
 from cdpr_slice2traj.mtts.jcon import JCON_TOL, _jcon, secondary
 from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
-from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
 from cdpr_slice2traj.mtts.sampled_jerk import SAMPLED_JERK_TOL
 from cdpr_slice2traj.mtts.secondary import _unbeatable_secondary, _use_secondary
 from cdpr_slice2traj.mtts.verify import CHECK_TOL, planning_bounds
 from cdpr_slice2traj.mtts.vcon import vcon
-from cdpr_slice2traj.pipeline import _STREAM_CHUNK_POINTS, _chunks, toolpaths_from_gcode
+from cdpr_slice2traj.pipeline import toolpaths_from_gcode
 
 clock = time.process_time
 
@@ -305,11 +305,12 @@ def main(argv=None):
     if cfg.planner.time_step_s > quantum:
         quantum = math.ceil(cfg.planner.time_step_s * args.rate - 1e-9) / args.rate
     tm = Timer()
-    sub = tm.run("pathsplit", pathsplit, tp, math.radians(cfg.planner.beta_max_deg),
-                 cfg.planner.segment_length_m)
     recs, ref_dur = [], 0.0
-    for a, b in _chunks(sub, _STREAM_CHUNK_POINTS):
-        part = sub.take(a, b)
+    # the CLI's chunks, in its order: PATHSPLIT on a group of paths when a chunk needs it
+    chunks = pipeline._work(tp, cfg, pipeline._STREAM_CHUNK_POINTS, quantum, False,
+                            pipeline._Tally())
+    while (work := tm.run("pathsplit", next, chunks, None)) is not None:
+        part = work[0]
         plan_chunk(tm, part, cfg, quantum, recs, args.jcon_tol)
         if args.reference:
             ref_dur += float(plan_subpaths(part, cfg, quantum_s=quantum).duration_s.sum())

@@ -77,7 +77,7 @@ def test_progress_bar_on_a_terminal_and_silent_with_q(tmp_path):
     assert code == 0, tty
     # planning and writing go together, chunk by chunk (the output streams)
     assert "\rreading " in tty and "\rplanning and writing [" in tty, tty
-    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 chunks", tty), tty
+    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 paths", tty), tty
     # the bar is cleared before the summary, which starts on a clean line
     assert re.search(r"\r {79}\rcdpr-plan \S+: ", tty), tty
     assert "print time" in tty
@@ -136,7 +136,7 @@ def test_no_progress_between_the_rows_on_a_terminal(monkeypatch):
 
 
 def test_progress_follows_planning_and_writing(monkeypatch, tmp_path):
-    """In-process, with stderr taken for a terminal: the phases in order, and the chunk
+    """In-process, with stderr taken for a terminal: the phases in order, and the path
     counter of planning and writing reaching its end."""
     monkeypatch.setattr(cli_mod, "_stderr_is_tty", lambda: True)
     res = cli(EXCERPT, "-c", GOLDEN_CONFIG, "-o", tmp_path / "o.csv", "--rate", "200")
@@ -144,7 +144,7 @@ def test_progress_follows_planning_and_writing(monkeypatch, tmp_path):
     err = res.stderr
     i_read, i_plan = err.index("reading"), err.index("planning and writing [")
     assert i_read < i_plan < err.index("print time")
-    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 chunks, \d+ subpaths", err), err
+    assert re.search(r"planning and writing \[#{30}\] (\d+)/\1 paths, \d+ subpaths", err), err
     # an error clears the line before its message
     res = cli(tmp_path / "missing.gcode", "-c", GOLDEN_CONFIG, "-o", tmp_path / "x.csv")
     assert res.exit_code == 3

@@ -1,11 +1,14 @@
 """Planning in worker processes (-j N) gives the same trajectory as planning in one.
 
-The subpaths are independent once split; the pipeline cuts them into chunks of about
-200,000 points and plans the chunks in a process pool. Here the chunks are made small so
-that the real G-code excerpt spans several, and every output sample is compared exactly.
+The subpaths are independent once split; the pipeline splits the paths a group at a
+time, cuts the subpaths into chunks of about 200,000 points and plans the chunks in a
+process pool. Here groups and chunks are made small so that the real G-code excerpt spans
+several, and every output sample is compared exactly.
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +16,7 @@ import pytest
 
 from cdpr_slice2traj import pipeline
 from cdpr_slice2traj.config import load_config
+from cdpr_slice2traj.mtts.pathsplit import Subpaths, pathsplit
 
 ROOT = Path(__file__).resolve().parents[1]
 GCODE = ROOT / "tests" / "data" / "cura_excerpt.gcode"
@@ -27,8 +31,22 @@ def _samples(job):
 
 @pytest.fixture()
 def small_chunks(monkeypatch):
-    real = pipeline._chunks
-    monkeypatch.setattr(pipeline, "_chunks", lambda sub, target_points=0: real(sub, 300))
+    monkeypatch.setattr(pipeline, "_CHUNK_POINTS", 150)
+    monkeypatch.setattr(pipeline, "_GROUP_POINTS", 300)
+
+
+def test_paths_split_a_group_at_a_time_give_the_subpaths_of_the_whole(small_chunks):
+    """PATHSPLIT on groups of paths, as the planner takes them, makes exactly the
+    subpaths of PATHSPLIT on the whole print (path indices included)."""
+    cfg = load_config(CONFIG)
+    tp, _ = pipeline.toolpaths_from_gcode(GCODE.read_bytes(), cfg, str(GCODE))
+    whole = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
+    chunks = [c[0] for c in pipeline._work(tp, cfg, 150, 1e-3, False, pipeline._Tally())]
+    groups = list(pipeline._ranges(tp.points_after_resampling(cfg.planner.segment_length_m), 300))
+    assert len(chunks) > len(groups) > 2, (len(chunks), len(groups))
+    got = Subpaths.joined(chunks)
+    for f in dataclasses.fields(Subpaths):
+        assert np.array_equal(getattr(got, f.name), getattr(whole, f.name)), f.name
 
 
 def test_output_is_identical_for_every_job_count(small_chunks):

@@ -220,10 +220,12 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
                         and not (output == "-" and _stdout_is_tty()), quiet=quiet)
         bar.status(f"reading {name} ...")
         with _compile_note(bar):
-            # streamed: each chunk is planned, sampled, written and dropped in turn, so
-            # memory does not grow with the print's length (the bar counts chunks)
+            # streamed: the paths are split, planned, sampled, written and dropped a
+            # chunk at a time, so memory does not grow with the print's length (the bar
+            # counts paths)
             job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
                                      progress=bar.planning, stream=True)
+            data = None         # standard input's bytes: not needed while writing
             blocks = bar.writing(pipeline.iter_samples(job), job)
             if fmt == "csv":
                 from .output.csvfile import with_flex_columns, write_csv
@@ -347,7 +349,7 @@ class _Progress:
     def planning(self, done: int, total: int, n_subpaths: int):
         frac = done / total if total else 1.0
         self._draw(f"planning and writing [{'#' * int(frac * _BAR):<{_BAR}}] {done}/{total} "
-                   f"chunks, {n_subpaths} subpaths")
+                   f"paths, {n_subpaths} subpaths")
 
     def writing(self, blocks, job):
         """Pass the blocks through, drawing the bar."""
@@ -387,7 +389,7 @@ def format_summary(s: dict) -> str:
            f"{_where(s['flex_correction_at'], 2, src)}"] if s.get("flex_correction_max_mm") is not None else []),
         f"  active limits   {act} (path length where each binds)",
         f"  fill smoothing  max deviation {s['smoothing_deviation_mm']:.4f} mm",
-        f"  planning        {s['front_end_time_s']:.2f} s front end, MTTS {s['plan_cpu_s']:.2f} s CPU "
+        f"  planning        {s['front_end_time_s']:.2f} s front end, PATHSPLIT + MTTS {s['plan_cpu_s']:.2f} s CPU "
         f"(the writer waited {s['plan_time_s']:.2f} s for it)",
     ]
     if s.get("jerk_excess_samples"):

@@ -8,6 +8,7 @@ Everything here is a plain library call; the CLI is a thin layer over ``plan_job
 """
 from __future__ import annotations
 
+import array
 import collections
 import dataclasses
 import hashlib
@@ -31,6 +32,38 @@ from .mtts.planner import Plan, plan_subpaths
 from .types import FEATURE_NAMES, SampleBlock, Toolpaths
 
 
+class _Tally:
+    """What the summary needs of the plans, added up as each chunk's plan goes by (a
+    streamed job's plans are dropped once written)."""
+
+    def __init__(self):
+        # per subpath, added up with fsum when read: the same totals whatever the chunking
+        self.durations_s = array.array("d")
+        self.lengths_m = [array.array("d") for _ in FEATURE_NAMES]
+        self.unresolved = 0
+        self.windows_left = 0
+        self.active: dict[str, float] = {}
+        self.cpu_s = 0.0        # CPU time of PATHSPLIT and of planning each chunk (any process)
+        self.subpaths = 0
+        self.paths_done = 0     # paths whose subpaths are all planned
+
+    def add(self, plan: Plan) -> None:
+        sub = plan.sub
+        self.durations_s.extend(np.asarray(plan.duration_s, float))
+        lengths = sub.lengths_m()
+        for k, out in enumerate(self.lengths_m):
+            out.extend(lengths[sub.kind == k])
+        self.unresolved += int(plan.unresolved_jerk)
+        self.windows_left += int(plan.jcon_windows_left)
+        self.cpu_s += plan.cpu_s
+        active = active_limits(plan) if plan.bounds is not None else plan.active
+        for k, v in active.items():
+            self.active[k] = self.active.get(k, 0.0) + v
+        self.subpaths += int(sub.n)
+        if sub.n:
+            self.paths_done = int(sub.path_index[-1]) + 1
+
+
 @dataclass
 class Job:
     """A planned job: what the writers and the summary need."""
@@ -38,9 +71,9 @@ class Job:
     name: str
     cfg: Config
     toolpaths: Toolpaths
-    subpaths: Subpaths
     plans: list
     rate_hz: float
+    tally: _Tally
     input_sha256: str = ""
     plan_time_s: float = 0.0
     front_time_s: float = 0.0
@@ -56,51 +89,40 @@ class Job:
     @property
     def duration_s(self) -> float:
         # fsum: the same total whatever the chunking (-j N)
-        durations = (self.plans.durations if self.streaming
-                     else [float(d) for p in self.plans for d in p.duration_s])
         dw = self.toolpaths.dwells.duration_s
-        return math.fsum(durations) + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz)
+        return (math.fsum(self.tally.durations_s)
+                + float(np.ceil(dw * self.rate_hz - 1e-9).sum() / self.rate_hz))
 
     @property
     def unresolved_jerk(self) -> int:
         """Output samples still reading above the tangential-jerk limit (Plan.unresolved_jerk)."""
-        if self.streaming:
-            return self.plans.unresolved
-        return int(sum(p.unresolved_jerk for p in self.plans))
+        return self.tally.unresolved
 
     @property
     def jcon_windows_left(self) -> int:
         """JCON windows left where the samples read within the limit (Plan.jcon_windows_left)."""
+        return self.tally.windows_left
+
+    @property
+    def subpaths(self) -> Subpaths:
+        """Every subpath of the job, in order; only of a job planned whole (a streamed
+        job's subpaths are dropped chunk by chunk as they are written)."""
         if self.streaming:
-            return self.plans.windows_left
-        return int(sum(p.jcon_windows_left for p in self.plans))
+            raise ValueError("a streamed job keeps no subpaths")
+        return Subpaths.joined([p.sub for p in self.plans])
 
 
 class _LazyPlans:
-    """The chunks of a job, planned when iterated (once), in order, in a process pool for
-    jobs > 1; each plan is dropped by the consumer after sampling, so memory stays flat
-    whatever the print's length. Records what the summary needs as chunks go by."""
+    """The chunks of a job, split and planned when iterated (once), in order, in a process
+    pool for jobs > 1; each plan is dropped by the consumer after sampling, so memory
+    stays flat whatever the print's length. The tally records them as they go by."""
 
-    def __init__(self, work, jobs, report, n_subpaths):
-        self.work, self.jobs, self.report, self.n_subpaths = work, jobs, report, n_subpaths
-        self.durations: list[float] = []
-        self.unresolved = 0
-        self.windows_left = 0
-        self.active: dict[str, float] = {}
+    def __init__(self, work, jobs, report, n_paths, tally):
+        self.work, self.jobs, self.report, self.n_paths, self.tally = (work, jobs, report,
+                                                                         n_paths, tally)
         self.wait_s = 0.0
-        self.cpu_s = 0.0        # planning CPU time, summed over the chunks (any process)
-
-    def _record(self, plan):
-        self.durations.extend(float(d) for d in plan.duration_s)
-        self.unresolved += int(plan.unresolved_jerk)
-        self.windows_left += int(plan.jcon_windows_left)
-        self.cpu_s += plan.cpu_s
-        for k, v in plan.active.items():
-            self.active[k] = self.active.get(k, 0.0) + v
-        self.report(self._done + 1, len(self.work), self.n_subpaths)
 
     def __iter__(self):
-        self._done = 0
         self.wait_s = 0.0       # time spent waiting for plans (planning not hidden by writing)
         plans = _run_chunks(self.work, self.jobs, _plan_chunk_light)
         while True:
@@ -108,9 +130,10 @@ class _LazyPlans:
             plan = next(plans, None)
             self.wait_s += time.perf_counter() - t0
             if plan is None:
+                self.report(self.n_paths, self.n_paths, self.tally.subpaths)
                 return
-            self._record(plan)
-            self._done += 1
+            self.tally.add(plan)
+            self.report(self.tally.paths_done, self.n_paths, self.tally.subpaths)
             yield plan
 
 
@@ -121,15 +144,18 @@ CHUNKS_AHEAD_PER_WORKER = 2
 
 
 def _run_chunks(work, jobs, fn):
-    """fn over the chunks, in order: in a pool of ``jobs`` worker processes when there is
-    more than one of each (at most CHUNKS_AHEAD_PER_WORKER per worker submitted beyond
-    the one taken last), else in this process."""
-    if jobs > 1 and len(work) > 1:
+    """fn over the chunks (an iterable, taken as needed), in order: in a pool of ``jobs``
+    worker processes when there is more than one of each (at most
+    CHUNKS_AHEAD_PER_WORKER per worker submitted beyond the one taken last), else in
+    this process."""
+    work = iter(work)
+    first = list(itertools.islice(work, 2))
+    todo = itertools.chain(first, work)
+    if jobs > 1 and len(first) > 1:
         import multiprocessing as mp
-        _warm_up(work[0], fn)
-        n = min(jobs, len(work))
+        _warm_up(first[0], fn)
+        n = jobs
         with mp.get_context("fork").Pool(n, initializer=_worker_init) as pool:
-            todo = iter(work)
             pending = collections.deque(pool.apply_async(fn, (args,)) for args in
                                         itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
             while pending:
@@ -139,7 +165,7 @@ def _run_chunks(work, jobs, fn):
                     pending.append(pool.apply_async(fn, (nxt,)))
                 yield plan
     else:
-        yield from map(fn, work)
+        yield from map(fn, todo)
 
 
 def _warm_up(args, fn):
@@ -160,10 +186,11 @@ def toolpaths_from_points(points_m: np.ndarray, rows: np.ndarray | None = None) 
     return tp if rows is None else dataclasses.replace(tp, line=np.asarray(rows, np.int64))
 
 
-# Bounds on what one run holds in memory at once, checked from the front end's output
-# before anything of that size is made (the figures: about 100 bytes a point or sample)
-MAX_PATH_POINTS = 1 << 24         # path points after PATHSPLIT's resampling, all held
+# Bounds on the size of one run, checked from the front end's output before anything of
+# that size is made (the figures: about 100 bytes a point or sample)
+MAX_PATH_POINTS = 1 << 24         # path points after PATHSPLIT's resampling, in all
 MAX_DWELL_SAMPLES = 1 << 24       # samples of one dwell (a typo's year of waiting, refused)
+_GROUP_POINTS = 50_000            # path points PATHSPLIT makes at a time, about
 _CHUNK_POINTS = 200_000           # path points per planned chunk
 _STREAM_CHUNK_POINTS = 20_000     # the same, streamed
 
@@ -171,10 +198,9 @@ _STREAM_CHUNK_POINTS = 20_000     # the same, streamed
 def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, rows: bool = False) -> None:
     """Refuse a job whose resampled path or whose dwells would not fit the bounds above;
     ``rows``: the input is a path file (its locations are rows, not G-code lines)."""
-    pts = np.asarray(tp.points_m, float)
     seg = cfg.planner.segment_length_m
-    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()) if len(pts) > 1 else 0.0
-    est = len(pts) + length / seg
+    est = float(tp.points_after_resampling(seg).sum())
+    length = (est - len(tp.points_m)) * seg
     if not est <= MAX_PATH_POINTS:
         raise InputError(f"the path is {length:.4g} m long: about {est:.3g} points at "
                          f"planner.segment_length_m = {seg:g} m, more than the limit of "
@@ -237,15 +263,32 @@ def _plan_chunk_light(args):
     return dataclasses.replace(plan, bounds=None, active=active, cpu_s=time.process_time() - t0)
 
 
-def _chunks(sub: Subpaths, target_points: int = 200_000):
-    """Ranges of subpaths with about ``target_points`` points each."""
-    ends = sub.offsets[1:]
-    j0 = 0
-    while j0 < sub.n:
-        limit = sub.offsets[j0] + target_points
-        j1 = max(j0 + 1, int(np.searchsorted(ends, limit, side="right")))
-        yield j0, min(j1, sub.n)
-        j0 = j1
+def _ranges(sizes: np.ndarray, target: float):
+    """Consecutive ranges [i0, i1) of the items, each of at least one item and else of
+    items whose ``sizes`` add up to at most ``target``."""
+    ends = np.cumsum(sizes)
+    i0 = 0
+    while i0 < len(sizes):
+        start = ends[i0 - 1] if i0 else 0
+        i1 = max(i0 + 1, int(np.searchsorted(ends, start + target, side="right")))
+        yield i0, min(i1, len(sizes))
+        i0 = i1
+
+
+def _work(tp: Toolpaths, cfg: Config, target_points: int, quantum_s: float, keep: bool,
+          tally: _Tally):
+    """The chunks to plan, (subpaths, cfg, quantum, keep) each, made as they are taken:
+    PATHSPLIT splits a group of paths at a time, so only that group's subpaths are held
+    however long the print (paths are split independently of each other). Its CPU time
+    goes to the tally's."""
+    beta, seg = math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m
+    for p0, p1 in _ranges(tp.points_after_resampling(seg), _GROUP_POINTS):
+        t0 = time.process_time()
+        sub = pathsplit(tp.take(p0, p1), beta, seg)
+        sub = dataclasses.replace(sub, path_index=sub.path_index + p0)
+        tally.cpu_s += time.process_time() - t0
+        for a, b in _ranges(np.diff(sub.offsets), target_points):
+            yield sub.take(a, b), cfg, quantum_s, keep
 
 
 def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
@@ -253,32 +296,34 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
                    stream: bool = False) -> Job:
     """PATHSPLIT and MTTS for every subpath of ``tp``; ``jobs`` worker processes.
 
-    ``progress(done, total, n_subpaths)``, if given, is called before planning and after
-    each planned chunk (``done`` of ``total`` chunks, in order). With ``stream`` the
-    chunks are planned only as :func:`iter_samples` consumes them (once), and the job's
-    duration and summary are complete after that."""
+    ``progress(done, total, n_subpaths)``, if given, is called before planning, after
+    each planned chunk and at the end (``done`` of ``total`` paths planned, in order;
+    ``n_subpaths`` planned so far). With ``stream`` the chunks are split and planned only
+    as :func:`iter_samples` consumes them (once), and the job's duration and summary are
+    complete after that."""
     rate = float(rate_hz or cfg.output.rate_hz)
     check_rate_hz(rate, "the output rate")
     check_size(tp, cfg, rate, name)
     t0 = time.perf_counter()
-    sub = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
     quantum = 1.0 / rate
     if cfg.planner.time_step_s > quantum:
         quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
     # chunks of at most 200,000 points, and about 16 per worker: a chunk's cost follows
     # its print time, not its points, so many small chunks keep the workers evenly busy
     # (the output does not depend on the chunking: subpaths are independent)
+    points = float(tp.points_after_resampling(cfg.planner.segment_length_m).sum())
     target = (_CHUNK_POINTS if jobs <= 1 else
-              min(_CHUNK_POINTS, max(2_000, len(sub.points_m) // (16 * jobs) + 1)))
+              min(_CHUNK_POINTS, max(2_000, int(points) // (16 * jobs) + 1)))
     if stream:
         # a streamed chunk's plan is what is held in memory (its samples are made a
         # window at a time): keep it small
         target = min(target, _STREAM_CHUNK_POINTS)
-    work = [(sub.take(a, b), cfg, quantum, keep_stages) for a, b in _chunks(sub, target)]
+    n_paths, tally = int(tp.n_paths), _Tally()
+    work = _work(tp, cfg, target, quantum, keep_stages, tally)
     report = progress or (lambda done, total, n: None)
-    report(0, len(work), int(sub.n))
+    report(0, n_paths, 0)
     if stream:
-        job = Job(name, cfg, tp, sub, _LazyPlans(work, jobs, report, int(sub.n)), rate,
+        job = Job(name, cfg, tp, _LazyPlans(work, jobs, report, n_paths, tally), rate, tally,
                   warnings=tuple(tp.warnings))
         job.plan_time_s = time.perf_counter() - t0
         return job
@@ -287,8 +332,10 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     # planning: measured and dropped where the chunk was planned
     for plan in _run_chunks(work, jobs, _plan_chunk if keep_stages else _plan_chunk_light):
         plans.append(plan)
-        report(len(plans), len(work), int(sub.n))
-    job = Job(name, cfg, tp, sub, plans, rate, warnings=tuple(tp.warnings))
+        tally.add(plan)
+        report(tally.paths_done, n_paths, tally.subpaths)
+    report(n_paths, n_paths, tally.subpaths)
+    job = Job(name, cfg, tp, plans, rate, tally, warnings=tuple(tp.warnings))
     job.plan_time_s = time.perf_counter() - t0
     return job
 
@@ -353,19 +400,13 @@ def _profile_on_grid(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
 
 def summary(job: Job) -> dict:
     """The figures the CLI prints and ``--report`` writes."""
-    sub = job.subpaths
-    lengths = sub.lengths_m()
-    by_feature = {FEATURE_NAMES[k]: float(lengths[sub.kind == k].sum()) for k in range(3)}
-    active: dict[str, float] = {}
-    for k, v in (job.plans.active.items() if job.streaming else
-                 ((k, v) for p in job.plans
-                  for k, v in (active_limits(p) if p.bounds is not None else p.active).items())):
-        active[k] = active.get(k, 0.0) + v
-    t = job.totals
+    tally, t = job.tally, job.totals
+    by_feature = {name: math.fsum(tally.lengths_m[k]) for k, name in enumerate(FEATURE_NAMES)}
     return {
-        "input": job.name, "duration_s": job.duration_s, "path_length_m": float(lengths.sum()),
+        "input": job.name, "duration_s": job.duration_s,
+        "path_length_m": math.fsum(itertools.chain(*tally.lengths_m)),
         "path_length_by_feature_m": by_feature, "paths": int(job.toolpaths.n_paths),
-        "subpaths": int(sub.n), "dwell_s": t.dwell_s, "events": int(len(job.toolpaths.events.text)),
+        "subpaths": tally.subpaths, "dwell_s": t.dwell_s, "events": int(len(job.toolpaths.events.text)),
         "samples": int(t.samples), "rate_hz": job.rate_hz,
         "peak_speed_mps": t.peak_speed_mps, "peak_speed_at": t.peak_speed_at,
         "peak_tension_n": t.peak_tension_n, "peak_tension_at": t.peak_tension_at,
@@ -376,17 +417,17 @@ def summary(job: Job) -> dict:
                                    else None),
         "flex_correction_at": t.peak_flex_at,
         "smoothing_deviation_mm": job.toolpaths.smoothing_deviation_m * 1000.0,
-        "active_limits_m": {k: round(v, 6) for k, v in sorted(active.items(), key=lambda kv: -kv[1])},
+        "active_limits_m": {k: round(v, 6) for k, v in sorted(tally.active.items(),
+                                                              key=lambda kv: -kv[1])},
         # samples the safety net left above the jerk limit; windows JCON left where the
         # samples read within it all the same (not an excess)
         "jerk_excess_samples": job.unresolved_jerk,
         "jcon_windows_left": job.jcon_windows_left,
         "warnings": len(job.warnings), "warning_lines": list(job.warnings[:20]),
         # streamed, planning overlaps writing: plan_time_s is the wall time it was not
-        # hidden; plan_cpu_s the CPU time of planning the chunks, in whatever process
+        # hidden; plan_cpu_s the CPU time of PATHSPLIT and of planning the chunks (any process)
         "plan_time_s": job.plan_time_s + (job.plans.wait_s if job.streaming else 0.0),
-        "plan_cpu_s": (job.plans.cpu_s if job.streaming
-                       else math.fsum(p.cpu_s for p in job.plans)),
+        "plan_cpu_s": tally.cpu_s,
         "front_end_time_s": job.front_time_s,
         "version": __version__,
     }

@@ -80,6 +80,22 @@ class Toolpaths:
     def n_paths(self) -> int:
         return len(self.offsets) - 1
 
+    def take(self, p0: int, p1: int) -> "Toolpaths":
+        """Paths p0:p1 as their own Toolpaths (offsets rebased; no dwells or events)."""
+        a, b = int(self.offsets[p0]), int(self.offsets[p1])
+        return Toolpaths(self.points_m[a:b], self.offsets[p0:p1 + 1] - a, self.kind[p0:p1],
+                         self.e_mm[a:b], self.line[a:b], self.speed_cap_mps[a:b],
+                         self.exact[a:b])
+
+    def points_after_resampling(self, segment_length_m: float) -> np.ndarray:
+        """(P,) about how many points each path has once PATHSPLIT resamples it at
+        ``segment_length_m``: its vertices and one per segment length."""
+        off = np.asarray(self.offsets, np.int64)
+        step = np.linalg.norm(np.diff(self.points_m, axis=0), axis=1)
+        along = np.concatenate([[0.0], np.cumsum(step)])
+        length = along[np.maximum(off[1:] - 1, off[:-1])] - along[off[:-1]]
+        return np.diff(off) + length / segment_length_m
+
     @staticmethod
     def single(points_m: np.ndarray, speed_cap_mps: np.ndarray | None = None,
                kind: int = BOUNDARY) -> "Toolpaths":

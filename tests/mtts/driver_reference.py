@@ -83,10 +83,15 @@ def short_paths() -> dict:
 
 
 def law_digest(plans) -> str:
+    """Of every subpath's time law in turn, whatever chunks the plans cut them into."""
     h = hashlib.sha256()
     for p in plans:
-        for a in (p.prof_t, p.prof_s, p.prof_v, p.prof_off, p.duration_s):
-            h.update(np.ascontiguousarray(a).tobytes())
+        off = np.asarray(p.prof_off, np.int64)
+        for j, d in enumerate(np.asarray(p.duration_s, float)):
+            a, b = off[j], off[j + 1]
+            h.update(np.array([b - a], np.int64).tobytes() + np.float64(d).tobytes())
+            for law in (p.prof_t, p.prof_s, p.prof_v):
+                h.update(np.ascontiguousarray(law[a:b]).tobytes())
     return h.hexdigest()
 
 

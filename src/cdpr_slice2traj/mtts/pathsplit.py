@@ -47,6 +47,20 @@ class Subpaths:
                         self.path_index[j0:j1], self.e_mm[a:b], self.line[a:b],
                         self.speed_cap_mps[a:b], self.exact[a:b])
 
+    @staticmethod
+    def joined(parts: list["Subpaths"]) -> "Subpaths":
+        """The subpaths of ``parts``, in order, as one Subpaths."""
+        base = np.cumsum([0] + [len(p.points_m) for p in parts])
+        offsets = np.concatenate([[0]] + [p.offsets[1:] + b for p, b in zip(parts, base)])
+
+        def cat(name, empty):
+            return np.concatenate([empty] + [getattr(p, name) for p in parts])
+
+        return Subpaths(cat("points_m", np.zeros((0, 3))), offsets.astype(np.int64),
+                        cat("kind", np.zeros(0, np.int8)), cat("path_index", np.zeros(0, np.int64)),
+                        cat("e_mm", np.zeros(0)), cat("line", np.zeros(0, np.int64)),
+                        cat("speed_cap_mps", np.zeros(0)), cat("exact", np.zeros(0, bool)))
+
     def lengths_m(self) -> np.ndarray:
         d = np.linalg.norm(np.diff(self.points_m, axis=0), axis=1)
         c = np.concatenate([[0.0], np.cumsum(d)])
