@@ -31,7 +31,6 @@ SECTION_RESOLUTION_M = 0.01                   # at the bed
 SECTION_RESOLUTION_ABOVE_M = 0.02             # the sections above it
 SCAN_RESOLUTION_M = 0.05                      # coarse grid of the vertical scan
 _LISTED_RUNS = 5                              # G-code line ranges listed
-_CHUNK = 1 << 19                              # points per batch of static tensions
 
 
 def _bed_point_robot(cfg: Config, height_mm: float) -> np.ndarray:
@@ -48,15 +47,10 @@ def _margins(points_m: np.ndarray, cfg: Config):
     an = cfg.anchors()
     lo, hi = cfg.tension_bounds_npkg()
     g = cfg.gravity_z_mps2
-    m = np.empty(len(points_m))
-    cab = np.empty(len(points_m), np.int64)
-    for a in range(0, len(points_m), _CHUNK):
-        _, c, ten = static_workspace_violations(points_m[a:a + _CHUNK], an, lo, hi, g)
-        with np.errstate(invalid="ignore"):
-            mm = np.minimum(ten - lo, hi - ten)
-        m[a:a + _CHUNK] = np.where(np.isnan(mm), -np.inf, mm)
-        cab[a:a + _CHUNK] = c
-    return m, cab
+    _, cab, ten = static_workspace_violations(points_m, an, lo, hi, g)
+    with np.errstate(invalid="ignore"):
+        m = np.minimum(ten - lo, hi - ten)
+    return np.where(np.isnan(m), -np.inf, m), cab
 
 
 def _section(cfg: Config, z_m: float, height_m: float, resolution_m: float) -> dict:

@@ -25,6 +25,7 @@ _LISTED_RUNS = 5          # G-code line ranges named in the message
 _REP_DIRECTIONS = 96      # support directions for the part's representative points
 _COARSE = 24              # coarse translation grid per axis
 _FIT_MARGIN = 1e-6        # N/kg kept inside the bounds by a suggested translation
+_BLOCK_POINTS = 1 << 16   # points whose static tensions are checked together
 
 
 def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray:
@@ -96,16 +97,21 @@ def static_workspace_violations(points_m, anchors_m, tau_min_npkg: float, tau_ma
     cable's static tension in N/kg (nan where undefined).
     """
     p = np.asarray(points_m, dtype=float).reshape(-1, 3)
-    if len(p) == 0:
-        return np.zeros(0, bool), np.zeros(0, np.int64), np.zeros(0)
-    f = _static(p, np.asarray(anchors_m, float), g)
-    with np.errstate(invalid="ignore"):
-        margin = np.minimum(f - tau_min_npkg, tau_max_npkg - f)
-    margin = np.where(np.isnan(margin), -np.inf, margin)
-    cable = np.argmin(margin, axis=1).astype(np.int64)
-    rows = np.arange(len(p))
-    bad = ~(margin[rows, cable] > 0)
-    return bad, cable, f[rows, cable]
+    an = np.asarray(anchors_m, float)
+    bad, cable, tension = np.empty(len(p), bool), np.empty(len(p), np.int64), np.empty(len(p))
+    # a block of points at a time: a whole print's tensions and margins held at once
+    # would be the front end's largest arrays
+    for i in range(0, len(p), _BLOCK_POINTS):
+        f = _static(p[i:i + _BLOCK_POINTS], an, g)
+        with np.errstate(invalid="ignore"):
+            margin = np.minimum(f - tau_min_npkg, tau_max_npkg - f)
+        margin = np.where(np.isnan(margin), -np.inf, margin)
+        worst = np.argmin(margin, axis=1)
+        rows = np.arange(len(f))
+        bad[i:i + len(f)] = ~(margin[rows, worst] > 0)
+        cable[i:i + len(f)] = worst
+        tension[i:i + len(f)] = f[rows, worst]
+    return bad, cable, tension
 
 
 def _margins(points_m, anchors_m, lo, hi, g) -> np.ndarray:
