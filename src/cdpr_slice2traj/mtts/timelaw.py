@@ -91,11 +91,41 @@ def polyline(t_s: np.ndarray, s_m: np.ndarray, v_mps: np.ndarray, step_s: float)
     return s, v
 
 
+@nb.njit(cache=True, inline="always")
+def _time_at(y0, d0, c2, c3, h, sq):
+    """tau in [0, h] where y0 + tau (d0 + tau (c2 + tau c3)) = sq, the cubic increasing on
+    [0, h] and sq between its ends: Newton's steps from the chord's guess, a bisection of
+    the bracket where a step would leave it, until the cubic meets sq to its own
+    round-off (or tau moves by less than 1e-12 h)."""
+    lo = 0.0
+    hi = h
+    y1 = y0 + h * (d0 + h * (c2 + h * c3))
+    tau = h * min(max((sq - y0) / (y1 - y0), 0.0), 1.0) if y1 > y0 else 0.5 * h
+    noise = 1e-15 * max(abs(sq), abs(y0))
+    for _ in range(60):
+        f = y0 + tau * (d0 + tau * (c2 + tau * c3)) - sq
+        if abs(f) <= noise:
+            return tau
+        if f < 0.0:
+            lo = tau
+        else:
+            hi = tau
+        df = d0 + tau * (2.0 * c2 + 3.0 * tau * c3)
+        step = f / df if df > 0.0 else 0.0
+        nxt = tau - step
+        if not (lo < nxt < hi):
+            nxt = 0.5 * (lo + hi)
+        if abs(nxt - tau) <= 1e-12 * h or hi - lo <= 1e-12 * h:
+            return nxt
+        tau = nxt
+    return tau
+
+
 @nb.njit(cache=True)
 def law_on_grid(prof_t, prof_s, prof_v, prof_off, s_grid, offsets):
     """x = s'^2 and u = s'' (M,) of each subpath's time law (ragged, prof_off) at its grid
     points (ragged, offsets; s from 0 at each subpath's start): on each Hermite piece the
-    time of s_grid[i] is found by bisection (s(t) increases on it)."""
+    time of s_grid[i] is solved for (s(t) increases on it)."""
     m = len(s_grid)
     x = np.zeros(m)
     u = np.zeros(m)
@@ -116,15 +146,7 @@ def law_on_grid(prof_t, prof_s, prof_v, prof_off, s_grid, offsets):
             y0 = prof_s[k]
             d0 = prof_v[k]
             c2, c3 = _hermite_coefs(prof_t, prof_s, prof_v, k)
-            lo = 0.0
-            hi = h
-            for _ in range(32):     # to 2^-32 of the piece's time: ample for a report
-                mid = 0.5 * (lo + hi)
-                if y0 + mid * (d0 + mid * (c2 + mid * c3)) < sq:
-                    lo = mid
-                else:
-                    hi = mid
-            tau = 0.5 * (lo + hi)
+            tau = _time_at(y0, d0, c2, c3, h, sq)
             v = max(d0 + tau * (2.0 * c2 + 3.0 * tau * c3), 0.0)
             x[i] = v * v
             u[i] = 2.0 * c2 + 6.0 * tau * c3
