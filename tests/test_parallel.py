@@ -97,3 +97,13 @@ def test_the_pool_plans_only_a_few_chunks_ahead_of_the_writer(tmp_path):
     assert got == list(range(n))
     assert all(s <= k + 1 + ahead for k, s in enumerate(started)), started
     assert max(started) == n
+
+
+def test_the_pool_has_no_more_workers_than_chunks(tmp_path):
+    """-j 4 on a print of two chunks starts two worker processes, not four."""
+    import multiprocessing as mp
+    work = [(_Chunk(k), str(tmp_path)) for k in range(2)]
+    workers = []
+    for _ in pipeline._run_chunks(work, 4, _mark):
+        workers.append(len(mp.active_children()))
+    assert workers and max(workers) == 2, workers

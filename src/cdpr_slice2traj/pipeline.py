@@ -149,12 +149,12 @@ def _run_chunks(work, jobs, fn):
     CHUNKS_AHEAD_PER_WORKER per worker submitted beyond the one taken last), else in
     this process."""
     work = iter(work)
-    first = list(itertools.islice(work, 2))
+    first = list(itertools.islice(work, max(jobs, 1)))     # no more workers than chunks
     todo = itertools.chain(first, work)
     if jobs > 1 and len(first) > 1:
         import multiprocessing as mp
         _warm_up(first[0], fn)
-        n = jobs
+        n = len(first)
         with mp.get_context("fork").Pool(n, initializer=_worker_init) as pool:
             pending = collections.deque(pool.apply_async(fn, (args,)) for args in
                                         itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
