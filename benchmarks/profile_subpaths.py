@@ -307,8 +307,8 @@ def main(argv=None):
     tm = Timer()
     recs, ref_dur = [], 0.0
     # the CLI's chunks, in its order: PATHSPLIT on a group of paths when a chunk needs it
-    chunks = pipeline._work(tp, cfg, pipeline._STREAM_CHUNK_POINTS, quantum, False,
-                            pipeline._Tally())
+    chunks = pipeline._work(tp, cfg, tp.points_after_resampling(cfg.planner.segment_length_m),
+                            pipeline._STREAM_CHUNK_POINTS, quantum, False, pipeline._Tally())
     while (work := tm.run("pathsplit", next, chunks, None)) is not None:
         part = work[0]
         plan_chunk(tm, part, cfg, quantum, recs, args.jcon_tol)

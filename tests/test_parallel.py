@@ -41,8 +41,9 @@ def test_paths_split_a_group_at_a_time_give_the_subpaths_of_the_whole(small_chun
     cfg = load_config(CONFIG)
     tp, _ = pipeline.toolpaths_from_gcode(GCODE.read_bytes(), cfg, str(GCODE))
     whole = pathsplit(tp, math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m)
-    chunks = [c[0] for c in pipeline._work(tp, cfg, 150, 1e-3, False, pipeline._Tally())]
-    groups = list(pipeline._ranges(tp.points_after_resampling(cfg.planner.segment_length_m), 300))
+    est = tp.points_after_resampling(cfg.planner.segment_length_m)
+    chunks = [c[0] for c in pipeline._work(tp, cfg, est, 150, 1e-3, False, pipeline._Tally())]
+    groups = list(pipeline._ranges(est, 300))
     assert len(chunks) > len(groups) > 2, (len(chunks), len(groups))
     got = Subpaths.joined(chunks)
     for f in dataclasses.fields(Subpaths):

@@ -49,10 +49,10 @@ class _Tally:
 
     def add(self, plan: Plan) -> None:
         sub = plan.sub
-        self.durations_s.extend(np.asarray(plan.duration_s, float))
+        self.durations_s.frombytes(np.asarray(plan.duration_s, np.float64).tobytes())
         lengths = sub.lengths_m()
         for k, out in enumerate(self.lengths_m):
-            out.extend(lengths[sub.kind == k])
+            out.frombytes(lengths[sub.kind == k].tobytes())
         self.unresolved += int(plan.unresolved_jerk)
         self.windows_left += int(plan.jcon_windows_left)
         self.cpu_s += plan.cpu_s
@@ -113,18 +113,19 @@ class Job:
 
 
 class _LazyPlans:
-    """The chunks of a job, split and planned when iterated (once), in order, in a process
-    pool for jobs > 1; each plan is dropped by the consumer after sampling, so memory
-    stays flat whatever the print's length. The tally records them as they go by."""
+    """The chunks of a job, split and planned by ``fn`` when iterated (once), in order, in
+    a process pool for jobs > 1. Streamed, each plan is dropped by the consumer after
+    sampling, so memory stays flat whatever the print's length; a job planned whole keeps
+    the list. The tally records the plans as they go by."""
 
-    def __init__(self, work, jobs, report, n_paths, tally):
-        self.work, self.jobs, self.report, self.n_paths, self.tally = (work, jobs, report,
-                                                                         n_paths, tally)
+    def __init__(self, work, jobs, fn, report, n_paths, tally):
+        self.work, self.jobs, self.fn = work, jobs, fn
+        self.report, self.n_paths, self.tally = report, n_paths, tally
         self.wait_s = 0.0
 
     def __iter__(self):
         self.wait_s = 0.0       # time spent waiting for plans (planning not hidden by writing)
-        plans = _run_chunks(self.work, self.jobs, _plan_chunk_light)
+        plans = _run_chunks(self.work, self.jobs, self.fn)
         while True:
             t0 = time.perf_counter()
             plan = next(plans, None)
@@ -195,11 +196,13 @@ _CHUNK_POINTS = 200_000           # path points per planned chunk
 _STREAM_CHUNK_POINTS = 20_000     # the same, streamed
 
 
-def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, rows: bool = False) -> None:
-    """Refuse a job whose resampled path or whose dwells would not fit the bounds above;
-    ``rows``: the input is a path file (its locations are rows, not G-code lines)."""
+def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, points_per_path: np.ndarray,
+               rows: bool = False) -> None:
+    """Refuse a job whose resampled path (``points_per_path``: Toolpaths.points_after_resampling)
+    or whose dwells would not fit the bounds above; ``rows``: the input is a path file (its
+    locations are rows, not G-code lines)."""
     seg = cfg.planner.segment_length_m
-    est = float(tp.points_after_resampling(seg).sum())
+    est = float(points_per_path.sum())
     length = (est - len(tp.points_m)) * seg
     if not est <= MAX_PATH_POINTS:
         raise InputError(f"the path is {length:.4g} m long: about {est:.3g} points at "
@@ -275,14 +278,14 @@ def _ranges(sizes: np.ndarray, target: float):
         i0 = i1
 
 
-def _work(tp: Toolpaths, cfg: Config, target_points: int, quantum_s: float, keep: bool,
-          tally: _Tally):
+def _work(tp: Toolpaths, cfg: Config, points_per_path: np.ndarray, target_points: int,
+          quantum_s: float, keep: bool, tally: _Tally):
     """The chunks to plan, (subpaths, cfg, quantum, keep) each, made as they are taken:
-    PATHSPLIT splits a group of paths at a time, so only that group's subpaths are held
-    however long the print (paths are split independently of each other). Its CPU time
-    goes to the tally's."""
+    PATHSPLIT splits a group of paths at a time (``points_per_path``: their estimated
+    sizes), so only that group's subpaths are held however long the print (paths are
+    split independently of each other). Its CPU time goes to the tally's."""
     beta, seg = math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m
-    for p0, p1 in _ranges(tp.points_after_resampling(seg), _GROUP_POINTS):
+    for p0, p1 in _ranges(points_per_path, _GROUP_POINTS):
         t0 = time.process_time()
         sub = pathsplit(tp.take(p0, p1), beta, seg)
         sub = dataclasses.replace(sub, path_index=sub.path_index + p0)
@@ -303,7 +306,8 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     complete after that."""
     rate = float(rate_hz or cfg.output.rate_hz)
     check_rate_hz(rate, "the output rate")
-    check_size(tp, cfg, rate, name)
+    points_per_path = tp.points_after_resampling(cfg.planner.segment_length_m)
+    check_size(tp, cfg, rate, name, points_per_path)
     t0 = time.perf_counter()
     quantum = 1.0 / rate
     if cfg.planner.time_step_s > quantum:
@@ -311,31 +315,22 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     # chunks of at most 200,000 points, and about 16 per worker: a chunk's cost follows
     # its print time, not its points, so many small chunks keep the workers evenly busy
     # (the output does not depend on the chunking: subpaths are independent)
-    points = float(tp.points_after_resampling(cfg.planner.segment_length_m).sum())
     target = (_CHUNK_POINTS if jobs <= 1 else
-              min(_CHUNK_POINTS, max(2_000, int(points) // (16 * jobs) + 1)))
+              min(_CHUNK_POINTS, max(2_000, int(points_per_path.sum()) // (16 * jobs) + 1)))
     if stream:
         # a streamed chunk's plan is what is held in memory (its samples are made a
         # window at a time): keep it small
         target = min(target, _STREAM_CHUNK_POINTS)
     n_paths, tally = int(tp.n_paths), _Tally()
-    work = _work(tp, cfg, target, quantum, keep_stages, tally)
+    work = _work(tp, cfg, points_per_path, target, quantum, keep_stages, tally)
     report = progress or (lambda done, total, n: None)
     report(0, n_paths, 0)
-    if stream:
-        job = Job(name, cfg, tp, _LazyPlans(work, jobs, report, n_paths, tally), rate, tally,
-                  warnings=tuple(tp.warnings))
-        job.plan_time_s = time.perf_counter() - t0
-        return job
-    plans = []
     # without the stages a chunk's bounds (the largest arrays) are not needed after
     # planning: measured and dropped where the chunk was planned
-    for plan in _run_chunks(work, jobs, _plan_chunk if keep_stages else _plan_chunk_light):
-        plans.append(plan)
-        tally.add(plan)
-        report(tally.paths_done, n_paths, tally.subpaths)
-    report(n_paths, n_paths, tally.subpaths)
-    job = Job(name, cfg, tp, plans, rate, tally, warnings=tuple(tp.warnings))
+    plans = _LazyPlans(work, jobs, _plan_chunk if keep_stages else _plan_chunk_light, report,
+                       n_paths, tally)
+    job = Job(name, cfg, tp, plans if stream else list(plans), rate, tally,
+              warnings=tuple(tp.warnings))
     job.plan_time_s = time.perf_counter() - t0
     return job
 
