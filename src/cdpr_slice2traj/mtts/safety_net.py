@@ -16,16 +16,22 @@ from .sampled_jerk import SAMPLED_JERK_TOL
 from .verify import excess, output_check, sampled_jerk
 
 # the safety net's first candidate: the law itself slowed uniformly in time by k, which
-# divides every jerk by k^3 and keeps every speed, acceleration and tension limit (the
-# tension set is convex and contains rest), with k the cube root of its worst reading over
-# the limit, up to STRETCH_TRIES times (each from the last try's reading: the samples'
-# stencil is fixed in time, so a stretch does not scale the reading exactly). Where it
-# costs at most STRETCH_TAKEN_UP_TO of the law's time it is taken as it is: a re-plan at a
-# lower jerk slows the whole subpath, and is rarely faster. Where the law is the S-curve in
-# place of JCON's unresolved windows the re-plans are tried even if it reads within, and
-# a stretch of it is only the best so far: at a lower jerk JCON often resolves the
-# windows, and on the vase those re-plans are 40 % faster than the S-curve
-STRETCH_TRIES = 3
+# keeps every speed, acceleration and tension limit (the tension set is convex and
+# contains rest), up to STRETCH_TRIES times. Its reading falls as k^-p: p = 3 where the
+# samples see the law's own jerk (every third derivative scales so), down to 2 where the
+# stencil spans a kink (a step of acceleration reads as its size over the stencil, and
+# the stencil is fixed in time). The first try takes p = 3; each later one p from the
+# last two readings (within STRETCH_POWER), and every try aims STRETCH_AIM below the limit:
+# the samples fall at other points of the law as it stretches, and the worst reading
+# moves by up to about half a percent with them. Where it costs at most
+# STRETCH_TAKEN_UP_TO of the law's time it is taken as it is: a re-plan at a lower jerk
+# slows the whole subpath, and is rarely faster. Where the law is the S-curve in place of
+# JCON's unresolved windows the re-plans are tried even if it reads within, and a stretch
+# of it is only the best so far: at a lower jerk JCON often resolves the windows, and on
+# the vase those re-plans are 40 % faster than the S-curve
+STRETCH_TRIES = 4
+STRETCH_POWER = (2.0, 3.0)
+STRETCH_AIM = 5e-3
 STRETCH_TAKEN_UP_TO = 0.02
 # then AREST and JCON again at these fractions of the jerk limit (near rest on a curl of
 # the path the check's |p'''| holds curvature terms that grow with the jerk squared), then
@@ -118,13 +124,20 @@ def _stretched(geom, phys, steps, task, law, worst):
     inf: none passed)."""
     js, jv, jt = law
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
-    k = 1.0
+    aim = limit * (1.0 - STRETCH_AIM)
+    k_last = 1.0
+    power = STRETCH_POWER[1]
     for _ in range(STRETCH_TRIES):
-        k *= max(worst / limit, 1.0) ** (1.0 / 3.0) * (1.0 + 1e-6)
-        sv, st, d, ok, worst = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
+        k = k_last * max(worst / aim, 1.0) ** (1.0 / power) * (1.0 + 1e-6)
+        sv, st, d, ok, reading = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
         if ok:
             return sv, st, d
-        k = d / jt[-1]      # the stretch the quanta gave
+        k_got = d / jt[-1]      # the stretch the quanta gave
+        if reading < worst and k_got > k_last:
+            power = min(max(np.log(worst / reading) / np.log(k_got / k_last),
+                            STRETCH_POWER[0]), STRETCH_POWER[1])
+        k_last = k_got
+        worst = reading
     return jv, jt, np.inf
 
 
