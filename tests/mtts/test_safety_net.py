@@ -112,6 +112,52 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
     assert d == np.inf
 
 
+def _trapezoid(L, t_ramp, t_cruise):
+    """A rest-to-rest law over L m: constant acceleration for t_ramp s, a cruise of
+    t_cruise s, constant braking for t_ramp s (the acceleration steps at each phase end):
+    knots (s, v, t) every Q and at the phase ends, so its cubic pieces are the law."""
+    v1 = L / (t_ramp + t_cruise)
+    a0 = v1 / t_ramp
+    T = 2 * t_ramp + t_cruise
+    t = np.unique(np.r_[np.arange(0.0, T, Q), t_ramp, t_ramp + t_cruise, T])
+    up = np.minimum(t, t_ramp)
+    down = np.clip(t - t_ramp - t_cruise, 0.0, t_ramp)
+    v = a0 * (up - down)
+    s = 0.5 * a0 * up ** 2 + v1 * np.clip(t - t_ramp, 0.0, t_cruise) + (
+        v1 * down - 0.5 * a0 * down ** 2)
+    return s, v, t
+
+
+def test_a_reading_that_falls_as_k_squared_is_met_in_one_more_try(helpers):
+    """Steps of acceleration read as their size over the 2 ms stencil: stretching by k
+    divides the reading by k^2, not k^3. Three tries of the cube root leave it over the
+    limit; the net's tries take the power the readings show after the first, and pass
+    at the square root of the first reading's excess (to the aim below the limit and a
+    quantum)."""
+    cfg = helpers.make_config(LAVAL)
+    p0 = np.array([-0.05, 0.05, 5.0])
+    plan = plan_subpaths(helpers.subpaths_of([p0, p0 + [0.1, 0.0, 0.0]], cfg), cfg,
+                         quantum_s=Q)
+    geom, phys = geom_of(plan.geom), _jerk_only(cfg)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    task = Task(a, b, np.zeros(0), np.zeros(0))
+    law = _trapezoid(float(geom.s[b - 1] - geom.s[a]), 0.1, 0.9)
+    s, v, t = law
+    over, worst = _read(geom, phys, task, law)
+    r = worst / phys.jerk
+    assert over > 0 and r > 2.0
+    k = 1.0
+    for _ in range(3):
+        k *= r ** (1 / 3)
+        r = _read(geom, phys, task, (s, v / k, t * k))[1] / phys.jerk
+    assert r > 1.0
+
+    sv, st, d = sn._stretched.py_func(geom, phys, Steps(Q, Q, JCON_TOL, 3), task, law, worst)
+    assert d < np.inf and _read(geom, phys, task, (s, sv, st))[0] == 0
+    square_root = t[-1] * np.sqrt(worst / (phys.jerk * (1 - sn.STRETCH_AIM)))
+    assert square_root * 0.99 < d <= square_root * 1.01 + Q
+
+
 def test_the_s_curve_in_place_of_jcons_windows_gives_way_to_a_faster_re_plan(helpers):
     """On a 5 mm semicircle, JCON's windows on the sweeps leave an excess, and the S-curve
     is taken in their place: within every limit, and reading within the jerk limit. The
