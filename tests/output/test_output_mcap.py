@@ -350,7 +350,7 @@ def test_foxglove_schemas_match_mcap_protobuf():
 # sha256 of the MCAP that test_planned_job_bytes writes; a deliberate change of the planner's
 # or the writer's output (or of the version string in the header) changes it: the failure
 # message prints the new value to record here
-PLANNED_JOB_SHA256 = "c748be0cc4359a16c190fbbd3ee17606138a1ef513e29ec4c40aeb085ca89e43"
+PLANNED_JOB_SHA256 = "9270957c8b723eecce0a5ed0e36b6d9d72c711193024113da4e1ab598022e311"
 
 
 def test_planned_job_bytes():
