@@ -453,6 +453,31 @@ def _writing(tmp_path, ignoring=()):
     return proc, out
 
 
+_REFUSING_IMPORTS = """
+import signal, sys
+from cdpr_slice2traj import cli
+
+class Refuse:
+    def find_spec(self, name, path=None, target=None):
+        raise ImportError("the handler imported " + name)
+
+sys.meta_path.insert(0, Refuse())
+cli._interrupt(signal.SIGTERM, None)
+"""
+
+
+def test_the_interrupt_handler_imports_nothing():
+    """A signal can land inside an import, with that module half made in sys.modules (under
+    load: socket, as the pool's modules came in while writing). A handler that imported a
+    module then found it half made, and the run ended in an internal error (exit 1) in
+    place of 128 + the signal. Here the handler runs with every new import refused."""
+    res = subprocess.run([sys.executable, "-c", _REFUSING_IMPORTS], capture_output=True,
+                         timeout=60)
+    err = res.stderr.decode()
+    assert res.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted (SIGTERM); no output written" in err
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
                          ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_signal_while_writing_leaves_nothing(tmp_path, sig):

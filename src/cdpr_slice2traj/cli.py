@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
+import multiprocessing as mp
 import os
 import signal
 import sys
@@ -22,6 +23,8 @@ import click
 from . import __version__
 from .config import check_rate_hz, load_config
 from .errors import CdprError, ConfigError, OutputError, printable, shown
+from .output.atomic import (STDOUT_NAME, Outputs, defer_interrupt, remove_pending, temporary_dir,
+                            write_error)
 
 EXAMPLE = """\b
 Examples (from the repository root: the bundled samples and the paper's robot):
@@ -63,7 +66,6 @@ def _fail(exc: BaseException, verbose: bool) -> None:
         code = 2
     if isinstance(exc, OSError) and exc.errno == errno.EPIPE:
         # the report on standard output lost its reader (| head): an output error
-        from .output.atomic import STDOUT_NAME, write_error
         exc, code = write_error(exc, STDOUT_NAME), OutputError.exit_code
     _say(f"cdpr-plan: error: {exc}")
     sys.exit(code)
@@ -118,9 +120,9 @@ def _interrupt(signum, frame):
     outputs' temporary files, end the pool workers and exit 128 + the signal's number at
     once. Not a KeyboardInterrupt: one landing inside numba's compiler (a first run
     compiling its kernels) is swallowed by ctypes and breaks the compile, and one landing
-    inside the pool's result handling can deadlock the pool's shutdown."""
-    import multiprocessing as mp
-    from .output.atomic import defer_interrupt, remove_pending
+    inside the pool's result handling can deadlock the pool's shutdown. It imports nothing
+    (its modules are imported with the CLI's): a signal that lands inside an import leaves
+    that module half made in sys.modules, and an import of it here would fail."""
     if defer_interrupt(signum):
         return
     remove_pending()
@@ -190,7 +192,6 @@ def plan_cmd(input, config_path, output, fmt, rate_hz, columns, overwrite, repor
 
 
 def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_path, jobs, quiet):
-    from .output.atomic import Outputs
     cfg = load_config(config_path)
     if rate_hz is not None:
         check_rate_hz(rate_hz, "--rate")
@@ -443,7 +444,6 @@ def _where(at, pos_index: int, src: str = "G-code line") -> str:
 @click.option("-v", "--verbose", is_flag=True)
 def check_cmd(trajectory, config_path, json_out, overwrite, verbose):
     from .check.checker import check_main
-    from .output.atomic import Outputs
     with _handling_signals():
         try:
             cfg = load_config(config_path)
@@ -535,7 +535,6 @@ def _plot(input, config_path, outdir, window, subpaths, overwrite) -> list[str]:
     """The figures are drawn into a temporary directory, then written into ``outdir`` by
     the same rules as every output (all of them or none, no file read or clobbered);
     in an existing ``outdir`` the files are checked before anything is planned."""
-    from .output.atomic import Outputs, temporary_dir
     from .plots.figures import figure_names, plot_main
     cfg = load_config(config_path)
     out = Path(outdir)
