@@ -163,3 +163,53 @@ def test_a_ceiling_that_stops_falling_is_followed_without_coming_to_rest(helpers
     assert_rest_to_rest(fs, fv, L)
     assert np.all(fv[1:-1] > 0.0)
     assert np.all(fv[(fs > 0.02) & (fs < s0)] >= 0.98 * v0)
+
+
+# ------------------------------------------------------------- the held acceleration
+
+def _bisection(bd, s, a, b, i, s0, s1, v, acc, u_lo, u_hi, reverse):
+    """_held_at_end's answer by its definition: HELD_STEPS halvings of [u_lo, u_hi], each
+    midpoint read (held: the bound at the step's end speed is at or above it)."""
+    for _ in range(arest.HELD_STEPS):
+        mid = 0.5 * (u_lo + u_hi)
+        ve = max(v + 0.5 * (acc + mid) * DT, 0.0)
+        lo, hi = arest._step_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, s, a, b, i, s0, s1, ve * ve)
+        if mid <= (-lo if reverse else hi):
+            u_lo = mid
+        else:
+            u_hi = mid
+    return u_lo
+
+
+@pytest.mark.parametrize("case", ["circle", "L-corner", "vertical"])
+def test_the_held_acceleration_is_the_bisections_bit_for_bit(helpers, case):
+    """_held_at_end reads the bound at a few points of a bracket around the root and the
+    bisection's other midpoints not at all: its answer is the plain bisection's, bit for
+    bit, at random steps (speed, acceleration, bracket) along the path, both directions."""
+    pts, exact = stage_cases(helpers)[case]
+    cfg = helpers.make_config(LAVAL)
+    sub = helpers.subpaths_of(pts, cfg, exact=exact)
+    g = fit_geometry(sub.points_m, sub.offsets)
+    bd = build_bounds(g, sub.speed_cap_mps, cfg)
+    s = g.s_m
+    a, b = int(sub.offsets[0]), int(sub.offsets[1])
+    rng = np.random.default_rng(7)
+    reads = 0
+    for _ in range(400):
+        i = int(rng.integers(a, b - 1))
+        s0 = s[i] + rng.uniform(0.0, 1.0) * (s[i + 1] - s[i])
+        s1 = min(s0 + rng.uniform(0.0, 2e-3), s[b - 1])
+        v, acc = rng.uniform(0.0, 0.6), rng.uniform(-4.0, 4.0)
+        reverse = bool(rng.integers(2))
+        u_hi = rng.uniform(-6.0, 20.0)
+        ve = max(v + 0.5 * (acc + u_hi) * DT, 0.0)
+        lo, hi = arest._step_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, s, a, b, i, s0, s1, ve * ve)
+        top = -lo if reverse else hi
+        if not (np.isfinite(top) and top < u_hi):
+            continue
+        u_lo = top - rng.uniform(0.0, 0.2)
+        got = arest._held_at_end(bd.A, bd.B, bd.C, bd.Q, bd.R, s, a, b, i, s0, s1, v, acc,
+                                 u_lo, u_hi, top - u_hi, DT, reverse)
+        assert got == _bisection(bd, s, a, b, i, s0, s1, v, acc, u_lo, u_hi, reverse)
+        reads += 1
+    assert reads > 100

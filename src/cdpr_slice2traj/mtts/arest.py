@@ -358,20 +358,80 @@ def _ahead_clear(A, B, C, Q, R, s_grid, a, b, i, sg, v, acc, dt, a_new, reverse,
     return True
 
 
+# _held_at_end's bisection steps, and the width (a fraction of its bracket) to which
+# _held_bracket closes in on the root first, in at most HELD_BRACKET_STEPS secant steps
+HELD_STEPS = 14
+HELD_WIDTH = 2.0 ** -24
+HELD_BRACKET_STEPS = 6
+
+
 @reader
-def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, dt, reverse):
+def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, gap_hi, dt,
+                 reverse):
     """The largest u in [a_lo, a_hi] within the bounds on s0..s1 (_step_interval) at the
-    speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held)."""
-    for _ in range(14):
+    speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held), where
+    a_hi's _held_gap is ``gap_hi`` < 0. The gap falls with u (the bound moves with the end
+    speed only u dt times its slope in x), so the bisection reads it only at midpoints
+    inside _held_bracket's bracket: the others lie on a side of the root it has read.
+    Same steps, same answer, a few bound reads in place of HELD_STEPS."""
+    held, over = _held_bracket(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi,
+                               gap_hi, dt, reverse)
+    for _ in range(HELD_STEPS):
         mid = 0.5 * (a_lo + a_hi)
-        ve = max(v + 0.5 * (acc + mid) * dt, 0.0)
-        lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, ve * ve)
-        top = -lo if reverse else hi
-        if mid <= top:
+        if mid <= held:
+            a_lo = mid
+        elif mid >= over:
+            a_hi = mid
+        elif _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, mid, dt, reverse) >= 0.0:
             a_lo = mid
         else:
             a_hi = mid
     return a_lo
+
+
+@nb.njit(cache=True, inline="always")
+def _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, u, dt, reverse):
+    """How far the bound on s0..s1 (_step_interval) at the speed a step from (v, acc) to
+    u reaches lies above u (>= 0: u is held)."""
+    ve = max(v + 0.5 * (acc + u) * dt, 0.0)
+    lo, hi = _step_interval(A, B, C, Q, R, s_grid, a, b, i, s0, s1, ve * ve)
+    return (-lo if reverse else hi) - u
+
+
+@nb.njit(cache=True, inline="always")
+def _held_bracket(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, gap_hi, dt,
+                  reverse):
+    """(a held u, a u not held) around the root of _held_gap in [a_lo, a_hi], about
+    HELD_WIDTH of the interval apart: a secant step lands next to the root (the gap is
+    close to linear in u), and a probe the bracket's width beyond it, across the root,
+    closes it. (-inf, a_lo) where a_lo is not held: then nothing above it is."""
+    g_lo = _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, dt, reverse)
+    if not g_lo >= 0.0:
+        return -INF, a_lo
+    g_hi = gap_hi
+    width = HELD_WIDTH * (a_hi - a_lo)
+    for _ in range(HELD_BRACKET_STEPS):
+        if a_hi - a_lo <= width:
+            break
+        m = a_lo + (a_hi - a_lo) * g_lo / (g_lo - g_hi) if g_lo - g_hi > 0.0 else 0.5 * (
+            a_lo + a_hi)
+        m = min(max(m, a_lo + 0.5 * width), a_hi - 0.5 * width)
+        g = _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, m, dt, reverse)
+        a_lo, g_lo, a_hi, g_hi = _narrowed(a_lo, g_lo, a_hi, g_hi, m, g)
+        p = a_lo + width if g >= 0.0 else a_hi - width
+        if a_lo < p < a_hi:
+            g = _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, p, dt, reverse)
+            a_lo, g_lo, a_hi, g_hi = _narrowed(a_lo, g_lo, a_hi, g_hi, p, g)
+    return a_lo, a_hi
+
+
+@nb.njit(cache=True, inline="always")
+def _narrowed(a_lo, g_lo, a_hi, g_hi, u, g):
+    """The bracket (a_lo, its gap, a_hi, its gap) with u, whose gap is g, at its held end
+    (g >= 0) or its other one."""
+    if g >= 0.0:
+        return u, g, a_hi, g_hi
+    return a_lo, g_lo, u, g
 
 
 @nb.njit(cache=True)
@@ -448,8 +508,8 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
         if jmax < INF and amin2 <= amax2 and a_new > amax2:
             # the bound falls with the speed this step reaches: the largest a_new held
             # at its own end speed (one evaluation alone alternates above and below it)
-            amax2 = _held_at_end(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, acc, amax2, a_new, dt,
-                                 reverse)
+            amax2 = _held_at_end(A, B, C, Q, R, s_grid, a, b, i, j0, j1, v, acc, amax2, a_new,
+                                 amax2 - a_new, dt, reverse)
         if amin2 <= amax2:
             amax = min(amax, amax2)
             amin = max(amin, amin2)
