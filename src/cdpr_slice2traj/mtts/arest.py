@@ -370,10 +370,10 @@ def _held_at_end(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, gap
                  reverse):
     """The largest u in [a_lo, a_hi] within the bounds on s0..s1 (_step_interval) at the
     speed a step from (v, acc) to u reaches (bisection; a_lo is taken as held), where
-    a_hi's _held_gap is ``gap_hi`` < 0. The gap falls with u (the bound moves with the end
-    speed only u dt times its slope in x), so the bisection reads it only at midpoints
-    inside _held_bracket's bracket: the others lie on a side of the root it has read.
-    Same steps, same answer, a few bound reads in place of HELD_STEPS."""
+    a_hi's _held_gap is ``gap_hi`` < 0. The gap falls with u (per unit of u, the bound at
+    the end speed moves by only v_end dt times its slope in x), so the bisection reads it
+    only at midpoints inside _held_bracket's bracket: the others lie on a side of the root
+    it has read. Same steps, same answer, a few bound reads in place of HELD_STEPS."""
     held, over = _held_bracket(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi,
                                gap_hi, dt, reverse)
     for _ in range(HELD_STEPS):
@@ -413,8 +413,10 @@ def _held_bracket(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, a_lo, a_hi, ga
     for _ in range(HELD_BRACKET_STEPS):
         if a_hi - a_lo <= width:
             break
-        m = a_lo + (a_hi - a_lo) * g_lo / (g_lo - g_hi) if g_lo - g_hi > 0.0 else 0.5 * (
-            a_lo + a_hi)
+        if np.isfinite(g_lo) and g_lo - g_hi > 0.0:
+            m = a_lo + (a_hi - a_lo) * g_lo / (g_lo - g_hi)
+        else:
+            m = 0.5 * (a_lo + a_hi)     # an unbounded side: a bisection step
         m = min(max(m, a_lo + 0.5 * width), a_hi - 0.5 * width)
         g = _held_gap(A, B, C, Q, R, s_grid, a, b, i, s0, s1, v, acc, m, dt, reverse)
         a_lo, g_lo, a_hi, g_hi = _narrowed(a_lo, g_lo, a_hi, g_hi, m, g)
