@@ -301,9 +301,7 @@ def main(argv=None):
     if args.lines:
         data = b"\n".join(data.split(b"\n")[:args.lines])
     tp, _ = toolpaths_from_gcode(data, cfg, args.gcode)
-    quantum = 1.0 / args.rate
-    if cfg.planner.time_step_s > quantum:
-        quantum = math.ceil(cfg.planner.time_step_s * args.rate - 1e-9) / args.rate
+    quantum = pipeline.output_quantum_s(cfg, args.rate)
     tm = Timer()
     recs, ref_dur = [], 0.0
     # the CLI's chunks, in its order: PATHSPLIT on a group of paths when a chunk needs it

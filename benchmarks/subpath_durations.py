@@ -8,10 +8,10 @@ by seconds where a change moves AREST at round-off: totals alone hide that).
 
 Each print is placed as the e2e test places it (tests/test_e2e_shared_gcode.placed_config)
 and planned as ``cdpr-plan`` streams it (the chunks of pipeline._work), one chunk at a time
-with planner.plan_subpaths at the --rate quantum. --save writes one .npy of durations
-(s, per subpath in order) per print and prints the totals; --compare prints, per print,
-the change in print time, how many subpaths changed, the sums slower and faster, and the
-subpaths that moved most.
+with planner.plan_subpaths at the CLI's quantum for --rate (pipeline.output_quantum_s).
+--save writes one .npy of durations (s, per subpath in order) per print and prints the
+totals; --compare prints, per print, the change in print time, how many subpaths changed,
+the sums slower and faster, and the subpaths that moved most.
 """
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def _stem(path: Path) -> str:
     return path.stem.replace(" ", "_")
 
 
-def plan_print(src: Path, quantum_s: float, work: Path):
+def plan_print(src: Path, rate_hz: float, work: Path):
     """(durations (S,), planning CPU s, samples over the jerk limit, JCON windows left,
     fallbacks), or None where the file has no motion."""
     work.mkdir(parents=True, exist_ok=True)
@@ -46,12 +46,13 @@ def plan_print(src: Path, quantum_s: float, work: Path):
         tp, _ = pipeline.toolpaths_from_gcode(src.read_bytes(), cfg, src.name)
     except InputError:
         return None
+    quantum = pipeline.output_quantum_s(cfg, rate_hz)
     out, cpu, over, left, fell = [], 0.0, 0, 0, 0
     chunks = pipeline._work(tp, cfg, tp.points_after_resampling(cfg.planner.segment_length_m),
-                            pipeline._STREAM_CHUNK_POINTS, quantum_s, False, pipeline._Tally())
+                            pipeline._STREAM_CHUNK_POINTS, quantum, False, pipeline._Tally())
     for work_item in chunks:
         t0 = time.process_time()
-        plan = plan_subpaths(work_item[0], cfg, quantum_s=quantum_s)
+        plan = plan_subpaths(work_item[0], cfg, quantum_s=quantum)
         cpu += time.process_time() - t0
         out.append(plan.duration_s)
         over += plan.unresolved_jerk
@@ -60,13 +61,13 @@ def plan_print(src: Path, quantum_s: float, work: Path):
     return np.concatenate(out), cpu, over, left, fell
 
 
-def save(outdir: Path, quantum_s: float) -> None:
+def save(outdir: Path, rate_hz: float) -> None:
     outdir.mkdir(parents=True, exist_ok=True)
     print(f"{'print':<24} {'subpaths':>9} {'print s':>11} {'CPU s':>7} {'j over':>6} "
           f"{'windows':>7} {'fallbacks':>9}")
     with tempfile.TemporaryDirectory() as tmp:
         for src in sorted(gcode_dir().glob("*.gcode")):
-            res = plan_print(src, quantum_s, Path(tmp) / _stem(src))
+            res = plan_print(src, rate_hz, Path(tmp) / _stem(src))
             if res is None:
                 print(f"{src.name:<24} no motion: skipped")
                 continue
@@ -103,13 +104,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--save", type=Path, help="plan every shared print; durations to this folder")
     ap.add_argument("--compare", type=Path, nargs=2, metavar=("BASE", "NEW"))
-    ap.add_argument("--rate", type=float, default=1000.0, help="output rate: the quantum (Hz)")
+    ap.add_argument("--rate", type=float, default=1000.0, help="output rate (Hz): durations in whole samples of it")
     ap.add_argument("--top", type=int, default=5, help="subpaths shown per direction")
     args = ap.parse_args(argv)
     if args.compare:
         return compare(*args.compare, args.top)
     if args.save:
-        save(args.save, 1.0 / args.rate)
+        save(args.save, args.rate)
         return 0
     ap.error("give --save DIR or --compare BASE NEW")
     return 2

@@ -294,6 +294,16 @@ def _work(tp: Toolpaths, cfg: Config, points_per_path: np.ndarray, target_points
             yield sub.take(a, b), cfg, quantum_s, keep
 
 
+def output_quantum_s(cfg: Config, rate_hz: float) -> float:
+    """What every subpath's duration is rounded up to: the output period, or the smallest
+    whole number of them that is at least the planner's step (each subpath then starts on
+    a sample)."""
+    quantum = 1.0 / rate_hz
+    if cfg.planner.time_step_s > quantum:
+        quantum = math.ceil(cfg.planner.time_step_s * rate_hz - 1e-9) / rate_hz
+    return quantum
+
+
 def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
                    keep_stages: bool = False, name: str = "<path>", progress=None,
                    stream: bool = False) -> Job:
@@ -309,9 +319,7 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
     points_per_path = tp.points_after_resampling(cfg.planner.segment_length_m)
     check_size(tp, cfg, rate, name, points_per_path)
     t0 = time.perf_counter()
-    quantum = 1.0 / rate
-    if cfg.planner.time_step_s > quantum:
-        quantum = math.ceil(cfg.planner.time_step_s * rate - 1e-9) / rate
+    quantum = output_quantum_s(cfg, rate)
     # chunks of at most 200,000 points, and about 16 per worker: a chunk's cost follows
     # its print time, not its points, so many small chunks keep the workers evenly busy
     # (the output does not depend on the chunking: subpaths are independent)
