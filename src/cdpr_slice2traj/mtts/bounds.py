@@ -22,7 +22,6 @@ import numpy as np
 from ..config import Config
 from . import wrench
 from .geometry import Geometry
-from .kinematics import cable_vectors
 
 
 @dataclass(frozen=True)
@@ -58,25 +57,71 @@ def _geometric_jerk_cap(d3_norm, jmax):
 
 def tension_rows(g, anchors_m, gravity, tau_min, tau_max):
     """tau = f - W a with a = d1 u + d2 x; tau_min <= tau <= tau_max -> 2N rows, at the
-    points g.points_m with their g.d1, g.d2 (M, 3) each.
+    points g.points_m with their g.d1, g.d2 (M, 3) each (three cables; the limits scalars
+    or (3,)).
 
     Returns (A, B, C, f) with shapes (M, 2N) and f (M, N) the static tensions.
     """
-    # each (M, ...) temporary is dropped once used (480 B a point at once otherwise)
-    d = cable_vectors(g.points_m, anchors_m)
-    e = d / np.linalg.norm(d, axis=2, keepdims=True)              # (M, N, 3)
-    del d
-    W = _inverse_of_columns(e)                                    # (M, 3, 3)
-    del e
-    f = W[:, :, 2] * gravity
-    wd1 = np.einsum("mij,mj->mi", W, g.d1)
-    wd2 = np.einsum("mij,mj->mi", W, g.d2)
-    del W
-    # lower: f - wd1 u - wd2 x >= tau_min  ->  wd1 u + wd2 x <= f - tau_min
-    # upper: f - wd1 u - wd2 x <= tau_max  -> -wd1 u - wd2 x <= tau_max - f
-    A = np.concatenate([wd1, -wd1], axis=1)
-    B = np.concatenate([wd2, -wd2], axis=1)
-    C = np.concatenate([f - tau_min, tau_max - f], axis=1)
+    lo = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_min, float), (3,)))
+    hi = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_max, float), (3,)))
+    return _tension_rows3(*_knot_arrays(g), np.ascontiguousarray(anchors_m, float),
+                          float(gravity), lo, hi)
+
+
+def _knot_arrays(g):
+    return tuple(np.ascontiguousarray(x, float) for x in (g.points_m, g.d1, g.d2))
+
+
+# the order in which numpy's einsum sums a product of three terms (the rows are the same
+# as its, bit for bit)
+@nb.njit(cache=True, inline="always")
+def _dot3(x0, x1, x2, y0, y1, y2):
+    return (x0 * y0 + x2 * y2) + x1 * y1
+
+
+@nb.njit(cache=True, inline="always")
+def _unit(p, an, m, c):
+    dx = p[m, 0] - an[c, 0]
+    dy = p[m, 1] - an[c, 1]
+    dz = p[m, 2] - an[c, 2]
+    rho = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx / rho, dy / rho, dz / rho
+
+
+@nb.njit(cache=True, inline="always")
+def _cross(u, w):
+    return (u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0])
+
+
+@nb.njit(cache=True)
+def _tension_rows3(p, d1, d2, an, g, tau_min, tau_max):
+    """tension_rows point by point: W = M^-1, whose rows are the cross products
+    e1 x e2, e2 x e0, e0 x e1 of M's columns (the unit cable vectors) over det M."""
+    n = p.shape[0]
+    A = np.empty((n, 6))
+    B = np.empty((n, 6))
+    C = np.empty((n, 6))
+    f = np.empty((n, 3))
+    for m in range(n):
+        e0, e1, e2 = _unit(p, an, m, 0), _unit(p, an, m, 1), _unit(p, an, m, 2)
+        rows = (_cross(e1, e2), _cross(e2, e0), _cross(e0, e1))
+        w0 = rows[0]
+        det = e0[0] * w0[0] + e0[1] * w0[1] + e0[2] * w0[2]
+        # lower: f - wd1 u - wd2 x >= tau_min  ->  wd1 u + wd2 x <= f - tau_min
+        # upper: f - wd1 u - wd2 x <= tau_max  -> -wd1 u - wd2 x <= tau_max - f
+        for c in range(3):
+            w = rows[c]
+            wx, wy, wz = w[0] / det, w[1] / det, w[2] / det
+            fc = wz * g
+            w1 = _dot3(wx, wy, wz, d1[m, 0], d1[m, 1], d1[m, 2])
+            w2 = _dot3(wx, wy, wz, d2[m, 0], d2[m, 1], d2[m, 2])
+            f[m, c] = fc
+            A[m, c] = w1
+            A[m, c + 3] = -w1
+            B[m, c] = w2
+            B[m, c + 3] = -w2
+            C[m, c] = fc - tau_min[c]
+            C[m, c + 3] = tau_max[c] - fc
     return A, B, C, f
 
 
@@ -92,35 +137,32 @@ def polygon_rows(g, anchors_m, g_z, tension: wrench.Tension):
     return A, B, C, f
 
 
-@nb.njit(cache=True)
-def _inverse_of_columns(e):
-    """inv(M) (M, 3, 3) of each matrix M whose columns are e[m, 0], e[m, 1], e[m, 2]: its
-    rows are the cross products e1 x e2, e2 x e0, e0 x e1 over det M."""
-    W = np.empty((e.shape[0], 3, 3))
-    for m in range(e.shape[0]):
-        for r in range(3):
-            p = e[m, (r + 1) % 3]
-            q = e[m, (r + 2) % 3]
-            W[m, r, 0] = p[1] * q[2] - p[2] * q[1]
-            W[m, r, 1] = p[2] * q[0] - p[0] * q[2]
-            W[m, r, 2] = p[0] * q[1] - p[1] * q[0]
-        det = e[m, 0, 0] * W[m, 0, 0] + e[m, 0, 1] * W[m, 0, 1] + e[m, 0, 2] * W[m, 0, 2]
-        for r in range(3):
-            for k in range(3):
-                W[m, r, k] /= det
-    return W
-
-
 def cable_derivatives(g, anchors_m):
     """rho' and rho'' of every cable w.r.t. s at the points g.points_m (with g.d1, g.d2),
     (M, N) each, and rho (M, N)."""
-    d = cable_vectors(g.points_m, anchors_m)
-    rho = np.linalg.norm(d, axis=2)
-    e = d / rho[:, :, None]
-    del d                                   # as in tension_rows
-    r1 = np.einsum("mnk,mk->mn", e, g.d1)
-    d1sq = np.einsum("mk,mk->m", g.d1, g.d1)
-    r2 = np.einsum("mnk,mk->mn", e, g.d2) + (d1sq[:, None] - r1 ** 2) / rho
+    return _cable_derivatives(*_knot_arrays(g), np.ascontiguousarray(anchors_m, float))
+
+
+@nb.njit(cache=True)
+def _cable_derivatives(p, d1, d2, an):
+    """(rho, rho' = e . p', rho'' = e . p'' + (|p'|^2 - rho'^2) / rho) (M, N) each, e the
+    unit cable vectors."""
+    n, nc = p.shape[0], an.shape[0]
+    rho = np.empty((n, nc))
+    r1 = np.empty((n, nc))
+    r2 = np.empty((n, nc))
+    for m in range(n):
+        d1sq = _dot3(d1[m, 0], d1[m, 1], d1[m, 2], d1[m, 0], d1[m, 1], d1[m, 2])
+        for c in range(nc):
+            dx = p[m, 0] - an[c, 0]
+            dy = p[m, 1] - an[c, 1]
+            dz = p[m, 2] - an[c, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            ex, ey, ez = dx / length, dy / length, dz / length
+            a1 = _dot3(ex, ey, ez, d1[m, 0], d1[m, 1], d1[m, 2])
+            rho[m, c] = length
+            r1[m, c] = a1
+            r2[m, c] = _dot3(ex, ey, ez, d2[m, 0], d2[m, 1], d2[m, 2]) + (d1sq - a1 ** 2) / length
     return rho, r1, r2
 
 
@@ -132,9 +174,9 @@ def cable_accel_rows(r1, r2, amax):
     return A, B, C
 
 
-# build_bounds makes the rows this many points at a time: the per-point temporaries
-# (cable vectors, their inverse, the cap stack: about 500 B a point) then stay a few MB
-# however long a subpath is (a spiral vase's one subpath has 10^5-10^6 points)
+# build_bounds makes the rows this many points at a time: the per-point temporaries (the
+# cap stack, the cable derivatives, the rows of the block) then stay a few MB however long
+# a subpath is (a spiral vase's one subpath has 10^5-10^6 points)
 BLOCK_POINTS = 1 << 14
 
 
