@@ -10,6 +10,9 @@ acceleration, against closed forms.
                                      and v^2 <= (tau_max - f_k)/(-(W c)_k) where < 0
 * a point whose static tension is outside [tau_min, tau_max] is flagged (no speed works).
 
+The largest x with some u (``_with_acceleration``) is the plain bisection's answer bit for
+bit: its bracket only saves the bound reads whose outcome it already knows.
+
 The envelope is evaluated on the geometry the planner fits (a natural cubic spline through
 the resampled points), whose curvature is forced to 0 at the two ends: the circle tests
 compare the interior, 20 knots (2 cm) away from each end. The chords are 1 mm, exact.
@@ -21,6 +24,8 @@ import math
 import numpy as np
 import pytest
 
+from cdpr_slice2traj.mtts import vcon as vcon_mod
+from cdpr_slice2traj.mtts.intervals import u_interval
 from cdpr_slice2traj.mtts.vcon import vcon
 
 END = 20          # knots left out at each end of a circle (natural spline end effect)
@@ -136,3 +141,60 @@ def test_statically_infeasible_points_are_flagged(helpers):
     assert outside[-1] and not outside[0]
     clear = np.minimum(np.abs(f - 2.0), np.abs(f - 8.0)).min(axis=1) > 1e-9
     assert np.array_equal(bad[clear], outside[clear])
+
+
+def _plain_bisection(bd, x0):
+    """_with_acceleration as a plain bisection that reads the bounds at every midpoint."""
+    A, B, C, Q, R, xcap = bd.A, bd.B, bd.C, bd.Q, bd.R, bd.xcap
+    x = x0.copy()
+    for i in range(len(x0)):
+        lo_x, hi_x = x0[i], xcap[i]
+        if not hi_x > lo_x * (1.0 + 1e-9):
+            continue
+        if not np.isfinite(hi_x):
+            hi_x = 4.0 * lo_x + 1.0
+        if not np.less_equal(*u_interval(A, B, C, Q, R, i, lo_x)):
+            continue
+        if np.less_equal(*u_interval(A, B, C, Q, R, i, hi_x)):
+            x[i] = hi_x if np.isfinite(xcap[i]) else lo_x
+            continue
+        for _ in range(vcon_mod.BISECTION_STEPS):
+            mid = 0.5 * (lo_x + hi_x)
+            if np.less_equal(*u_interval(A, B, C, Q, R, i, mid)):
+                lo_x = mid
+            else:
+                hi_x = mid
+        x[i] = lo_x
+    return x
+
+
+@pytest.mark.parametrize("limits", [
+    {"tension_min_npkg": 2.0, "tension_max_npkg": 8.0},
+    {"tension_min_npkg": 2.0, "tension_max_npkg": 8.0, "accel_mps2": 4.0},
+    {"tension_min_npkg": 2.0, "tension_max_npkg": 8.0, "accel_mps2": 1.5,
+     "cable_accel_mps2": 2.0, "speed_mps": 2.0}])
+def test_acceleration_envelope_is_the_plain_bisections(helpers, limits):
+    """On circles near the workspace edge, inside it and of 1 cm, and a wave, where the
+    tension rows, the acceleration norm and the cable accelerations each bind:
+    bit for bit the bisection that reads every midpoint, and its bracket holds x*."""
+    th = np.linspace(0.0, 2.0 * math.pi, 200)
+    paths = [helpers.circle_arc((0.0, -0.9, 5.0), 0.2, 300.0),
+             helpers.circle_arc((0.1, 0.2, 5.0), 0.05, 340.0),
+             np.c_[0.3 * np.cos(th), 0.1 * np.sin(3 * th), 5.0 + 0.02 * np.sin(th)],
+             helpers.circle_arc((-0.1, 0.0, 5.0), 0.01, 300.0)]
+    bisected = 0
+    for pts in paths:
+        _, _, _, bd = helpers.bounds_of(pts, limits, exact=False)
+        x0, _ = vcon_mod._envelope(bd.B, bd.C, bd.Q, bd.R, bd.xcap)
+        got = vcon_mod._with_acceleration(bd.A, bd.B, bd.C, bd.Q, bd.R, bd.xcap, x0)
+        want = _plain_bisection(bd, x0)
+        assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+        for i in np.flatnonzero(got > x0 * (1.0 + 1e-9)):
+            hi_x = bd.xcap[i] if np.isfinite(bd.xcap[i]) else 4.0 * x0[i] + 1.0
+            p, q = vcon_mod._bracket(bd.A, bd.B, bd.C, bd.Q, bd.R, i, x0[i], hi_x)
+            if (p, q) != (x0[i], hi_x):
+                assert np.less_equal(*u_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, i, p))
+                assert not np.less_equal(*u_interval(bd.A, bd.B, bd.C, bd.Q, bd.R, i, q))
+                assert got[i] < q and q - p <= 4e-14 * q
+                bisected += 1
+    assert bisected > 50      # the bracket is found, not only the fallback

@@ -47,7 +47,9 @@ def _with_acceleration(A, B, C, Q, R, xcap, x0):
     an interval of u remains can lie above the u = 0 value (the paper's VCON), and the
     time-optimal curve passes there with u != 0. The feasible x at a point form an
     interval [0, x*] (the rows are linear in (u, x), the norm bound convex), so x* is
-    found by bisection between the u = 0 value and the velocity-level cap.
+    found by bisection between the u = 0 value and the velocity-level cap, which reads
+    the bounds only at the midpoints inside _bracket's bracket (the same steps and the
+    same answer, a few reads in place of BISECTION_STEPS).
     """
     n = len(x0)
     x = x0.copy()
@@ -65,15 +67,151 @@ def _with_acceleration(A, B, C, Q, R, xcap, x0):
         if l <= h:
             x[i] = hi_x if np.isfinite(xcap[i]) else lo_x
             continue
-        for _ in range(48):
+        held, over = _bracket(A, B, C, Q, R, i, lo_x, hi_x)
+        for _ in range(BISECTION_STEPS):
             mid = 0.5 * (lo_x + hi_x)
-            l, h = u_interval(A, B, C, Q, R, i, mid)
-            if l <= h:
+            if mid <= held:
                 lo_x = mid
-            else:
+            elif mid >= over:
                 hi_x = mid
+            else:
+                l, h = u_interval(A, B, C, Q, R, i, mid)
+                if l <= h:
+                    lo_x = mid
+                else:
+                    hi_x = mid
         x[i] = lo_x
     return x
+
+
+# _with_acceleration's bisection steps; the relative width of the bracket _bracket
+# closes around x* first, and the most pairs of binding rows it steps through
+BISECTION_STEPS = 48
+BRACKET_WIDTH = 1e-14
+ROOT_STEPS = 12
+NORM = -1   # the acceleration norm, as the binding "row" of _binding
+
+
+@nb.njit(cache=True)
+def _bracket(A, B, C, Q, R, i, lo_x, hi_x):
+    """(an x with an interval of u, an x above x* without one) in [lo_x, hi_x], about
+    BRACKET_WIDTH apart, so that the bisection reads the bounds only at the midpoints
+    between them (the others lie on a side of x* it has read: the feasible x form the
+    interval [0, x*]). The gap g(x) = u_max - u_min is concave in x: from above x*, the
+    root of the pair of rows that binds there (_pair_root) lies between x* and x, so
+    stepping to it reaches x* in a step per binding pair. (lo_x, hi_x) where the bracket
+    is not confirmed."""
+    x = min(hi_x, _norm_limit(Q, R, i))
+    for _ in range(ROOT_STEPS):
+        xe = x * (1.0 - BRACKET_WIDTH)
+        g, up, down = _binding(A, B, C, Q, R, i, xe)
+        if g >= 0.0:
+            break
+        root = _pair_root(A, B, C, Q, R, i, up, down, xe)
+        if not (lo_x < root < x):
+            return lo_x, hi_x
+        x = root
+    p = max(x * (1.0 - BRACKET_WIDTH), lo_x)
+    q = min(x * (1.0 + BRACKET_WIDTH), hi_x)
+    if not p < q:
+        return lo_x, hi_x
+    if p > lo_x:
+        l, h = u_interval(A, B, C, Q, R, i, p)
+        if not l <= h:
+            return lo_x, hi_x
+    if q < hi_x:
+        l, h = u_interval(A, B, C, Q, R, i, q)
+        if l <= h:
+            return lo_x, hi_x
+    return p, q
+
+
+@nb.njit(cache=True, inline="always")
+def _norm_limit(Q, R, i):
+    """The largest x at which the acceleration norm's quadratic leaves any u (its
+    discriminant (Q1^2 - 4 Q0 Q2) x^2 + 4 Q0 R >= 0), inf where it never ends."""
+    if not (R[i] < np.inf and Q[i, 0] > 0.0):
+        return np.inf
+    k = 4.0 * Q[i, 0] * Q[i, 2] - Q[i, 1] * Q[i, 1]
+    if not k > 0.0:
+        return np.inf
+    return np.sqrt(4.0 * Q[i, 0] * R[i] / k)
+
+
+@nb.njit(cache=True)
+def _binding(A, B, C, Q, R, i, x):
+    """(u_max - u_min at point i and x as u_interval reads them, the row of u_max, the
+    row of u_min; NORM: the acceleration norm). -inf where a row with no u term, or the
+    norm (its discriminant negative), excludes x."""
+    hi, up = np.inf, -2
+    lo, down = -np.inf, -2
+    for j in range(A.shape[1]):
+        a = A[i, j]
+        r = C[i, j] - B[i, j] * x
+        if a > 1e-300:
+            v = r / a
+            if v < hi:
+                hi, up = v, j
+        elif a < -1e-300:
+            v = r / a
+            if v > lo:
+                lo, down = v, j
+        elif r < 0.0:
+            return -np.inf, -2, -2
+    if R[i] < np.inf and Q[i, 0] > 0.0:
+        q0 = Q[i, 0]
+        q1 = Q[i, 1] * x
+        q2 = Q[i, 2] * x * x - R[i]
+        disc = q1 * q1 - 4.0 * q0 * q2
+        if disc < 0.0:
+            return -np.inf, -2, -2
+        sq = np.sqrt(disc)
+        if (-q1 + sq) / (2.0 * q0) < hi:
+            hi, up = (-q1 + sq) / (2.0 * q0), NORM
+        if (-q1 - sq) / (2.0 * q0) > lo:
+            lo, down = (-q1 - sq) / (2.0 * q0), NORM
+    return hi - lo, up, down
+
+
+@nb.njit(cache=True)
+def _pair_root(A, B, C, Q, R, i, up, down, x):
+    """The largest x' <= x at which the rows ``up`` (u_max) and ``down`` (u_min) of point
+    i meet (-inf: none): a row is u = (C - B x) / A, the norm's edges are
+    u = (-Q1 x +- sqrt(D)) / 2 Q0 with D = (Q1^2 - 4 Q0 Q2) x^2 + 4 Q0 R."""
+    if up < -1 or down < -1:
+        return -np.inf
+    if up == NORM and down == NORM:
+        return _norm_limit(Q, R, i)
+    if up != NORM and down != NORM:
+        cu, bu = C[i, up] / A[i, up], B[i, up] / A[i, up]
+        cd, bd = C[i, down] / A[i, down], B[i, down] / A[i, down]
+        return (cu - cd) / (bu - bd) if bu != bd else -np.inf
+    # a row against an edge of the norm: 2 Q0 (c - b x) + Q1 x = +-sqrt(D(x)), squared:
+    # (K - beta^2) x^2 - 2 alpha beta x + 4 Q0 R - alpha^2 = 0
+    j = down if up == NORM else up
+    c, b = C[i, j] / A[i, j], B[i, j] / A[i, j]
+    q0 = Q[i, 0]
+    alpha = 2.0 * q0 * c
+    beta = Q[i, 1] - 2.0 * q0 * b
+    k = Q[i, 1] * Q[i, 1] - 4.0 * q0 * Q[i, 2]
+    qa = k - beta * beta
+    qb = -2.0 * alpha * beta
+    qc = 4.0 * q0 * R[i] - alpha * alpha
+    best = -np.inf
+    if qa == 0.0:
+        roots = (-qc / qb if qb != 0.0 else -np.inf, -np.inf)
+    else:
+        disc = qb * qb - 4.0 * qa * qc
+        if disc < 0.0:
+            return -np.inf
+        sq = np.sqrt(disc)
+        roots = ((-qb + sq) / (2.0 * qa), (-qb - sq) / (2.0 * qa))
+    for r in roots:
+        # the edge the row meets: the upper one where sqrt(D) = alpha + beta x >= 0
+        side = alpha + beta * r
+        if r <= x and r > best and ((up == NORM and side >= 0.0) or (down == NORM and side <= 0.0)):
+            best = r
+    return best
 
 
 @nb.njit(cache=True)
