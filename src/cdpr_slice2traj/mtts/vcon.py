@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .intervals import u_interval
+from .intervals import NORM, binding_interval, u_interval
 from .bounds import Bounds
 
 
@@ -89,7 +89,6 @@ def _with_acceleration(A, B, C, Q, R, xcap, x0):
 BISECTION_STEPS = 48
 BRACKET_WIDTH = 1e-14
 ROOT_STEPS = 12
-NORM = -1   # the acceleration norm, as the binding "row" of _binding
 
 
 @nb.njit(cache=True)
@@ -104,8 +103,8 @@ def _bracket(A, B, C, Q, R, i, lo_x, hi_x):
     x = min(hi_x, _norm_limit(Q, R, i))
     for _ in range(ROOT_STEPS):
         xe = x * (1.0 - BRACKET_WIDTH)
-        g, up, down = _binding(A, B, C, Q, R, i, xe)
-        if g >= 0.0:
+        lo, hi, down, up = binding_interval(A, B, C, Q, R, i, xe)
+        if hi - lo >= 0.0:
             break
         root = _pair_root(A, B, C, Q, R, i, up, down, xe)
         if not (lo_x < root < x):
@@ -136,41 +135,6 @@ def _norm_limit(Q, R, i):
     if not k > 0.0:
         return np.inf
     return np.sqrt(4.0 * Q[i, 0] * R[i] / k)
-
-
-@nb.njit(cache=True)
-def _binding(A, B, C, Q, R, i, x):
-    """(u_max - u_min at point i and x as u_interval reads them, the row of u_max, the
-    row of u_min; NORM: the acceleration norm). -inf where a row with no u term, or the
-    norm (its discriminant negative), excludes x."""
-    hi, up = np.inf, -2
-    lo, down = -np.inf, -2
-    for j in range(A.shape[1]):
-        a = A[i, j]
-        r = C[i, j] - B[i, j] * x
-        if a > 1e-300:
-            v = r / a
-            if v < hi:
-                hi, up = v, j
-        elif a < -1e-300:
-            v = r / a
-            if v > lo:
-                lo, down = v, j
-        elif r < 0.0:
-            return -np.inf, -2, -2
-    if R[i] < np.inf and Q[i, 0] > 0.0:
-        q0 = Q[i, 0]
-        q1 = Q[i, 1] * x
-        q2 = Q[i, 2] * x * x - R[i]
-        disc = q1 * q1 - 4.0 * q0 * q2
-        if disc < 0.0:
-            return -np.inf, -2, -2
-        sq = np.sqrt(disc)
-        if (-q1 + sq) / (2.0 * q0) < hi:
-            hi, up = (-q1 + sq) / (2.0 * q0), NORM
-        if (-q1 - sq) / (2.0 * q0) > lo:
-            lo, down = (-q1 - sq) / (2.0 * q0), NORM
-    return hi - lo, up, down
 
 
 @nb.njit(cache=True)
