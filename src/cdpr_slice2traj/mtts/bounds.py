@@ -81,11 +81,12 @@ def _dot3(x0, x1, x2, y0, y1, y2):
 
 @nb.njit(cache=True, inline="always")
 def _unit(p, an, m, c):
+    """(the unit vector of cable c at point m, the cable's length)."""
     dx = p[m, 0] - an[c, 0]
     dy = p[m, 1] - an[c, 1]
     dz = p[m, 2] - an[c, 2]
     rho = np.sqrt(dx * dx + dy * dy + dz * dz)
-    return dx / rho, dy / rho, dz / rho
+    return (dx / rho, dy / rho, dz / rho), rho
 
 
 @nb.njit(cache=True, inline="always")
@@ -103,7 +104,7 @@ def _tension_rows3(p, d1, d2, an, g, tau_min, tau_max):
     C = np.empty((n, 6))
     f = np.empty((n, 3))
     for m in range(n):
-        e0, e1, e2 = _unit(p, an, m, 0), _unit(p, an, m, 1), _unit(p, an, m, 2)
+        e0, e1, e2 = _unit(p, an, m, 0)[0], _unit(p, an, m, 1)[0], _unit(p, an, m, 2)[0]
         rows = (_cross(e1, e2), _cross(e2, e0), _cross(e0, e1))
         w0 = rows[0]
         det = e0[0] * w0[0] + e0[1] * w0[1] + e0[2] * w0[2]
@@ -154,11 +155,7 @@ def _cable_derivatives(p, d1, d2, an):
     for m in range(n):
         d1sq = _dot3(d1[m, 0], d1[m, 1], d1[m, 2], d1[m, 0], d1[m, 1], d1[m, 2])
         for c in range(nc):
-            dx = p[m, 0] - an[c, 0]
-            dy = p[m, 1] - an[c, 1]
-            dz = p[m, 2] - an[c, 2]
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            ex, ey, ez = dx / length, dy / length, dz / length
+            (ex, ey, ez), length = _unit(p, an, m, c)
             a1 = _dot3(ex, ey, ez, d1[m, 0], d1[m, 1], d1[m, 2])
             rho[m, c] = length
             r1[m, c] = a1
