@@ -7,14 +7,13 @@ import numpy as np
 from numba import njit
 
 from .records import (E_ARC_BOTH, E_ARC_NO_CENTRE, E_ARC_R_FULL, E_ARC_TOO_LONG, E_ARC_ZERO_R,
-                      E_IJ_RADIUS, E_R_SMALL, F1, F2, F64, FLAG_ARC, FLAG_VERTEX, I1, I64,
-                      MAX_ARC_SEGMENTS, MOTION, U2, BOOL, put)
+                      E_IJ_RADIUS, E_R_SMALL, FLAG_ARC, FLAG_VERTEX, MAX_ARC_SEGMENTS, MOTION, put)
 from .lexer import SI, SJ, SR
 
 TWO_PI = 2.0 * math.pi
 
 
-@njit(I64(F1, F1, F1, I64, F64, BOOL, F64, F64, F1, I1, F1, I64), cache=True)
+@njit(cache=True)
 def arc_plan(pos, tgt, vals, have, units, ccw, seg_mm, max_ang_rad, geo, err, errf, line):
     """Centre, radii and sweep of a G2/G3 from ``pos`` to ``tgt``. Writes
     geo = (cx, cy, r_start, r_end, start angle, signed sweep); returns the number of
@@ -101,7 +100,7 @@ def arc_plan(pos, tgt, vals, have, units, ccw, seg_mm, max_ang_rad, geo, err, er
     return np.int64(nseg_f)
 
 
-@njit(I64(F2, F2, I1, U2, I64, F1, I64, F1, F1, F64, F64, F64, I64), cache=True)
+@njit(cache=True)
 def arc_emit(P, S, L, K, nrec, geo, nseg, pos, tgt, e0, e1, feed, line):
     """Write the ``nseg`` points of a planned arc; the last is exactly ``tgt``."""
     cx = geo[0]

@@ -7,10 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba import types as nt
 
-from .records import (BOOL, BUF, E_CHAR, E_MULTI_CMD, E_NUMBER, E_RANGE, E_REPEAT, F1, F64,
-                      I1, I64, MAX_WORD_VALUE)
+from .records import BOOL, E_CHAR, E_MULTI_CMD, E_NUMBER, E_RANGE, E_REPEAT, I64, MAX_WORD_VALUE
 
 # word slots
 SX, SY, SZ, SE, SF, SI, SJ, SR, SP, SS = range(10)
@@ -30,7 +28,7 @@ def is_ws(c):
     return c == 32 or c == 9 or c == 13 or c == 11 or c == 12
 
 
-@njit(BOOL(I64), cache=True)
+@njit(cache=True)
 def is_digit(c):
     return 48 <= c <= 57
 
@@ -54,14 +52,14 @@ def compare_checksum(buf, ls, star, end, given, cks):
         cks[3] = x * 1000 + min(given, 999)
 
 
-@njit(I64(I64), cache=True)
+@njit(cache=True)
 def upper(c):
     if 97 <= c <= 122:
         return c - 32
     return c
 
 
-@njit(nt.Tuple((F64, I64, BOOL))(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def parse_number(buf, i, end):
     """Read ``[+-]digits[.digits]`` at ``buf[i:end]``; return (value, end index, ok).
 
@@ -120,7 +118,7 @@ def parse_number(buf, i, end):
     return v, i, True
 
 
-@njit(BOOL(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def ends_number(buf, i, end):
     """A number must be followed by the end, a blank, a letter or one of ; ( *."""
     if i >= end:
@@ -129,7 +127,7 @@ def ends_number(buf, i, end):
     return is_ws(c) or is_letter(c) or c == 59 or c == 40 or c == 42
 
 
-@njit(I64(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def tag_hash(buf, s, e):
     """FNV-1a of the ASCII-lower-cased bytes (wrapping int64 arithmetic)."""
     h = np.int64(-3750763034362895579)
@@ -143,7 +141,7 @@ def tag_hash(buf, s, e):
 
 
 
-@njit(nt.UniTuple(I64, 2)(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def strip_span(buf, s, e):
     while s < e and is_ws(buf[s]):
         s += 1
@@ -152,7 +150,7 @@ def strip_span(buf, s, e):
     return s, e
 
 
-@njit(I64(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def tag_start(buf, t, le):
     """Comment text at ``t``: start of the tag after ``TYPE:`` / ``FEATURE:`` /
     ``feature `` (any case), or -1 if the comment is not a feature tag."""
@@ -172,7 +170,7 @@ def tag_start(buf, t, le):
     return -1
 
 
-@njit(I64(BUF, I64, I64, I64, I1), cache=True)
+@njit(cache=True)
 def event_end(buf, ls, cs, le, cks):
     """End of an event's text: before a ';' outside double quotes and any ``*nn``
     checksum. A checksum is reported in ``cks`` = (found, star, end, computed*1000+given)."""
@@ -212,7 +210,7 @@ def event_end(buf, ls, cs, le, cks):
     return ce
 
 
-@njit(nt.UniTuple(I64, 3)(BUF, I64, I64, I64, I64, BOOL, F1, I1, I1, I1, I1, I1), cache=True)
+@njit(cache=True)
 def read_words(buf, ls, t, le, line, value_optional, vals, wstart, oth_s, oth_e, cks, err):
     """Words of an interpreted command from ``t``: letter slots into ``vals``/``wstart``,
     other letters into ``oth_s``/``oth_e``. Returns (have mask, number of others, byte
@@ -308,7 +306,7 @@ def read_words(buf, ls, t, le, line, value_optional, vals, wstart, oth_s, oth_e,
     return have, n_oth, comment
 
 
-@njit(I64(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def skip_blank(buf, k, le):
     """Index of the first byte of ``buf[k:le]`` after blanks and ``( )`` comments."""
     while k < le:
@@ -324,7 +322,7 @@ def skip_blank(buf, k, le):
     return k
 
 
-@njit(I64(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def skip_line_number(buf, k, le):
     """After an ``N`` line number at ``k`` (if any) and the blanks behind it; -1 when
     nothing but a comment follows."""
@@ -340,7 +338,7 @@ def skip_line_number(buf, k, le):
     return k
 
 
-@njit(nt.UniTuple(I64, 4)(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def command_word(buf, k, le):
     """The command word at ``k``: (letter G=71 / M=77 or 0 if none, code or -1, subcode
     or -1, index after it)."""

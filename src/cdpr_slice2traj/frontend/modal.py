@@ -10,23 +10,19 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from numba import types as nt
 
 from .arcs import arc_emit, arc_plan
 from .lexer import (SE, SF, SP, SS, command_word, ends_number, event_end, is_letter, read_words,
                     skip_blank, skip_line_number, strip_span, tag_hash, tag_start, upper)
-from .records import (BUF, DWELL, E_DWELL_NEG, E_ONLY, E_PLANE, E_UNKNOWN_POS, F1, F2, F64,
-                      FLAG_G0, FLAG_VERTEX, I1, I2, I64, MOTION, N_EVENT, N_TAG, N_TRAIL, U2,
-                      W_BAD_CHECKSUM, W_BARE, W_CHECKSUM, W_FEED, W_POSITION, W_UNKNOWN_G,
-                      W_WORD, backfill, note, put, reserve)
+from .records import (DWELL, E_DWELL_NEG, E_ONLY, E_PLANE, E_UNKNOWN_POS, FLAG_G0, FLAG_VERTEX,
+                      MOTION, N_EVENT, N_TAG, N_TRAIL, W_BAD_CHECKSUM, W_BARE, W_CHECKSUM, W_FEED,
+                      W_POSITION, W_UNKNOWN_G, W_WORD, backfill, note, put, reserve)
 
 # state vectors shared by the kernel and the command executors
 # stf: pos 0-2, G92 offset 3-5, e 6, e offset 7, units 8, feed 9, start 10-12
 # sti: absolute xyz 0, absolute e 1, started 2, known 3-5, n records 6, n notes 7
 _POS, _OFF, _E, _EOFF, _UNITS, _FEED, _START = 0, 3, 6, 7, 8, 9, 10
 _ABS, _ABSE, _STARTED, _KNOWN, _NREC, _NN = 0, 1, 2, 3, 6, 7
-
-RecT = nt.Tuple((F2, F2, I1, U2, I2))
 
 
 @njit(cache=True, inline="always")
@@ -38,7 +34,7 @@ def _word_target(absolute, word, units, offset, current):
     return current + word * units
 
 
-@njit(I2(I2, I1, F1, F2, I64, I64, I64, I64), cache=True)
+@njit(cache=True)
 def _first_motion(notes, sti, stf, P, named, line, ls, le):
     """The first MOTION record is about to be written: axes never set and not ``named``
     (bit mask) are assumed at home (they already hold it) with a warning; the position
@@ -58,8 +54,7 @@ def _first_motion(notes, sti, stf, P, named, line, ls, le):
     return notes
 
 
-@njit(RecT(I64, I64, I64, I64, I64, F1, I64, F1, I1, F64, F64, F2, F2, I1, U2, I2,
-           F1, F1, I1, F1), cache=True)
+@njit(cache=True)
 def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, seg_mm, max_ang_rad,
                P, S, L, K, notes, geo, tgt, err, errf):
     """G0 G1 G2 G3 (``wf`` = byte index of the F word)."""
@@ -127,8 +122,7 @@ def _exec_move(code, have, line, ls, le, vals, wf, stf, sti, seg_mm, max_ang_rad
     return P, S, L, K, notes
 
 
-@njit(RecT(I64, I64, I64, I64, I64, I64, F1, I1, I64, I1, I1, F1, I1, F1, F64, F64,
-           F2, F2, I1, U2, I2, F1, F1, I1, F1), cache=True)
+@njit(cache=True)
 def _execute(letter, code, have, line, ls, le, vals, wstart, n_oth, oth_s, oth_e, stf, sti,
              home, seg_mm, max_ang_rad, P, S, L, K, notes, geo, tgt, err, errf):
     """Run one interpreted command on the state."""
@@ -232,7 +226,7 @@ def _execute(letter, code, have, line, ls, le, vals, wstart, n_oth, oth_s, oth_e
     return P, S, L, K, notes
 
 
-@njit(nt.Tuple((F2, F2, I1, U2))(I64, I64, I64, F1, F1, I1, F2, F2, I1, U2, F1), cache=True)
+@njit(cache=True)
 def _fast_move(code, have, line, vals, stf, sti, P, S, L, K, tgt):
     """A G0/G1 once every axis is known, without unused words or a bad F: the common
     case, kept out of :func:`_execute` and its two dozen arguments."""
@@ -262,7 +256,7 @@ def _fast_move(code, have, line, vals, stf, sti, P, S, L, K, tgt):
     return P, S, L, K
 
 
-@njit(I2(BUF, I64, I64, I64, I64, I64, I64, I64, I64, I1, I2, I1), cache=True)
+@njit(cache=True)
 def _event_notes(buf, ls, cs, k, le, line, letter, code, sub, cks, notes, sti):
     """A command that is not interpreted: kept as an event (its text without comment and
     checksum); an unknown G code or a bare G / M also warns."""
@@ -284,7 +278,7 @@ def _event_notes(buf, ls, cs, k, le, line, letter, code, sub, cks, notes, sti):
     return notes
 
 
-@njit(nt.UniTuple(I64, 2)(BUF, I64, I64), cache=True)
+@njit(cache=True)
 def _line_end(buf, i, n):
     """(end of the line starting at ``i`` without its CR, index of the next line)."""
     j = i

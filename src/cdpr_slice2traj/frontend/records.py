@@ -49,10 +49,11 @@ W_BARE = 9         # a bare G or M without a number, kept as an event; span = th
 MAX_ARC_SEGMENTS = 1_000_000   # one arc longer than this many segments is an error
 MAX_WORD_VALUE = 1e9           # |value| of a word (1000 km in mm): more is a broken file
 
-# explicit signatures: each helper compiles once (and loads from cache at import)
-BUF = nt.Array(nt.uint8, 1, "C", readonly=True)
+# The helpers are compiled into the kernel that calls them, so a run loads that kernel alone.
+# Those called with literal codes or mixed types (note, reserve, put; lexer's is_ws and
+# is_letter) have explicit signatures instead: one compile each, not one per literal, at the
+# price of a load of their own at import
 I64, F64, BOOL = nt.int64, nt.float64, nt.boolean
-F1 = nt.Array(nt.float64, 1, "C")
 I1 = nt.Array(nt.int64, 1, "C")
 F2 = nt.Array(nt.float64, 2, "C")
 I2 = nt.Array(nt.int64, 2, "C")
@@ -114,7 +115,7 @@ def put(P, S, L, K, k, x, y, z, e, f, d, line, kind, flags):
     K[1, k] = flags
 
 
-@njit(I64(F2, I64, F1), cache=True)
+@njit(cache=True)
 def backfill(P, nrec, start):
     for q in range(nrec):
         P[q, 0] = start[0]
