@@ -62,8 +62,10 @@ def tension_rows(g, anchors_m, gravity, tau_min, tau_max):
 
     Returns (A, B, C, f) with shapes (M, 2N) and f (M, N) the static tensions.
     """
-    lo = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_min, float), (3,)))
-    hi = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_max, float), (3,)))
+    # copies: a (3,) array broadcast is a read-only view, a scalar a new array, and the
+    # kernel would be compiled once for each
+    lo = np.array(np.broadcast_to(np.asarray(tau_min, float), (3,)))
+    hi = np.array(np.broadcast_to(np.asarray(tau_max, float), (3,)))
     return _tension_rows3(*_knot_arrays(g), np.ascontiguousarray(anchors_m, float),
                           float(gravity), lo, hi)
 
