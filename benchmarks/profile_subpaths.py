@@ -8,9 +8,12 @@ Runs the front end and PATHSPLIT as ``cdpr-plan`` does, then plans the streamed 
 copy of driver._plan_one whose steps call the same compiled kernels (shape's AREST,
 JCON, secondary technique; the planner's check and its repairs; the safety net's jerk
 reading, stretch, reshapes and S-curves), each timed. Per subpath it records its cost,
-print time, length and outcome, and prints the time per stage, per outcome class, the
-share of the costliest 1 % / 10 % of subpaths, and the subpaths whose first law comes to
-rest between its ends (a sweep that stalled). Each kernel call from Python costs a few
+print time, length and outcome, and prints the time per stage, per outcome class (and
+whether JCON left windows on the first law), the share of the costliest 1 % / 10 % of
+subpaths, the first laws whose samples read above the jerk limit (how far, and whether the
+time law alone reads so: a kink JCON's windows left, not the path's curvature in the
+reading's stencil), and the subpaths whose first law comes to rest between its ends (a
+sweep that stalled). Each kernel call from Python costs a few
 microseconds of argument unboxing more than in the compiled loop; the durations match
 the driver's (with --reference the sum is printed beside plan_subpaths' own).
 """
@@ -35,9 +38,11 @@ from cdpr_slice2traj.mtts.geometry import fit_geometry
 from cdpr_slice2traj.mtts.jcon import JCON_TOL, _jcon, secondary
 from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
 from cdpr_slice2traj.mtts.planner import plan_subpaths
-from cdpr_slice2traj.mtts.sampled_jerk import SAMPLED_JERK_TOL
+from cdpr_slice2traj.mtts.sampled_jerk import (ONE_SAMPLE_TOL, SAMPLED_JERK_TOL,
+                                                check_reading, held, pad_rows, stride)
 from cdpr_slice2traj.mtts.secondary import _unbeatable_secondary, _use_secondary
 from cdpr_slice2traj.mtts.verify import CHECK_TOL, planning_bounds
+from cdpr_slice2traj.mtts.timelaw import eval_hermite
 from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.pipeline import toolpaths_from_gcode
 
@@ -122,6 +127,12 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
     if over == 0 and kind != sh.SCURVE_FOR_WINDOWS:
         return dur, 0, False
     info["net_entered"] = 1
+    if over > 0:
+        # not the planner's work: its CPU is taken off the subpath's
+        t0 = clock()
+        info["first_worst"] = worst / phys.jerk
+        info["first_law_alone"] = law_alone_reading(law, steps.quantum) / phys.jerk
+        info["diagnosis_cpu"] = clock() - t0
     if over == 0:
         info["net_windows"] = 1     # re-plans that might beat the S-curve for the windows
         best_d = best_reshape(tm, rows, geom, phys, steps, task, dur, (None, None, None, dur),
@@ -151,6 +162,29 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
     if best_d < math.inf:
         return best_d, 0, True
     return dur, over, False
+
+
+def law_alone_reading(law, dt):
+    """The worst jerk reading of the output samples of the time law (s, v, t) alone, as
+    if the path were straight (sampled_jerk's stencil on s(t), held as the net holds it):
+    where the net's reading is above the limit and this is not, the path's curvature in
+    the stencil makes the excess; where this is too, the time law itself has it (a kink
+    JCON's windows left)."""
+    s, v, t = law
+    n = max(int(math.ceil(t[-1] / dt - 1e-6)), 1)
+    ss = eval_hermite(t, s, v, np.minimum(np.arange(n + 1) * dt, t[-1]))[0]
+    pad = pad_rows(dt)
+    P = np.zeros((n + 1 + 2 * pad, 3))
+    P[:, 0] = np.concatenate([np.full(pad, ss[0]), ss, np.full(pad, ss[-1])])
+    jt, j1 = check_reading(P, dt)
+    h = stride(dt)
+    rows = np.arange(2 * h, len(P) - 2 * h)
+    k = rows - pad
+    # held() per sample only where its share rule applies (within 2H of an end)
+    plain = (k < 0) | (k > n) | ((k * dt >= 2 * h * dt) & ((n - k) * dt >= 2 * h * dt))
+    worst = float(np.max(np.maximum(jt[rows[plain]], j1[rows[plain]] / (1 + ONE_SAMPLE_TOL)),
+                         initial=0.0))
+    return max([worst] + [held(jt[r], j1[r], r - pad, n, dt) for r in rows[~plain]])
 
 
 def plan_one(tm, rows, geom, phys, steps, task, info):
@@ -205,7 +239,7 @@ def plan_chunk(tm, sub, cfg, quantum, records, jcon_tol=JCON_TOL):
         task = Task(a, b, x_env, sh.lifted(x_acon[a:b], x_env[a:b]))
         info = {}
         dur, left, over, fell = plan_one(tm, rows, g, phys, steps, task, info)
-        records.append({"cpu": clock() - t0, "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
+        records.append({"cpu": clock() - t0 - info.get("diagnosis_cpu", 0.0), "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
                         "pts": b - a, "left": int(left), "over": int(over), "fell": bool(fell), **info,
                         "stages": dict(tm.sub)})
 
@@ -219,6 +253,8 @@ def outcome(r):
     else:
         base = "sweeps + JCON"
     if r.get("net_entered"):
+        if r.get("shape_jcon_left"):
+            base += ", windows left"
         if r.get("stretch_ok"):
             base += " | net: stretched"
         elif r.get("scurve_ok"):
@@ -236,6 +272,24 @@ def outcome(r):
     if r.get("repairs"):
         base += " | repaired"
     return base
+
+
+def first_laws_over(recs):
+    """The first laws whose output samples read above the jerk limit: how far, and whether
+    the time law alone reads so (law_alone_reading), split by JCON's windows left."""
+    over = [r for r in recs if "first_worst" in r]
+    print(f"\nfirst laws reading above the jerk limit: {len(over)}, their CPU "
+          f"{sum(r['cpu'] for r in over):.2f} s")
+    for name, rs in (("JCON left windows", [r for r in over if r.get("shape_jcon_left")]),
+                     ("JCON left none", [r for r in over if not r.get("shape_jcon_left")])):
+        if not rs:
+            continue
+        w = np.array([r["first_worst"] for r in rs])
+        alone = sum(1 for r in rs if r["first_law_alone"] > 1.0)
+        q = np.percentile(w, [10, 50, 90])
+        print(f"  {name:<18} {len(rs):>6} laws, CPU {sum(r['cpu'] for r in rs):>6.2f} s; "
+              f"worst / limit 10/50/90 %: {q[0]:.3f} {q[1]:.3f} {q[2]:.3f}; "
+              f"the time law alone reads over on {alone}")
 
 
 def report(tm, recs, chunk_cpu, total_cpu, ref_dur):
@@ -272,6 +326,7 @@ def report(tm, recs, chunk_cpu, total_cpu, ref_dur):
             print(f"  {lo:>5g}..{hi:<5g} s: {m.sum():>6} subpaths, CPU {cpu[m].sum():>7.2f} s, "
                   f"print {dur[m].sum():>8.1f} s, {cpu[m].sum() * 1e3 / dur[m].sum():>6.2f} ms/s, "
                   f"CPU per subpath {cpu[m].mean() * 1e3:.2f} ms")
+    first_laws_over(recs)
     rest = [r for r in recs if r.get("rests_inside")]
     print(f"\nfirst laws at rest between their ends: {len(rest)} subpaths, CPU "
           f"{sum(r['cpu'] for r in rest):.2f} s, print {sum(r['dur'] for r in rest):.1f} s, "
