@@ -38,11 +38,9 @@ from cdpr_slice2traj.mtts.geometry import fit_geometry
 from cdpr_slice2traj.mtts.jcon import JCON_TOL, _jcon, secondary
 from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
 from cdpr_slice2traj.mtts.planner import plan_subpaths
-from cdpr_slice2traj.mtts.sampled_jerk import (ONE_SAMPLE_TOL, SAMPLED_JERK_TOL,
-                                                check_reading, held, pad_rows, stride)
+from cdpr_slice2traj.mtts.sampled_jerk import SAMPLED_JERK_TOL
 from cdpr_slice2traj.mtts.secondary import _unbeatable_secondary, _use_secondary
 from cdpr_slice2traj.mtts.verify import CHECK_TOL, planning_bounds
-from cdpr_slice2traj.mtts.timelaw import eval_hermite
 from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.pipeline import toolpaths_from_gcode
 
@@ -131,7 +129,7 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
         # not the planner's work: its CPU is taken off the subpath's
         t0 = clock()
         info["first_worst"] = worst / phys.jerk
-        info["first_law_alone"] = law_alone_reading(law, steps.quantum) / phys.jerk
+        info["first_law_alone_over"] = law_alone_reading(law, steps.quantum, limit)[0]
         info["diagnosis_cpu"] = clock() - t0
     if over == 0:
         info["net_windows"] = 1     # re-plans that might beat the S-curve for the windows
@@ -164,27 +162,15 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
     return dur, over, False
 
 
-def law_alone_reading(law, dt):
-    """The worst jerk reading of the output samples of the time law (s, v, t) alone, as
-    if the path were straight (sampled_jerk's stencil on s(t), held as the net holds it):
-    where the net's reading is above the limit and this is not, the path's curvature in
-    the stencil makes the excess; where this is too, the time law itself has it (a kink
-    JCON's windows left)."""
-    s, v, t = law
-    n = max(int(math.ceil(t[-1] / dt - 1e-6)), 1)
-    ss = eval_hermite(t, s, v, np.minimum(np.arange(n + 1) * dt, t[-1]))[0]
-    pad = pad_rows(dt)
-    P = np.zeros((n + 1 + 2 * pad, 3))
-    P[:, 0] = np.concatenate([np.full(pad, ss[0]), ss, np.full(pad, ss[-1])])
-    jt, j1 = check_reading(P, dt)
-    h = stride(dt)
-    rows = np.arange(2 * h, len(P) - 2 * h)
-    k = rows - pad
-    # held() per sample only where its share rule applies (within 2H of an end)
-    plain = (k < 0) | (k > n) | ((k * dt >= 2 * h * dt) & ((n - k) * dt >= 2 * h * dt))
-    worst = float(np.max(np.maximum(jt[rows[plain]], j1[rows[plain]] / (1 + ONE_SAMPLE_TOL)),
-                         initial=0.0))
-    return max([worst] + [held(jt[r], j1[r], r - pad, n, dt) for r in rows[~plain]])
+def law_alone_reading(law, quantum, limit):
+    """(samples over ``limit``, worst reading) of the net's own jerk reading
+    (safety_net.jerk_reading) of the time law (s, v, t) on a straight line of its length:
+    where the net's reading on the path is above the limit and this is not, the path's
+    curvature in the stencil makes the excess; where this is too, the time law itself has
+    it (a kink JCON's windows left)."""
+    line = geom_of(fit_geometry(np.array([[0.0, 0.0, 0.0], [law[0][-1], 0.0, 0.0]]),
+                                np.array([0, 2])))
+    return sn.jerk_reading(line, 0, 2, law, quantum, limit)
 
 
 def plan_one(tm, rows, geom, phys, steps, task, info):
@@ -239,7 +225,8 @@ def plan_chunk(tm, sub, cfg, quantum, records, jcon_tol=JCON_TOL):
         task = Task(a, b, x_env, sh.lifted(x_acon[a:b], x_env[a:b]))
         info = {}
         dur, left, over, fell = plan_one(tm, rows, g, phys, steps, task, info)
-        records.append({"cpu": clock() - t0 - info.get("diagnosis_cpu", 0.0), "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
+        cpu = clock() - t0 - info.get("diagnosis_cpu", 0.0)
+        records.append({"cpu": cpu, "dur": float(dur), "len": float(g.s[b - 1] - g.s[a]),
                         "pts": b - a, "left": int(left), "over": int(over), "fell": bool(fell), **info,
                         "stages": dict(tm.sub)})
 
@@ -285,7 +272,7 @@ def first_laws_over(recs):
         if not rs:
             continue
         w = np.array([r["first_worst"] for r in rs])
-        alone = sum(1 for r in rs if r["first_law_alone"] > 1.0)
+        alone = sum(1 for r in rs if r["first_law_alone_over"] > 0)
         q = np.percentile(w, [10, 50, 90])
         print(f"  {name:<18} {len(rs):>6} laws, CPU {sum(r['cpu'] for r in rs):>6.2f} s; "
               f"worst / limit 10/50/90 %: {q[0]:.3f} {q[1]:.3f} {q[2]:.3f}; "
