@@ -7,7 +7,7 @@ Runs the front end and PATHSPLIT as ``cdpr-plan`` does, then plans the streamed 
 (geometry, bounds, VCON, ACON) timed as they are, and every subpath through a Python
 copy of driver._plan_one whose steps call the same compiled kernels (shape's AREST,
 JCON, secondary technique; the planner's check and its repairs; the safety net's jerk
-reading, stretch, reshapes and S-curves), each timed. Per subpath it records its cost,
+reading, slowing near the excess, stretch, reshapes and S-curves), each timed. Per subpath it records its cost,
 print time, length and outcome, and prints the time per stage, per outcome class (and
 whether JCON left windows on the first law), the share of the costliest 1 % / 10 % of
 subpaths, the first laws whose samples read above the jerk limit (how far, and whether the
@@ -114,14 +114,14 @@ def best_reshape(tm, rows, geom, phys, steps, task, dur, best, info):
     return best
 
 
-def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
+def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, left, info):
     """safety_net.safety_net, step by step: (duration, still over, fell back)."""
     limit = phys.jerk * (1.0 + SAMPLED_JERK_TOL)
     a, b = task.a, task.b
-    over, worst = reading
+    over, worst, span = reading
     if over < 0:
-        over, worst = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law,
-                             steps.quantum, limit)
+        over, worst, span = tm.run("net.first_reading", sn.jerk_reading, geom, a, b, law,
+                                   steps.quantum, limit)
     if over == 0 and kind != sh.SCURVE_FOR_WINDOWS:
         return dur, 0, False
     info["net_entered"] = 1
@@ -136,8 +136,14 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, info):
         best_d = best_reshape(tm, rows, geom, phys, steps, task, dur, (None, None, None, dur),
                               info)[3]
         return best_d, 0, best_d < dur
+    cap = (1.0 + sn.STRETCH_TAKEN_UP_TO) * dur
+    if left == 0 and kind != sh.SCURVE_FOR_WINDOWS:
+        wd = tm.run("net.warp", sn._warp, geom, phys, steps, task, law, worst, span, cap)[3]
+        if wd < math.inf:
+            info["warp_ok"] = 1
+            return wd, 0, True
     _, _, sd = tm.run("net.stretch", sn._stretched, geom, phys, steps, task, law, worst)
-    if sd <= (1.0 + sn.STRETCH_TAKEN_UP_TO) * dur and kind != sh.SCURVE_FOR_WINDOWS:
+    if sd <= cap and kind != sh.SCURVE_FOR_WINDOWS:
         info["stretch_ok"] = 1
         return sd, 0, True
     _, _, _, best_d = best_reshape(tm, rows, geom, phys, steps, task, dur,
@@ -181,13 +187,14 @@ def plan_one(tm, rows, geom, phys, steps, task, info):
     info["rests_inside"] = bool(np.any(jv[1:-1] <= 1e-9))
     over = -1
     worst = 0.0
+    span = (math.inf, -math.inf)
     own_env = False
     for _ in range(steps.repair_rounds):
         T = jt[-1]
         if not np.isfinite(T) or T <= 0.0:
             break
-        _, _, _, bad_s, over, worst = tm.run("check", sn.checked, geom, phys, steps, task.a,
-                                             task.b, js, jv, jt)
+        _, _, _, bad_s, over, worst, span = tm.run("check", sn.checked, geom, phys, steps,
+                                                   task.a, task.b, js, jv, jt)
         if len(bad_s) == 0:
             break
         over = -1
@@ -203,7 +210,7 @@ def plan_one(tm, rows, geom, phys, steps, task, info):
         return -1.0, left, False
     sv, st, dur = sn.to_quantum(jv, jt, steps.quantum)
     dur, over, fell = safety(tm, rows, geom, phys, steps, task, (js, sv, st), dur,
-                             (over, worst), kind, info)
+                             (over, worst, span), kind, left, info)
     info["jcon_left_final"] = 0 if fell else left
     return dur, (0 if fell or over > 0 else left), over, fell
 
@@ -242,7 +249,9 @@ def outcome(r):
     if r.get("net_entered"):
         if r.get("shape_jcon_left"):
             base += ", windows left"
-        if r.get("stretch_ok"):
+        if r.get("warp_ok"):
+            base += " | net: slowed near the excess"
+        elif r.get("stretch_ok"):
             base += " | net: stretched"
         elif r.get("scurve_ok"):
             base += " | net: S-curve fallback"

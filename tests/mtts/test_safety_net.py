@@ -1,5 +1,7 @@
-"""The safety net's first candidate (safety_net._stretched): the law itself slowed
-uniformly in time until its output samples read within the jerk limit.
+"""The safety net's candidates: the law slowed near the samples that read over
+(safety_net._warp: a bump of slowness, analytic checks of its knots and times, and a
+kink mid-cruise slowed there alone), and the law itself slowed uniformly in time until
+its output samples read within the jerk limit (safety_net._stretched):
 
 A law the planner made (within every limit) is played 6 % faster: every jerk grows by
 1.06^3, so its samples read over the limit. Slowing it by the cube root of its worst
@@ -22,6 +24,7 @@ from cdpr_slice2traj.mtts.jcon import JCON_TOL, jcon
 from cdpr_slice2traj.mtts.kernel_args import Steps, Task, geom_of, physics_of, rows_of
 from cdpr_slice2traj.mtts.planner import plan_subpaths
 from cdpr_slice2traj.mtts.secondary import _use_secondary
+from cdpr_slice2traj.mtts.shape import SWEEPS
 from cdpr_slice2traj.mtts.timelaw import sample
 from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.mtts.verify import CHECK_TOL, sampled_jerk
@@ -51,7 +54,7 @@ def _read(geom, phys, task, law):
     """(samples over the jerk limit, worst reading) of law (s, v, t), the planner's way
     (safety_net.jerk_reading's kernel, called as test_sampled_jerk calls it: one compile)."""
     s, v, t = law
-    worst, over = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, task.a, task.b, t, s, v,
+    worst, over, _ = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, task.a, task.b, t, s, v,
                                Q, phys.jerk)
     return over, worst
 
@@ -219,3 +222,149 @@ def test_no_law_at_a_lower_jerk_beats_quickest(helpers, name, f, rate_hz):
         if name.startswith("line"):
             # a straight move's law is that S-curve: the bound is attained
             assert plan.duration_s[j] == pytest.approx(bound, abs=1e-12)
+
+
+def _smooth_law(V, t_up, t_cruise, kink_at, kink_mps, kink_s):
+    """A rest-to-rest law on a line: the speed rises to V over t_up s (a quintic
+    smoothstep: its jerk within the limit), cruises t_cruise s, and falls the same way;
+    at kink_at s into the cruise it steps up by kink_mps over kink_s s (an acceleration
+    that starts and ends at once: the only place its samples read over). Knots (s, v, t)
+    every Q, s integrated exactly from v."""
+    T = 2 * t_up + t_cruise
+    def speed(t):
+        x = np.clip(t / t_up, 0.0, 1.0)
+        y = np.clip((T - t) / t_up, 0.0, 1.0)
+        up = x ** 3 * (10 - 15 * x + 6 * x * x)
+        down = y ** 3 * (10 - 15 * y + 6 * y * y)
+        kink = kink_mps * np.clip((t - t_up - kink_at) / kink_s, 0.0, 1.0)
+        return (V + kink) * np.minimum(up, down)
+    fine = np.linspace(0.0, T, int(round(T / Q)) * 64 + 1)
+    vf = speed(fine)
+    sf = np.r_[0.0, np.cumsum(0.5 * (vf[1:] + vf[:-1]) * np.diff(fine))]
+    return sf[::64].copy(), vf[::64].copy(), fine[::64].copy()
+
+
+def _kinked(helpers, kink_mps):
+    """(plan, geom, phys, task, law) of a law with one kink mid-cruise on a straight line."""
+    cfg = helpers.make_config(LAVAL)
+    law = _smooth_law(0.05, 0.5, 1.5, 0.75, kink_mps, 0.02)
+    p0 = np.array([-0.05, 0.05, 5.0])
+    plan = plan_subpaths(helpers.subpaths_of([p0, p0 + [law[0][-1], 0.0, 0.0]], cfg), cfg,
+                         quantum_s=Q)
+    geom, phys = geom_of(plan.geom), _jerk_only(cfg)
+    a, b = int(plan.sub.offsets[0]), int(plan.sub.offsets[1])
+    assert geom.s[b - 1] - geom.s[a] == pytest.approx(law[0][-1], rel=1e-12)
+    x_env, _ = vcon(plan.bounds, plan.sub.offsets)
+    return plan, geom, phys, Task(a, b, x_env, x_env[a:b]), law
+
+
+@pytest.fixture(scope="module")
+def kinked(helpers):
+    """A kink that reads 1.14 x the limit."""
+    return _kinked(helpers, 0.0024)
+
+
+def test_the_bump_rises_and_falls_smoothly_and_integrates_to_its_area():
+    """_bump's w is 0, then 1 on [t0, t1], then 0, with value, slope and curvature
+    continuous at the ramps' ends; its area is the integral of w (scipy's quadrature),
+    and the whole bump's (t1 - t0) + ramp."""
+    from scipy.integrate import quad
+    t0, t1, ramp = 0.3, 0.45, 0.2
+    bump = sn._bump.py_func
+    for t in (-1.0, 0.05, 0.2, 0.3, 0.4, 0.5, 0.62, 0.9):
+        area = quad(lambda x: bump(x, t0, t1, ramp)[0], -1.0, t, points=[0.1, 0.3, 0.45, 0.65],
+                    epsabs=1e-13)[0]
+        assert bump(t, t0, t1, ramp)[1] == pytest.approx(area, abs=1e-12)
+    assert bump(2.0, t0, t1, ramp)[1] == pytest.approx(t1 - t0 + ramp, abs=1e-15)
+    # central differences across each edge (a cubic smoothstep's curvature would jump by
+    # 6 / ramp^2 = 150 there)
+    e = 1e-6
+    for edge in (t0 - ramp, t0, t1, t1 + ramp):
+        w = [bump(edge + d, t0, t1, ramp)[0] for d in (-e, 0.0, e)]
+        assert abs(w[2] - w[0]) / (2 * e) < 1e-6
+        assert abs(w[2] - 2 * w[1] + w[0]) / e ** 2 < 0.1
+
+
+def test_the_warped_law_is_the_law_off_the_ramps_and_k_times_slower_between_them(kinked):
+    """_warped keeps the law before the first ramp, slows it uniformly by K between the
+    ramps, shifts it by the time it gained after them, and on the ramps keeps s(t) of the
+    law at each knot's original time, its speed divided by k there: it lasts
+    (K - 1) (t1 - t0 + ramp) longer, and its knots on the ramps are at most dt / 2
+    apart."""
+    law = kinked[-1]
+    s, v, t = law
+    t0, t1, K, ramp = 0.9, 1.4, 1.3, 0.2
+    ws, wv, wt = sn._warped.py_func(law, t0, t1, K, ramp, Q)
+    assert wt[-1] == pytest.approx(t[-1] + (K - 1) * (t1 - t0 + ramp), abs=1e-12)
+    assert np.all(np.diff(wt) > 0) and np.all(np.diff(ws) >= 0)
+    tk = sn._warp_knots.py_func(t, t0, t1, ramp, Q)
+    assert np.isin(t, tk).all() and len(tk) == len(wt)
+    on_ramps = ((tk > t0 - ramp) & (tk < t0)) | ((tk > t1) & (tk < t1 + ramp))
+    assert np.diff(tk)[on_ramps[1:] & on_ramps[:-1]].max() <= 0.5 * Q + 1e-12
+    before = tk <= t0 - ramp
+    between = (tk >= t0) & (tk <= t1)
+    after = tk >= t1 + ramp
+    own = np.searchsorted(t, tk)
+    law_s, law_v = sample((t, s, v), tk)[:2]
+    np.testing.assert_array_equal(wt[before], tk[before])
+    np.testing.assert_allclose(wv[before], law_v[before], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.diff(wt[between]), K * np.diff(tk[between]), rtol=1e-9)
+    np.testing.assert_allclose(wv[between], law_v[between] / K, rtol=1e-12)
+    np.testing.assert_allclose(wt[after] - tk[after], (K - 1) * (t1 - t0 + ramp), rtol=1e-12)
+    np.testing.assert_allclose(wv[after], law_v[after], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(ws, law_s, rtol=0, atol=1e-15)
+    assert np.array_equal(ws[np.isin(tk, t)], s[own[np.isin(tk, t)]])
+
+
+def test_a_kink_mid_cruise_is_slowed_where_it_is_and_nowhere_else(kinked):
+    """A law whose only excess is a kink in its cruise: the warp reads within the limit
+    (the planner's reading and docs/model.md's written out), is shorter than the uniform
+    stretch, and is the law itself up to a ramp before the kink."""
+    plan, geom, phys, task, law = kinked
+    s, v, t = law
+    over, worst, span = sn.jerk_reading(geom, task.a, task.b, law, Q, phys.jerk)
+    kink = 0.5 + 0.75
+    assert over > 0 and worst > 1.1 * phys.jerk
+    assert kink - 0.006 <= span[0] <= span[1] <= kink + 0.02 + 0.006
+    steps = Steps(Q, Q, JCON_TOL, 3)
+    dur = t[-1]
+    ws, wv, wt, wd = sn._warp(geom, phys, steps, task, law, worst, span,
+                              (1 + sn.STRETCH_TAKEN_UP_TO) * dur)
+    assert dur < wd <= (1 + sn.STRETCH_TAKEN_UP_TO) * dur
+    assert abs(wd / Q - round(wd / Q)) < 1e-9
+    assert sn.jerk_reading(geom, task.a, task.b, (ws, wv, wt), Q, phys.jerk)[0] == 0
+    assert team_reading(_positions(plan, (ws, wv, wt)), Q).max() <= phys.jerk * (1 + 1e-9)
+    # slowed near the kink alone: up to the first ramp, the law's own knots, stretched
+    # uniformly to whole quanta (by under a quantum)
+    first = span[0] - sn.WARP_REACH_S - sn.WARP_RAMP_S[0]
+    n = int(np.sum(t < first))
+    assert n > 0.4 * len(t)
+    r = wt[n - 1] / t[n - 1]
+    assert 1.0 <= r <= 1.0 + Q / wt[-1]
+    np.testing.assert_array_equal(ws[:n], s[:n])
+    np.testing.assert_allclose(wt[:n], t[:n] * r, rtol=1e-12)
+    np.testing.assert_allclose(wv[:n], v[:n] / r, rtol=1e-12, atol=1e-15)
+    _, _, sd = sn._stretched.py_func(geom, phys, steps, task, law, worst)
+    assert wd < sd
+
+
+def test_the_net_slows_near_the_excess_only_where_jcon_left_no_windows(helpers):
+    """For a kink mild enough that the uniform stretch costs under STRETCH_TAKEN_UP_TO,
+    safety_net takes the warp where JCON left no windows (shorter still), and the
+    stretch where it left some (a kink JCON left is one a re-plan at a lower jerk may
+    remove)."""
+    plan, geom, phys, task, law = _kinked(helpers, 0.0021)
+    steps = Steps(Q, Q, JCON_TOL, 3)
+    dur = law[2][-1]
+    over, worst, span = sn.jerk_reading(geom, task.a, task.b, law, Q, phys.jerk)
+    assert over > 0
+    warp = sn._warp(geom, phys, steps, task, law, worst, span, (1 + sn.STRETCH_TAKEN_UP_TO) * dur)
+    stretch = sn._stretched(geom, phys, steps, task, law, worst)
+    assert warp[3] < stretch[2] <= (1 + sn.STRETCH_TAKEN_UP_TO) * dur
+    for left, want in ((0, warp[1:]), (1, stretch)):
+        _, fv, ft, d, still, fell = sn.safety_net.py_func(
+            rows_of(plan.bounds), geom, phys, steps, task, law, dur, (-1, 0.0, (np.inf, -np.inf)),
+            SWEEPS, left)
+        assert fell and still == 0 and d == want[2]
+        np.testing.assert_array_equal(fv, want[0])
+        np.testing.assert_array_equal(ft, want[1])

@@ -141,7 +141,7 @@ def test_the_planners_reading_is_the_teams(helpers):
     g = p.geom
     a, b = int(p.sub.offsets[0]), int(p.sub.offsets[1])
     t_law, s, v = p.law(0)
-    worst, over = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 50.0)
+    worst, over, _ = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 50.0)
     assert over == 0
     assert worst == pytest.approx(worst_check, abs=2.0)   # the 1-sample reading: 1 nm noise
 

@@ -55,7 +55,7 @@ def _both(cfg, plan, amax):
     lo, hi = cfg.cable_tension_bounds_npkg()
     args = (cfg.anchors(), cfg.robot.gravity_mps2, lo, hi, amax, 2.0, 0.0)
     # every sample the check evaluates, its excess kept
-    ss, ex, worst, _ = verify._read_samples(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law,
+    ss, ex, worst, _, _ = verify._read_samples(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s_law,
                                             v_law, DT, *args, np.inf, True)
     K = int(round(t_law[-1] / DT)) + 1
     pad, h = pad_rows(DT), stride(DT)
@@ -112,5 +112,5 @@ def test_windows_read_what_one_window_reads(slow, monkeypatch, window):
         many = verify._read_samples.py_func(*args, every)
         monkeypatch.undo()
         assert np.array_equal(one[0], many[0]) and np.array_equal(one[1], many[1])
-        assert (one[2], one[3]) == (many[2], many[3])
+        assert (one[2], one[3], one[4]) == (many[2], many[3], many[4])
         assert len(one[0]) > 0 and one[3] > 0

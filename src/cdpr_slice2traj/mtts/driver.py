@@ -87,6 +87,7 @@ def _plan_one(rows, geom, phys, steps, task, record):
     js, jv, jt, left, ms, mv, kind = shape(rows, geom.s, task, phys.jerk, steps, record)
     over = -1
     worst = 0.0
+    span = (np.inf, -np.inf)
     repairs = 0
     # the chunk's envelope is copied only when a repair lowers it (a copy per subpath
     # would move the whole chunk's array 10^4 times)
@@ -95,7 +96,8 @@ def _plan_one(rows, geom, phys, steps, task, record):
         T = jt[-1]
         if not np.isfinite(T) or T <= 0.0:
             break
-        _, _, _, bad_s, over, worst = checked(geom, phys, steps, task.a, task.b, js, jv, jt)
+        _, _, _, bad_s, over, worst, span = checked(geom, phys, steps, task.a, task.b, js, jv,
+                                                    jt)
         if len(bad_s) == 0:
             break
         over = -1
@@ -110,7 +112,7 @@ def _plan_one(rows, geom, phys, steps, task, record):
         return js, jv, jt, -1.0, left, 0, repairs, False, ms, mv
     sv, st, dur = to_quantum(jv, jt, steps.quantum)
     fs, fv, ft, dur, over, fell = safety_net(rows, geom, phys, steps, task, (js, sv, st), dur,
-                                             (over, worst), kind)
+                                             (over, worst, span), kind, left)
     # a law the net replaced has no windows; one still over counts its samples
     windows = 0 if fell or over > 0 else left
     return fs, fv, ft, dur, windows, over, repairs, fell, ms, mv

@@ -73,24 +73,26 @@ def output_check(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, a
     """excess and the tangential jerk reading (sampled_jerk.py) of one output profile from
     one evaluation of its samples: the profile lasts a whole number n of steps dt, its
     samples are k dt, k = 0 .. n. Returns (s, excess of the samples exceeding a limit,
-    samples whose jerk reads above ``jerk_limit``, the worst jerk reading)."""
+    samples whose jerk reads above ``jerk_limit``, the worst jerk reading, the times of the
+    first and last of those samples)."""
     # np.bool_ (here and below), as the tests pass it from Python: a literal False would
     # compile the whole check once more for them
-    ss, ex, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
-                                    dt, anchors, gravity, tau_min, tau_max, amax, vmax, rel_tol,
-                                    jerk_limit, np.bool_(False))
-    return ss, ex, over, worst
+    ss, ex, worst, over, span = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law,
+                                              v_law, dt, anchors, gravity, tau_min, tau_max, amax,
+                                              vmax, rel_tol, jerk_limit, np.bool_(False))
+    return ss, ex, over, worst, span
 
 
 @nb.njit(cache=True, inline="always")
 def sampled_jerk(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, jerk_limit):
-    """(worst reading, samples over ``jerk_limit``) of the tangential jerk of the profile's
-    output samples, from the sample before its start to the one after its end."""
-    _, _, worst, over = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
+    """(worst reading, samples over ``jerk_limit``, the times of the first and last of
+    them) of the tangential jerk of the profile's output samples, from the sample before
+    its start to the one after its end."""
+    _, _, worst, over, span = _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law,
                                       dt, np.zeros((3, 3)), 0.0, np.full(3, -np.inf),
                                       np.full(3, np.inf), np.inf, np.inf, 0.0, jerk_limit,
                                       np.bool_(False))
-    return worst, over
+    return worst, over, span
 
 
 # on a piece of constant speed (a cruise) every quantity the check reads is a smooth
@@ -176,7 +178,8 @@ def _sample_of(widx, lo, m, last, c):
 def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, anchors,
                   gravity, tau_min, tau_max, amax, vmax, rel_tol, jerk_limit, every):
     """(s, excess of the samples exceeding a limit (every sample with ``every``), worst
-    jerk reading, samples over jerk_limit) of the profile's samples k dt, k = 0 .. n (those
+    jerk reading, samples over jerk_limit, (times of the first and last of them: inf, -inf
+    if none)) of the profile's samples k dt, k = 0 .. n (those
     _checked_samples gives), padded with rest on both sides for the reading. Read
     READ_WINDOW rows at a time, each window's sample indices found as it is read: a
     subpath (a spiral vase) can last hours."""
@@ -194,6 +197,8 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
     rows = m + 2 * pad          # the evaluated samples with pad rest rows on each side
     worst = 0.0
     over = 0
+    t_first = np.inf
+    t_last = -np.inf
     out_s, out_ex = np.empty(0), np.empty(0)
     w = 0
     # the readings of rows 1 .. rows - 2 (the samples 2h before the first to 2h after
@@ -220,17 +225,20 @@ def _read_samples(points, u_knots, s_knots, d2u, a, b, t_law, s_law, v_law, dt, 
             if (_sample_of(widx, lo, m, last, q + 2 * h)
                     - _sample_of(widx, lo, m, last, q - 2 * h) != 4 * h):
                 continue
-            reading = held(jt[r - w0], j1[r - w0], _sample_of(widx, lo, m, last, q), n, dt)
+            k = _sample_of(widx, lo, m, last, q)
+            reading = held(jt[r - w0], j1[r - w0], k, n, dt)
             worst = max(worst, reading)
             if reading > jerk_limit:
                 over += 1
+                t_first = min(t_first, k * dt)
+                t_last = max(t_last, k * dt)
         # the window's own samples
         e0, e1 = max(r0 - pad, 0), min(r1 - pad, m)
         keep = np.arange(e0, e1) if every else e0 + np.flatnonzero(ex[e0 - lo:e1 - lo] > 0.0)
         out_s = _put(out_s, w, sel_s[keep - lo])
         out_ex = _put(out_ex, w, ex[keep - lo])
         w += len(keep)
-    return out_s[:w], out_ex[:w], worst, over
+    return out_s[:w], out_ex[:w], worst, over, (t_first, t_last)
 
 
 @nb.njit(cache=True, inline="always")
