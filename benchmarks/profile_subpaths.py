@@ -143,11 +143,17 @@ def safety(tm, rows, geom, phys, steps, task, law, dur, reading, kind, left, inf
             info["warp_ok"] = 1
             return wd, 0, True
     _, _, sd = tm.run("net.stretch", sn._stretched, geom, phys, steps, task, law, worst)
+    best = sd
+    if left > 0 and kind != sh.SCURVE_FOR_WINDOWS:
+        wd = tm.run("net.warp", sn._warp, geom, phys, steps, task, law, worst, span, sd)[3]
+        if wd < sd:
+            info["warp_best"] = 1
+            best = wd
     if sd <= cap and kind != sh.SCURVE_FOR_WINDOWS:
-        info["stretch_ok"] = 1
-        return sd, 0, True
+        info["warp_ok" if best < sd else "stretch_ok"] = 1
+        return best, 0, True
     _, _, _, best_d = best_reshape(tm, rows, geom, phys, steps, task, dur,
-                                   (None, None, None, sd), info)
+                                   (None, None, None, best), info)
     L = geom.s[b - 1] - geom.s[a]
     for f in sn.FALLBACK_JERK:
         ss, sv, st = tm.run("net.scurve", secondary, rows.A, rows.B, rows.C, rows.Q, rows.R,
@@ -259,6 +265,8 @@ def outcome(r):
             base += " | net: reshape fallback"
         elif r.get("net_windows"):
             base += " | net: no re-plan beat it"
+        elif r["fell"] and r.get("warp_best"):
+            base += " | net: slowed near the excess, after the re-plans"
         elif r["fell"]:
             base += " | net: stretched, after the re-plans"
         else:

@@ -348,11 +348,10 @@ def test_a_kink_mid_cruise_is_slowed_where_it_is_and_nowhere_else(kinked):
     assert wd < sd
 
 
-def test_the_net_slows_near_the_excess_only_where_jcon_left_no_windows(helpers):
+def test_the_net_takes_the_law_slowed_near_its_excess_where_it_beats_the_stretch(helpers):
     """For a kink mild enough that the uniform stretch costs under STRETCH_TAKEN_UP_TO,
-    safety_net takes the warp where JCON left no windows (shorter still), and the
-    stretch where it left some (a kink JCON left is one a re-plan at a lower jerk may
-    remove)."""
+    safety_net returns the warp, which is shorter still: tried first where JCON left no
+    windows, and after the stretch (which it must beat) where it left some."""
     plan, geom, phys, task, law = _kinked(helpers, 0.0021)
     steps = Steps(Q, Q, JCON_TOL, 3)
     dur = law[2][-1]
@@ -361,10 +360,10 @@ def test_the_net_slows_near_the_excess_only_where_jcon_left_no_windows(helpers):
     warp = sn._warp(geom, phys, steps, task, law, worst, span, (1 + sn.STRETCH_TAKEN_UP_TO) * dur)
     stretch = sn._stretched(geom, phys, steps, task, law, worst)
     assert warp[3] < stretch[2] <= (1 + sn.STRETCH_TAKEN_UP_TO) * dur
-    for left, want in ((0, warp[1:]), (1, stretch)):
+    for left in (0, 1):
         _, fv, ft, d, still, fell = sn.safety_net.py_func(
             rows_of(plan.bounds), geom, phys, steps, task, law, dur, (-1, 0.0, (np.inf, -np.inf)),
             SWEEPS, left)
-        assert fell and still == 0 and d == want[2]
-        np.testing.assert_array_equal(fv, want[0])
-        np.testing.assert_array_equal(ft, want[1])
+        assert fell and still == 0 and d == warp[3]
+        np.testing.assert_array_equal(fv, warp[1])
+        np.testing.assert_array_equal(ft, warp[2])

@@ -42,10 +42,13 @@ STRETCH_TAKEN_UP_TO = 0.02
 # on each side (a quintic smoothstep, so the speed's slope and curvature stay
 # continuous), K tried as the stretch tries its k. It is taken where it costs at most
 # STRETCH_TAKEN_UP_TO (on the vase: 1,126 of 1,136 such laws, and the print 3.8 s
-# shorter). The slowing k(t) adds -v k' / k^3 to the acceleration on the ramps, which a
-# law riding a limit may not have room for: a longer ramp adds less
+# shorter). Where JCON left windows it is a candidate after the stretch, which it must
+# beat: a re-plan at a lower jerk may remove the kink, and is often faster than the law
+# itself (on the vase the print is 4.3 s shorter for it). The slowing k(t) adds
+# -v k' / k^3 to the acceleration on the ramps, which a law riding a limit may not have
+# room for: a longer ramp adds less
 WARP_REACH_S = 0.01
-WARP_RAMP_S = (0.2, 0.5, 1.0)
+WARP_RAMP_S = (0.2, 0.5, 1.0, 2.0, 4.0)
 # then AREST and JCON again at these fractions of the jerk limit (near rest on a curl of
 # the path the check's |p'''| holds curvature terms that grow with the jerk squared), then
 # the S-curve at these
@@ -322,7 +325,8 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind, left):
     output check reads the tangential jerk (sampled_jerk.py). Where it exceeds the limit
     and JCON left no windows, the law slowed around the samples that read over (_warp)
     if that costs at most STRETCH_TAKEN_UP_TO; otherwise the fastest of the candidates
-    that read within it: the law slowed uniformly (_stretched), AREST + JCON again at a lower jerk
+    that read within it: the law slowed uniformly (_stretched), or, with windows left,
+    around those samples, AREST + JCON again at a lower jerk
     (RESHAPE_JERK; kept only if the planner's check of speed, acceleration and tensions
     passes too), and the secondary technique's jerk-limited S-curve (within every limit
     by construction) at the limit or lower (FALLBACK_JERK: the first that reads within).
@@ -352,10 +356,15 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind, left):
         if wd < np.inf:
             return ws, wv, wt, wd, 0, True
     sv, st, sd = _stretched(geom, phys, steps, task, law, worst)
+    best = (js, sv, st, sd)
+    if left > 0 and kind != SCURVE_FOR_WINDOWS:
+        # the kinks JCON left: slowed near them, a candidate that must beat the stretch
+        ws, wv, wt, wd = _warp(geom, phys, steps, task, law, worst, span, sd)
+        if wd < sd:
+            best = (ws, wv, wt, wd)
     if sd <= cap and kind != SCURVE_FOR_WINDOWS:
-        return js, sv, st, sd, 0, True
-    best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur,
-                                                   (js, sv, st, sd))
+        return best[0], best[1], best[2], best[3], 0, True
+    best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur, best)
     L = geom.s[b - 1] - geom.s[a]
     for f in FALLBACK_JERK:
         ss, sv, st = secondary(rows.A, rows.B, rows.C, rows.Q, rows.R, a, b, L, task.env,
