@@ -41,7 +41,7 @@ STRETCH_TAKEN_UP_TO = 0.02
 # (the reading's stencil spans 4 ms on each side), K reached over a ramp of WARP_RAMP_S
 # on each side (a quintic smoothstep, so the speed's slope and curvature stay
 # continuous), K tried as the stretch tries its k. It is taken where it costs at most
-# STRETCH_TAKEN_UP_TO (on the vase: 1,126 of 1,136 such laws, and the print 3.8 s
+# STRETCH_TAKEN_UP_TO (on the vase: 1,125 of 1,136 such laws, and the print 3.8 s
 # shorter). Where JCON left windows it is a candidate after the stretch, which it must
 # beat: a re-plan at a lower jerk may remove the kink, and is often faster than the law
 # itself (on the vase the print is 4.3 s shorter for it). The slowing k(t) adds
