@@ -15,7 +15,8 @@ time law alone reads so: a kink JCON's windows left, not the path's curvature in
 reading's stencil), and the subpaths whose first law comes to rest between its ends (a
 sweep that stalled). Each kernel call from Python costs a few
 microseconds of argument unboxing more than in the compiled loop; the durations match
-the driver's (with --reference the sum is printed beside plan_subpaths' own).
+the driver's (with --reference the sum is printed beside plan_subpaths' own). Time spent
+in numba's compiles (an empty or stale cache) is left out of every figure and printed.
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import numba.core.event as numba_event
 import numpy as np
 
 from cdpr_slice2traj import pipeline
@@ -44,7 +46,36 @@ from cdpr_slice2traj.mtts.verify import CHECK_TOL, planning_bounds
 from cdpr_slice2traj.mtts.vcon import vcon
 from cdpr_slice2traj.pipeline import toolpaths_from_gcode
 
-clock = time.process_time
+
+
+class CompileClock(numba_event.Listener):
+    """CPU seconds spent in numba's compiles (the outermost of nested ones; a cache load
+    is no compile): taken off every figure, so that the call that compiles a kernel (the
+    first of its stage, in whichever subpath meets it first) counts only its run."""
+
+    def __init__(self):
+        self.seconds = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+
+    def on_start(self, event):
+        if self._depth == 0:
+            self._t0 = time.process_time()
+        self._depth += 1
+
+    def on_end(self, event):
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds += time.process_time() - self._t0
+
+
+COMPILES = CompileClock()
+numba_event.register("numba:compile", COMPILES)
+
+
+def clock():
+    """CPU seconds of this process, less those spent compiling."""
+    return time.process_time() - COMPILES.seconds
 
 
 class Timer:
@@ -301,7 +332,8 @@ def report(tm, recs, chunk_cpu, total_cpu, ref_dur):
     dur = np.array([r["dur"] for r in recs])
     print(f"\nsubpaths {len(recs)}, print time {dur.sum():.1f} s (plan_subpaths: {ref_dur:.1f} s, if --reference), "
           f"CPU {total_cpu:.2f} s = {total_cpu * 1e3 / dur.sum():.3f} ms/s "
-          f"(whole-chunk stages {chunk_cpu:.2f} s, per subpath {cpu.sum():.2f} s)")
+          f"(whole-chunk stages {chunk_cpu:.2f} s, per subpath {cpu.sum():.2f} s; "
+          f"{COMPILES.seconds:.2f} s of numba compiles not counted)")
     print(f"\n{'stage':<24} {'CPU s':>8} {'share':>6} {'calls':>8}")
     for name in sorted(tm.total, key=tm.total.get, reverse=True):
         print(f"{name:<24} {tm.total[name]:>8.2f} {tm.total[name] / total_cpu:>6.1%} "
