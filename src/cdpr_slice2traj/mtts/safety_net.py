@@ -351,17 +351,21 @@ def safety_net(rows, geom, phys, steps, task, law, dur, reading, kind, left):
         best = _best_reshape(rows, geom, phys, steps, task, dur, (js, jv, jt, dur))
         return best[0], best[1], best[2], best[3], 0, best[3] < dur
     cap = (1.0 + STRETCH_TAKEN_UP_TO) * dur
-    if left == 0 and kind != SCURVE_FOR_WINDOWS:
-        ws, wv, wt, wd = _warp(geom, phys, steps, task, law, worst, span, cap)
-        if wd < np.inf:
-            return ws, wv, wt, wd, 0, True
-    sv, st, sd = _stretched(geom, phys, steps, task, law, worst)
-    best = (js, sv, st, sd)
-    if left > 0 and kind != SCURVE_FOR_WINDOWS:
-        # the kinks JCON left: slowed near them, a candidate that must beat the stretch
-        ws, wv, wt, wd = _warp(geom, phys, steps, task, law, worst, span, sd)
-        if wd < sd:
-            best = (ws, wv, wt, wd)
+    ws, wv, wt, wd = js, jv, jt, np.inf
+    sv, st, sd = jv, jt, np.inf
+    # without JCON's windows the warp first (taken within cap), with them the stretch
+    # first, which the warp must beat (a kink JCON left is one a re-plan may remove); one
+    # call of each, as each is inlined with the whole check at every call
+    for stage in range(2):
+        if (stage == 0) == (left == 0):
+            if kind != SCURVE_FOR_WINDOWS:
+                ws, wv, wt, wd = _warp(geom, phys, steps, task, law, worst, span,
+                                       cap if left == 0 else sd)
+                if left == 0 and wd < np.inf:
+                    return ws, wv, wt, wd, 0, True
+        else:
+            sv, st, sd = _stretched(geom, phys, steps, task, law, worst)
+    best = (js, sv, st, sd) if sd <= wd else (ws, wv, wt, wd)
     if sd <= cap and kind != SCURVE_FOR_WINDOWS:
         return best[0], best[1], best[2], best[3], 0, True
     best_s, best_v, best_t, best_d = _best_reshape(rows, geom, phys, steps, task, dur, best)
