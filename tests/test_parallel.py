@@ -108,3 +108,27 @@ def test_the_pool_has_no_more_workers_than_chunks(tmp_path):
     for _ in pipeline._run_chunks(work, 4, _mark):
         workers.append(len(mp.active_children()))
     assert workers and max(workers) == 2, workers
+
+
+def test_a_chunk_is_let_go_once_it_is_planned(tmp_path):
+    """Neither the pool nor the serial loop keeps a chunk's arguments once its plan is
+    taken (a chunk can be a whole spiral vase's points): the weak reference to each is dead
+    by the time the plan of the chunk after it comes back (the pool's task handler may
+    hold the last one it sent)."""
+    import gc
+    import weakref
+    n = 8
+    for jobs in (1, 2):
+        refs = []
+
+        def chunk(k):
+            c = _Chunk(k)
+            refs.append(weakref.ref(c))
+            return c
+
+        work = ((chunk(k), str(tmp_path)) for k in range(n))
+        for k in pipeline._run_chunks(work, jobs, _mark):
+            gc.collect()
+            if k >= 1:
+                assert refs[k - 1]() is None, (jobs, k)
+

@@ -151,11 +151,11 @@ def _run_chunks(work, jobs, fn):
     this process."""
     work = iter(work)
     first = list(itertools.islice(work, max(jobs, 1)))     # no more workers than chunks
-    todo = itertools.chain(first, work)
-    if jobs > 1 and len(first) > 1:
+    n = len(first)
+    if jobs > 1 and n > 1:
         import multiprocessing as mp
         _warm_up(first[0], fn)
-        n = len(first)
+        todo = _taken(first, work)
         with mp.get_context("fork").Pool(n, initializer=_worker_init) as pool:
             pending = collections.deque(pool.apply_async(fn, (args,)) for args in
                                         itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
@@ -166,7 +166,16 @@ def _run_chunks(work, jobs, fn):
                     pending.append(pool.apply_async(fn, (nxt,)))
                 yield plan
     else:
-        yield from map(fn, todo)
+        yield from map(fn, _taken(first, work))
+
+
+def _taken(items: list, rest):
+    """The items, then rest; each item is removed from ``items`` as it is taken, so that
+    nothing here keeps a chunk (a view of its whole PATHSPLIT group) once it is planned."""
+    items.reverse()
+    while items:
+        yield items.pop()
+    yield from rest
 
 
 def _warm_up(args, fn):
@@ -258,12 +267,13 @@ def _plan_chunk(args):
 
 
 def _plan_chunk_light(args):
-    """A chunk's plan with its active limits and planning CPU time measured and its bounds
-    dropped (the largest arrays, not needed for sampling)."""
+    """A chunk's plan with its active limits and planning CPU time measured, its bounds
+    (the largest arrays) and its geometry's knot derivatives dropped: what sampling needs."""
     t0 = time.process_time()
     plan = _plan_chunk(args)
     active = active_limits(plan)
-    return dataclasses.replace(plan, bounds=None, active=active, cpu_s=time.process_time() - t0)
+    return dataclasses.replace(plan, bounds=None, geom=plan.geom.for_sampling(), active=active,
+                               cpu_s=time.process_time() - t0)
 
 
 def _ranges(sizes: np.ndarray, target: float):
@@ -378,9 +388,7 @@ def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
     for ci in np.unique(bd.cap_source[capped]):
         m = capped & (bd.cap_source == ci)
         out[CAP_NAMES[ci]] = out.get(CAP_NAMES[ci], 0.0) + float(seg[m].sum())
-    lhs = bd.A * u[:, None] + bd.B * x[:, None]
-    c = bd.C
-    near = (lhs >= c - rel * np.abs(c) - 1e-9) & np.isfinite(c)
+    near = _rows_near(bd, u, x, rel)
     for r, label in enumerate(bd.labels):
         if near[:, r].any():
             key = label.rsplit(" ", 1)[0] if label.startswith("cable") else label
@@ -392,6 +400,21 @@ def active_limits(plan: Plan, rel: float = 0.01) -> dict[str, float]:
         if m.any():
             out["acceleration"] = out.get("acceleration", 0.0) + float(seg[m].sum())
     return out
+
+
+def _rows_near(bd, u: np.ndarray, x: np.ndarray, rel: float) -> np.ndarray:
+    """(M, m) bool: where the profile (u, x (M,)) is within ``rel`` of each linear row's
+    limit; a block of points at a time, as whole-array temporaries would be (M, m) floats
+    each (a one-subpath spiral vase has 10^5-10^6 points)."""
+    from .mtts.bounds import BLOCK_POINTS
+    near = np.empty(bd.C.shape, bool)
+    with np.errstate(invalid="ignore"):         # an unlimited row (C = inf) is never near
+        for lo in range(0, len(near), BLOCK_POINTS):
+            hi = lo + BLOCK_POINTS
+            c = bd.C[lo:hi]
+            lhs = bd.A[lo:hi] * u[lo:hi, None] + bd.B[lo:hi] * x[lo:hi, None]
+            near[lo:hi] = (lhs >= c - rel * np.abs(c) - 1e-9) & np.isfinite(c)
+    return near
 
 
 def _profile_on_grid(plan: Plan) -> tuple[np.ndarray, np.ndarray]:

@@ -11,6 +11,7 @@ length per segment, Newton's method within it).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numba as nb
@@ -33,6 +34,11 @@ class Geometry:
     d2: np.ndarray
     u_m: np.ndarray
     d2u: np.ndarray
+
+    def for_sampling(self) -> "Geometry":
+        """The arcs alone, d1 and d2 None: what sampling a plan reads (eval_arcs: points_m,
+        u_m, s_m, d2u), a third less to hold while writing and to send from a worker."""
+        return dataclasses.replace(self, d1=None, d2=None)
 
     def d3(self) -> np.ndarray:
         """(M, 3) third derivative on the interval starting at each knot (0 at ends;
