@@ -1,6 +1,7 @@
 """What the pipeline keeps of a planned chunk: its active limits, read a block of points at
-a time, are those of the whole-array formula; the plan handed to the writers holds no
-bounds and no knot derivatives, and samples exactly as the full plan does."""
+a time, are those of the whole-array formula; a plan holds no knot derivatives (they
+serve the bounds alone), the one handed to the writers no bounds either, and it samples
+exactly as the full plan does."""
 from __future__ import annotations
 
 from pathlib import Path

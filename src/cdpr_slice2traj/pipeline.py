@@ -267,13 +267,12 @@ def _plan_chunk(args):
 
 
 def _plan_chunk_light(args):
-    """A chunk's plan with its active limits and planning CPU time measured, its bounds
-    (the largest arrays) and its geometry's knot derivatives dropped: what sampling needs."""
+    """A chunk's plan with its active limits and planning CPU time measured and its bounds
+    dropped (the largest arrays, not needed for sampling)."""
     t0 = time.process_time()
     plan = _plan_chunk(args)
     active = active_limits(plan)
-    return dataclasses.replace(plan, bounds=None, geom=plan.geom.for_sampling(), active=active,
-                               cpu_s=time.process_time() - t0)
+    return dataclasses.replace(plan, bounds=None, active=active, cpu_s=time.process_time() - t0)
 
 
 def _ranges(sizes: np.ndarray, target: float):

@@ -40,7 +40,7 @@ class Bounds:
     R: np.ndarray
     static_npkg: np.ndarray
     labels: tuple[str, ...]
-    cap_source: np.ndarray   # (M,) int index into CAP_NAMES of the binding cap
+    cap_source: np.ndarray   # (M,) int8 index into CAP_NAMES of the binding cap
 
 
 CAP_NAMES = ("none", "speed", "feedrate", "cable speed", "total jerk", "cable jerk")
@@ -244,7 +244,8 @@ def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: i
         caps.append(np.full(n_pts, np.inf))
     r1, r2 = r1[:n_pts], r2[:n_pts]
     cap_stack = np.vstack(caps)
-    arrays = {"xcap": cap_stack.min(axis=0), "cap_source": np.argmin(cap_stack, axis=0)}
+    arrays = {"xcap": cap_stack.min(axis=0),
+              "cap_source": np.argmin(cap_stack, axis=0).astype(np.int8)}
 
     nc = anchors.shape[0]
     if nc == 3:

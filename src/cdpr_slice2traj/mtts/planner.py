@@ -43,7 +43,8 @@ class Plan:
     """Planned subpaths. Profiles are ragged (s, v) polylines with their knot times t, the
     time law's (profile.py): rows prof_off[j]:prof_off[j+1].
 
-    duration_s (S,) per subpath (a whole number of steps); stages: per subpath a dict
+    geom: the arcs only (Geometry.for_sampling); duration_s (S,) per subpath (a whole
+    number of steps); stages: per subpath a dict
     stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: output samples still reading
     above the tangential-jerk limit (the safety net found no candidate that reads within
     it); jcon_windows_left: JCON windows left as they were where the output samples read
@@ -141,8 +142,7 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     of a subpath it finds an excess in; ``keep_stages``: fill ``Plan.stages``.
     """
     dt = cfg.planner.time_step_s
-    geom = fit_geometry(sub.points_m, sub.offsets)
-    bounds = planning_bounds(build_bounds(geom, sub.speed_cap_mps, cfg))
+    geom, bounds = _arcs_and_bounds(sub, cfg)
     x_env, bad = vcon(bounds, sub.offsets)
     if bad.any():
         raise _workspace_error(sub, bounds, bad, cfg)
@@ -168,6 +168,16 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     return Plan(sub, geom, bounds, prof_s, prof_v, prof_t, off, durations, dt, stages,
                 int(jerk_over), int(repaired), fallbacks=int(fallbacks),
                 jcon_windows_left=int(windows_left))
+
+
+def _arcs_and_bounds(sub: Subpaths, cfg: Config) -> tuple[Geometry, Bounds]:
+    """The subpaths' geometry and their bounds (with the planner's margins). The knot
+    derivatives serve the bounds alone: they are let go before the rest is planned (a
+    spiral vase's one subpath can have 10^6 points)."""
+    geom = fit_geometry(sub.points_m, sub.offsets)
+    bounds = build_bounds(geom, sub.speed_cap_mps, cfg)
+    geom = geom.for_sampling()
+    return geom, planning_bounds(bounds)
 
 
 def _stage_curve(t, s, v, dt):

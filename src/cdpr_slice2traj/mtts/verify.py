@@ -11,8 +11,6 @@ is exceeded the planner lowers its ceiling there and plans the subpath again
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numba as nb
 import numpy as np
 
@@ -41,17 +39,18 @@ ACCEL_MARGIN = 2e-4
 
 
 def planning_bounds(bounds):
-    """``bounds`` (bounds.Bounds) with the tension rows (the leading columns labelled
-    "tension ...") inside the band by the margins above (a point feasible at rest stays
-    so), and the acceleration norm ACCEL_MARGIN inside."""
-    C = bounds.C.copy()
+    """``bounds`` (bounds.Bounds, fresh from build_bounds: tightened in place) with the
+    tension rows (the leading columns labelled "tension ...") inside the band by the
+    margins above (a point feasible at rest stays so), and the acceleration norm
+    ACCEL_MARGIN inside. In place, a block of rows at a time: a copy, or whole-array
+    temporaries, would double the largest arrays while they are made."""
+    C, R = bounds.C, bounds.R
     n = sum(1 for label in bounds.labels if label.startswith("tension"))
-    # a block of rows at a time: whole-array temporaries would be (M, n) each
     for lo in range(0, len(C), BLOCK_POINTS):
         t = C[lo:lo + BLOCK_POINTS, :n]
         t -= np.minimum(TENSION_MARGIN_NPKG, TENSION_MARGIN_REL * np.maximum(t, 0.0))
-    R = bounds.R * (1.0 - ACCEL_MARGIN) ** 2
-    return dataclasses.replace(bounds, C=np.ascontiguousarray(C), R=R)
+    R *= (1.0 - ACCEL_MARGIN) ** 2
+    return bounds
 
 
 @nb.njit(cache=True, inline="always")
