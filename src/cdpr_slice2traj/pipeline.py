@@ -11,6 +11,7 @@ from __future__ import annotations
 import array
 import collections
 import dataclasses
+import functools
 import hashlib
 import itertools
 import math
@@ -160,6 +161,8 @@ def _run_chunks(work, jobs, fn):
             pending = collections.deque(pool.apply_async(fn, (args,)) for args in
                                         itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
             while pending:
+                if not pending[0].ready():
+                    _trim_heap()
                 plan = pending.popleft().get()
                 nxt = next(todo, None)
                 if nxt is not None:
@@ -167,6 +170,26 @@ def _run_chunks(work, jobs, fn):
                 yield plan
     else:
         yield from map(fn, _taken(first, work))
+
+
+@functools.cache
+def _malloc_trim():
+    """glibc's malloc_trim, or None (another C library)."""
+    import ctypes
+    try:
+        return ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+def _trim_heap():
+    """Give the heap's free pages back to the system while this process waits for a
+    worker: a plan it receives is read whole and then unpickled (two copies, in fresh
+    pages), and would otherwise come on top of what the chunks before it left free (a
+    long subpath's plan is tens of MiB)."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
 
 
 def _taken(items: list, rest):
