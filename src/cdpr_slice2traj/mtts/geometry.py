@@ -22,7 +22,8 @@ import numpy as np
 class Geometry:
     """Spline data at the knots, ragged like the subpaths.
 
-    s_m (M,) arc length from 0 at each subpath start; d1 (M, 3) dp/ds; d2 (M, 3) d2p/ds2;
+    s_m (M,) arc length from 0 at each subpath start; d1 (M, 3) dp/ds; d2 (M, 3) d2p/ds2
+    (both None in a plan's geometry: for_sampling);
     points_m (M, 3); u_m (M,) the spline's chord-length knots; d2u (M, 3) its knot second
     derivatives d2p/du2.
     """
@@ -36,8 +37,9 @@ class Geometry:
     d2u: np.ndarray
 
     def for_sampling(self) -> "Geometry":
-        """The arcs alone, d1 and d2 None: what sampling a plan reads (eval_arcs: points_m,
-        u_m, s_m, d2u), a third less to hold while writing and to send from a worker."""
+        """The arcs alone, d1 and d2 None: all the planner reads once the bounds are built
+        from them, and all the writers read (eval_arcs: points_m, u_m, s_m, d2u); a third
+        less to hold while planning and writing, and to send from a worker."""
         return dataclasses.replace(self, d1=None, d2=None)
 
     def d3(self) -> np.ndarray:
