@@ -137,6 +137,21 @@ def _reading(geom, phys, steps, task, law):
 
 
 @nb.njit(cache=True, inline="always")
+def _next_factor(k_last, reading, aim, power):
+    """The next slowing factor of a law read at ``reading`` when slowed by ``k_last``:
+    the one at which a reading falling as k^-power lands on ``aim``."""
+    return k_last * max(reading / aim, 1.0) ** (1.0 / power) * (1.0 + 1e-6)
+
+
+@nb.njit(cache=True, inline="always")
+def _power_of(last, reading, k, k_last):
+    """The power p (within STRETCH_POWER) of the fall of the reading from ``last`` at
+    the factor k_last to ``reading`` at k."""
+    return min(max(np.log(last / reading) / np.log(k / k_last), STRETCH_POWER[0]),
+               STRETCH_POWER[1])
+
+
+@nb.njit(cache=True, inline="always")
 def _stretched(geom, phys, steps, task, law, worst):
     """The law (s, v, t; whole quanta) with its worst jerk reading ``worst`` slowed
     uniformly until it passes (STRETCH_TRIES times at most): (v, t, duration) (duration
@@ -147,14 +162,13 @@ def _stretched(geom, phys, steps, task, law, worst):
     k_last = 1.0
     power = STRETCH_POWER[1]
     for _ in range(STRETCH_TRIES):
-        k = k_last * max(worst / aim, 1.0) ** (1.0 / power) * (1.0 + 1e-6)
+        k = _next_factor(k_last, worst, aim, power)
         sv, st, d, ok, reading = _reading(geom, phys, steps, task, (js, jv / k, jt * k))
         if ok:
             return sv, st, d
         k_got = d / jt[-1]      # the stretch the quanta gave
         if reading < worst and k_got > k_last:
-            power = min(max(np.log(worst / reading) / np.log(k_got / k_last),
-                            STRETCH_POWER[0]), STRETCH_POWER[1])
+            power = _power_of(worst, reading, k_got, k_last)
         k_last = k_got
         worst = reading
     return jv, jt, np.inf
@@ -258,7 +272,7 @@ def _warp(geom, phys, steps, task, law, worst, span, cap):
         last = worst
         power = STRETCH_POWER[1]
         for _ in range(STRETCH_TRIES):
-            K = K_last * max(last / aim, 1.0) ** (1.0 / power) * (1.0 + 1e-6)
+            K = _next_factor(K_last, last, aim, power)
             ws, wv, wt = _warped(law, t0, t1, K, ramp, steps.dt)
             if np.ceil(wt[-1] / steps.quantum - 1e-9) * steps.quantum > cap:
                 if K_last == 1.0:
@@ -270,8 +284,7 @@ def _warp(geom, phys, steps, task, law, worst, span, cap):
             if reading <= limit:
                 break
             if reading < last:
-                power = min(max(np.log(last / reading) / np.log(K / K_last),
-                                STRETCH_POWER[0]), STRETCH_POWER[1])
+                power = _power_of(last, reading, K, K_last)
             K_last = K
             last = reading
     return law[0], law[1], law[2], np.inf
