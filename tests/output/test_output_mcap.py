@@ -239,6 +239,37 @@ def test_periodic_messages_are_what_protobuf_writes(start):
         assert payload == msg.SerializeToString()
 
 
+def _protobuf_path_scene(path_id, kind, pts, t):
+    from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from cdpr_slice2traj.output.mcap.messages import FEATURE_COLORS
+    scene = SceneUpdate()
+    ent = scene.entities.add(frame_id="world", id=f"path/{path_id}")
+    ent.timestamp.seconds, ent.timestamp.nanos = divmod(t, 10**9)
+    ent.metadata.add(key="feature", value=("boundary", "fill", "travel")[kind])
+    line = ent.lines.add(type=LinePrimitive.LINE_STRIP, thickness=1.5, scale_invariant=True)
+    line.pose.orientation.w = 1.0
+    line.color.r, line.color.g, line.color.b, line.color.a = FEATURE_COLORS[kind]
+    for x, y, z in pts.tolist():
+        line.points.add(x=x, y=y, z=z)
+    return scene.SerializeToString()
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 40_000])
+def test_path_messages_are_what_protobuf_writes(n):
+    """Paths of every length (past the encoder's block of points), with coordinates that
+    are +0.0 (which proto3 leaves out), -0.0 (which it writes) and of every size."""
+    from cdpr_slice2traj.output.mcap.messages import path_scene
+    rng = np.random.default_rng(n)
+    pts = rng.normal(0, 1, (n, 3)) * 10.0 ** rng.integers(-12, 4, (n, 3))
+    pts[rng.random((n, 3)) < 0.2] = 0.0
+    pts[rng.random((n, 3)) < 0.05] = -0.0
+    if n:
+        pts[0] = 0.0
+    for path_id, kind, t in ((0, 0, 0), (7, 1, 10**9), (123_456, 2, START)):
+        assert path_scene(path_id, kind, pts, t) == _protobuf_path_scene(path_id, kind, pts, t)
+
+
 def _repeated(field):
     return field.is_repeated if hasattr(field, "is_repeated") else field.label == 3
 
@@ -271,6 +302,33 @@ def test_deterministic_and_independent_of_blocking_and_threads():
                            events=tuple(e for e in whole["events"] if lo <= e.index < hi))
     d = write([cut(0, 1), cut(1, 4321), cut(4321, 9000)], chunk_size=50_000)[1]
     assert d == a
+
+
+def test_records_made_a_part_of_a_block_at_a_time(monkeypatch):
+    """A block longer than the writer's record block (paths and events on its parts, the
+    static transforms on the first) makes the same file."""
+    from cdpr_slice2traj.output.mcap import writer
+    whole = write(make_blocks(9_000, 9_000), chunk_size=50_000)[1]
+    for size in (1_000, 899):
+        monkeypatch.setattr(writer, "RECORD_BLOCK", size)
+        assert write(make_blocks(9_000, 9_000), chunk_size=50_000)[1] == whole
+
+
+def test_a_pending_chunk_holds_no_block():
+    """The part of a block that a chunk still being filled takes is copied: the block's
+    bytes are let go when add_block returns."""
+    import weakref
+
+    from cdpr_slice2traj.output.mcap.chunks import ChunkWriter
+    out = ChunkWriter(io.BytesIO(), 1000, 3, 0)
+    out.counts[1] = 0
+    data = np.arange(2500, dtype=np.int64).astype(np.uint8)
+    gone = weakref.ref(data)
+    ends = np.arange(100, 2501, 100, dtype=np.int64)
+    out.add_block(memoryview(data), ends, {1: (np.arange(25, dtype=np.uint64), ends - 100)})
+    del data
+    assert gone() is None
+    assert out.size == 300 and len(out.chunk_indexes) == 2
 
 
 def test_no_samples_still_makes_a_valid_file():

@@ -106,6 +106,10 @@ class ChunkWriter:
             c = e
             if i < len(group_end):
                 self._end_chunk()
+        if self.pieces:
+            # the chunk goes on in the next block: its piece of this one is copied, so the
+            # block's bytes are not held until then
+            self.pieces[-1] = bytes(self.pieces[-1])
 
     def _take(self, mv: memoryview, c: int, e: int, entries) -> None:
         self.pieces.append(mv[c:e])

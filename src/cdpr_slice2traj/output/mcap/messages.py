@@ -19,6 +19,7 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from ...errors import OutputError
@@ -80,21 +81,13 @@ def rare_messages(block: SampleBlock, times: np.ndarray, ch: dict[str, int],
         out.append((0, _RANK_STATIC_TF, ch[TOPIC_TF], msg.SerializeToString()))
     for path in block.paths:
         i = _position(idx, path.start_index, "path")
-        scene = SceneUpdate()
-        ent = scene.entities.add(frame_id=FRAME_WORLD, id=f"path/{path.path_id}")
-        _stamp(ent.timestamp, int(times[i]))
         kind = int(path.kind)
         pts = np.asarray(path.points_m, float)
         if not 0 <= kind < len(FEATURE_NAMES) or pts.ndim != 2 or pts.shape[1] != 3:
             raise OutputError(f"path {path.path_id}: kind {kind} or points of shape "
                               f"{pts.shape} not understood")
-        ent.metadata.add(key="feature", value=FEATURE_NAMES[kind])
-        line = ent.lines.add(type=LinePrimitive.LINE_STRIP, thickness=1.5, scale_invariant=True)
-        line.pose.orientation.w = 1.0
-        line.color.r, line.color.g, line.color.b, line.color.a = FEATURE_COLORS[kind]
-        for x, y, z in pts.tolist():
-            line.points.add(x=x, y=y, z=z)
-        out.append((i, _RANK_PATH, ch[TOPIC_PATH], scene.SerializeToString()))
+        out.append((i, _RANK_PATH, ch[TOPIC_PATH], path_scene(path.path_id, kind, pts,
+                                                              int(times[i]))))
     for ev in block.events:
         i = _position(idx, ev.index, "event")
         msg = Log(level=int(ev.level), message=str(ev.text), name="gcode", line=int(ev.line))
@@ -102,6 +95,74 @@ def rare_messages(block: SampleBlock, times: np.ndarray, ch: dict[str, int],
         out.append((i, _RANK_EVENT, ch[TOPIC_EVENTS], msg.SerializeToString()))
     out.sort(key=lambda m: (m[0], m[1]))
     return out
+
+
+def path_scene(path_id: int, kind: int, points_m: np.ndarray, time_ns: int) -> bytes:
+    """The serialized SceneUpdate of one path: a line strip through its points (K, 3), in
+    its feature's colour. Byte for byte what protobuf writes for it; the points are encoded
+    here from the array, since building them as protobuf objects takes about 250 B and
+    3 us a point (a spiral vase is one path of 10^5..10^6 points)."""
+    line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=1.5, scale_invariant=True)
+    line.pose.orientation.w = 1.0
+    line.color.r, line.color.g, line.color.b, line.color.a = FEATURE_COLORS[kind]
+    line.points.add(x=_SENTINEL[0], y=_SENTINEL[1], z=_SENTINEL[2])
+    marked = line.SerializeToString()
+    one = _POINTS_TAG + bytes([len(_SENTINEL_BYTES)]) + _SENTINEL_BYTES
+    at = marked.find(one)
+    if at < 0 or marked.find(one, at + 1) >= 0:
+        raise RuntimeError("protobuf line layout not understood")  # pragma: no cover
+    points = _point_pieces(points_m)
+    ent = SceneEntity(frame_id=FRAME_WORLD, id=f"path/{path_id}")
+    _stamp(ent.timestamp, time_ns)
+    ent.metadata.add(key="feature", value=FEATURE_NAMES[kind])
+    # lines is the entity's last field that is set: protobuf writes fields in number order
+    head = ent.SerializeToString()
+    n_line = len(marked) - len(one) + sum(len(p) for p in points)
+    lines = _LINES_TAG + _varint(n_line)
+    n_entity = len(head) + len(lines) + n_line
+    # joined once: the path's bytes are copied a single time
+    return b"".join([_ENTITIES_TAG, _varint(n_entity), head, lines, marked[:at], *points,
+                     marked[at + len(one):]])
+
+
+# tags (field number << 3 | 2: length-delimited) of LinePrimitive.points,
+# SceneEntity.lines and SceneUpdate.entities
+_POINTS_TAG = bytes([LinePrimitive.DESCRIPTOR.fields_by_name["points"].number << 3 | 2])
+_LINES_TAG = bytes([SceneEntity.DESCRIPTOR.fields_by_name["lines"].number << 3 | 2])
+_ENTITIES_TAG = bytes([SceneUpdate.DESCRIPTOR.fields_by_name["entities"].number << 3 | 2])
+# points encoded at once
+_POINT_BLOCK = 1 << 15
+
+
+def _varint(v: int) -> bytes:
+    out = bytearray()
+    while v >= 128:
+        out.append(v & 127 | 128)
+        v >>= 7
+    out.append(v)
+    return bytes(out)
+
+
+def _point_pieces(points_m: np.ndarray) -> list[bytes]:
+    """The repeated Point3 field of the points (K, 3), in pieces of _POINT_BLOCK points:
+    per point its tag, length and the doubles x, y, z (fields 1..3, fixed64), each left
+    out where it is +0.0 (proto3)."""
+    pieces = []
+    for lo in range(0, len(points_m), _POINT_BLOCK):
+        p = np.ascontiguousarray(points_m[lo:lo + _POINT_BLOCK], "<f8")
+        k = len(p)
+        rec = np.empty((k, 29), np.uint8)
+        keep = np.ones((k, 29), bool)
+        rec[:, 0] = _POINTS_TAG[0]
+        present = p.view("<u8") != 0
+        rec[:, 1] = 9 * present.sum(axis=1)
+        for d in range(3):
+            c = 2 + 9 * d
+            rec[:, c] = 8 * (d + 1) + 1             # field d + 1, wire type 1 (fixed64)
+            rec[:, c + 1:c + 9] = p[:, d:d + 1].view(np.uint8)
+            keep[:, c:c + 9] = present[:, d:d + 1]
+        pieces.append(rec[keep].tobytes())
+    return pieces
 
 
 def _position(index: np.ndarray, sample: int, what: str) -> int:

@@ -20,6 +20,11 @@ from .schema import (TOPIC_CABLES, TOPIC_EVENTS, TOPIC_PATH, TOPIC_POSE, TOPIC_T
                      sample_times_ns, trajectory_layout, trajectory_schema)
 
 
+# samples whose records are made at once: the records of a block (about 160 B a sample,
+# twice over while they are made) are held until their chunks are written
+RECORD_BLOCK = 1 << 14
+
+
 def write_mcap(stream: BinaryIO, blocks: Iterable[SampleBlock], *, n_cables: int,
                anchors_m, rate_hz: float, metadata: dict[str, str],
                start_time_ns: int = 0, viz_rate_hz: float = 50.0,
@@ -82,15 +87,33 @@ def _write(out: ChunkWriter, blocks, n_cables, anchors, rate_hz, metadata, start
             motors = block.motor_counts is not None
         elif motors != (block.motor_counts is not None):
             raise OutputError("motor_counts present in some blocks and not in others")
-        times = sample_times_ns(block.index, rate_hz, start_time_ns)
-        if arr is None or len(arr) != k:
-            arr = np.repeat(trajectory_layout(n_cables, motors)[1], k)
-        fill_trajectory(arr, block, times, ch[TOPIC_TRAJECTORY], seq)
-        rare = rare_messages(block, times, ch, anchors if first else None)
-        out.add_block(*block_records(arr, block.index, times, block.position_m, viz_every,
-                                     marker_every, periodic, rare, seq))
+        for lo in range(0, k, RECORD_BLOCK):
+            part = _part(block, lo, lo + RECORD_BLOCK)
+            times = sample_times_ns(part.index, rate_hz, start_time_ns)
+            if arr is None or len(arr) != len(part):
+                arr = np.repeat(trajectory_layout(n_cables, motors)[1], len(part))
+            fill_trajectory(arr, part, times, ch[TOPIC_TRAJECTORY], seq)
+            rare = rare_messages(part, times, ch, anchors if first and lo == 0 else None)
+            out.add_block(*block_records(arr, part.index, times, part.position_m, viz_every,
+                                         marker_every, periodic, rare, seq))
     out.finish()
     return {topic: out.counts[c] for topic, c in ch.items()}
+
+
+def _part(block: SampleBlock, lo: int, hi: int) -> SampleBlock:
+    """The samples lo .. hi-1 of the block, with their paths and events."""
+    if lo == 0 and hi >= len(block):
+        return block
+    first, last = int(block.index[lo]), int(block.index[min(hi, len(block)) - 1])
+    return SampleBlock(
+        **{name: getattr(block, name)[lo:hi] for name in _SAMPLE_COLUMNS},
+        motor_counts=None if block.motor_counts is None else block.motor_counts[lo:hi],
+        events=tuple(e for e in block.events if first <= e.index <= last),
+        paths=tuple(p for p in block.paths if first <= p.start_index <= last))
+
+
+_SAMPLE_COLUMNS = ("index", "t_s", "position_m", "length_m", "e_mm", "feature", "gcode_line",
+                   "speed_mps", "tension_n")
 
 
 def _check_block(block: SampleBlock, n_cables: int, last_index: int | None) -> None:
