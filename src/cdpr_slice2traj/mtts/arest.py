@@ -145,21 +145,24 @@ def _edge_bounds(A, B, C, Q, R, a, b, x_top, reverse):
     floor_max = np.empty(b - a)
     up_min = np.empty(b - a)
     for i in range(a, b):
-        lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
-        lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
-        m = max(-hi0, -hi1) if reverse else max(lo0, lo1)
-        if lo0 > hi0 or lo1 > hi1 or not m <= 20.0:
-            floor_max[i - a] = 20.0
-        else:
-            floor_max[i - a] = max(m, -20.0)
-        room = (np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1)
-                and np.isfinite(hi1) and hi0 - lo0 > UP_BOUND_ROOM
-                and hi1 - lo1 > UP_BOUND_ROOM)
-        if room:
-            up_min[i - a] = min(-lo0, -lo1) if reverse else min(hi0, hi1)
-        else:
-            up_min[i - a] = -INF
+        floor_max[i - a], up_min[i - a] = _edges_of(A, B, C, Q, R, i, x_top, reverse)
     return floor_max, up_min
+
+
+@reader
+def _edges_of(A, B, C, Q, R, i, x_top, reverse):
+    """_edge_bounds' two bounds at row i: a reader, so that the rows are not counted in
+    and out of each u_interval (numba's reference counts) at every row."""
+    lo0, hi0 = u_interval(A, B, C, Q, R, i, 0.0)
+    lo1, hi1 = u_interval(A, B, C, Q, R, i, x_top)
+    m = max(-hi0, -hi1) if reverse else max(lo0, lo1)
+    floor = 20.0 if lo0 > hi0 or lo1 > hi1 or not m <= 20.0 else max(m, -20.0)
+    room = (np.isfinite(lo0) and np.isfinite(hi0) and np.isfinite(lo1)
+            and np.isfinite(hi1) and hi0 - lo0 > UP_BOUND_ROOM
+            and hi1 - lo1 > UP_BOUND_ROOM)
+    if room:
+        return floor, (min(-lo0, -lo1) if reverse else min(hi0, hi1))
+    return floor, -INF
 
 
 # the room (m/s^2) _edge_bounds wants between a row's u edges at both ends for a bound of

@@ -18,7 +18,7 @@ import numpy as np
 
 from .intervals import reader, u_interval
 from .arest import TIME_LAW_TOL
-from .profile import interp_x
+from .profile import x_at
 from .profile import knot_times
 from .timelaw import eval_hermite
 
@@ -70,8 +70,13 @@ def _within_bounds(A, B, C, Q, R, s_grid, a, b, sg, x, u):
     return True
 
 
-@nb.njit(cache=True)
+@reader
 def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign, bnd):
+    """Whether the eq. 40 cubic from sample ka to kb is a window JCON takes, and the
+    cubic (T, A, B, C, D): its jerk within the limit at both ends (and of one sign unless
+    ``allow_sign``), and at n_check points evenly spread in its time at or under the old
+    speed (s, v) and within the bounds. A reader, with no arrays of its own: it is tried
+    for every width of every window."""
     sa, sb = ss[ka], ss[kb]
     T, A, B, C, D = _cubic_window(sa, vv[ka], acc[ka], sb, vv[kb], acc[kb])
     if T <= 0.0:
@@ -86,20 +91,21 @@ def _try_window(s, v, ss, vv, acc, ka, kb, jmax, n_check, allow_sign, bnd):
         return False, T, A, B, C, D
     if not allow_sign and j0 * j1 < -1e-12 * jmax * jmax:
         return False, T, A, B, C, D
-    lam = np.linspace(0.0, 1.0, n_check)
-    sc = sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4)
-    vc = A + B * lam + C * lam ** 2 + D * lam ** 3
-    if np.any(vc < -1e-12):
-        return False, T, A, B, C, D
-    xo = interp_x(s, v, np.minimum(np.maximum(sc, s[0]), s[-1]))
-    for q in range(n_check):
-        if vc[q] > np.sqrt(max(xo[q], 0.0)) * (1.0 + 1e-5) + 1e-6:
-            return False, T, A, B, C, D
-    # under the old speed is not within the bounds: a tension row limits s'' as well
     bA, bB, bC, bQ, bR, s_grid, a, b = bnd
+    step = 1.0 / (n_check - 1)
+    k = -1
     for q in range(n_check):
-        u = (B + 2.0 * C * lam[q] + 3.0 * D * lam[q] ** 2) / T
-        if not _within_bounds(bA, bB, bC, bQ, bR, s_grid, a, b, sc[q], vc[q] * vc[q], u):
+        lam = q * step if q < n_check - 1 else 1.0       # np.linspace(0, 1, n_check)
+        sc = sa + T * (A * lam + B * lam ** 2 / 2 + C * lam ** 3 / 3 + D * lam ** 4 / 4)
+        vc = A + B * lam + C * lam ** 2 + D * lam ** 3
+        if vc < -1e-12:
+            return False, T, A, B, C, D
+        xo, k = x_at(s, v, np.minimum(np.maximum(sc, s[0]), s[-1]), k)
+        if vc > np.sqrt(max(xo, 0.0)) * (1.0 + 1e-5) + 1e-6:
+            return False, T, A, B, C, D
+        # under the old speed is not within the bounds: a tension row limits s'' as well
+        u = (B + 2.0 * C * lam + 3.0 * D * lam ** 2) / T
+        if not _within_bounds(bA, bB, bC, bQ, bR, s_grid, a, b, sc, vc * vc, u):
             return False, T, A, B, C, D
     return True, T, A, B, C, D
 
@@ -410,15 +416,16 @@ def scurve(L, vmax, amax, jmax):
     return rs, rv, rt
 
 
-@nb.njit(cache=True)
+@reader
 def safe_limits(A, B, C, Q, R, a, b, x_lim):
     """The largest |u| allowed at every point a..b-1 for every x in [0, x_lim] (the
     feasible set is convex in (u, x), so the corners of the rectangle decide)."""
     amax = np.inf
     for i in range(a, b):
-        for x in (0.0, x_lim):
-            lo, hi = u_interval(A, B, C, Q, R, i, x)
-            amax = min(amax, hi, -lo)
+        lo, hi = u_interval(A, B, C, Q, R, i, 0.0)
+        amax = min(amax, hi, -lo)
+        lo, hi = u_interval(A, B, C, Q, R, i, x_lim)
+        amax = min(amax, hi, -lo)
     return amax
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from .intervals import reader
+
 
 @nb.njit(cache=True)
 def knot_times(s, v):
@@ -34,26 +36,30 @@ def interp_x(s_knots, v_knots, s_query):
     window reads a short stretch of a long profile), each later one by walking on."""
     out = np.empty(len(s_query))
     k = -1
-    n = len(s_knots)
     for i in range(len(s_query)):
-        sq = s_query[i]
-        if n == 0 or sq < s_knots[0] - 1e-15 or sq > s_knots[n - 1] + 1e-15:
-            out[i] = np.inf
-            continue
-        if n == 1:
-            out[i] = v_knots[0] * v_knots[0]
-            continue
-        if k < 0:
-            # the first k with s_knots[k + 1] >= sq (at most n - 2)
-            k = min(max(np.searchsorted(s_knots, sq) - 1, 0), n - 2)
-        while k < n - 2 and s_knots[k + 1] < sq:
-            k += 1
-        ds = s_knots[k + 1] - s_knots[k]
-        f = (sq - s_knots[k]) / ds if ds > 0 else 0.0
-        f = min(max(f, 0.0), 1.0)
-        x0 = v_knots[k] * v_knots[k]
-        out[i] = x0 + f * (v_knots[k + 1] * v_knots[k + 1] - x0)
+        out[i], k = x_at(s_knots, v_knots, s_query[i], k)
     return out
+
+
+@reader
+def x_at(s_knots, v_knots, sq, k):
+    """interp_x at the query sq, after the queries before it (k: the interval the last
+    one found, -1 before the first): (x, k)."""
+    n = len(s_knots)
+    if n == 0 or sq < s_knots[0] - 1e-15 or sq > s_knots[n - 1] + 1e-15:
+        return np.inf, k
+    if n == 1:
+        return v_knots[0] * v_knots[0], k
+    if k < 0:
+        # the first k with s_knots[k + 1] >= sq (at most n - 2)
+        k = min(max(np.searchsorted(s_knots, sq) - 1, 0), n - 2)
+    while k < n - 2 and s_knots[k + 1] < sq:
+        k += 1
+    ds = s_knots[k + 1] - s_knots[k]
+    f = (sq - s_knots[k]) / ds if ds > 0 else 0.0
+    f = min(max(f, 0.0), 1.0)
+    x0 = v_knots[k] * v_knots[k]
+    return x0 + f * (v_knots[k + 1] * v_knots[k + 1] - x0), k
 
 
 def duration_s(s: np.ndarray, v: np.ndarray) -> float:

@@ -16,6 +16,7 @@ import numpy as np
 
 from .bounds import BLOCK_POINTS
 from .geometry import eval_arcs
+from .intervals import reader
 from .wrench import tension_excess
 from .sampled_jerk import check_reading, held, pad_rows, stride
 from .timelaw import eval_hermite
@@ -161,7 +162,7 @@ def _ranks(dense, at, lo, hi):
     return out
 
 
-@nb.njit(cache=True, inline="always")
+@reader
 def _sample_of(widx, lo, m, last, c):
     """The sample at row c of the m evaluated samples (the last one ``last``), the rest
     rows before and after them counted on; widx: the samples of rows lo .. (c's among
