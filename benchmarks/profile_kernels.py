@@ -38,13 +38,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def _plan_child(src: str, config: str | None, rate: float, repeat: int, out: Path) -> None:
-    """In the child: plan the print with a cold cache, then write the kernels' addresses."""
-    import numba
-
+def planned_chunks(src: str, config: str | None, rate: float = 1000.0):
+    """(config, the chunks ``cdpr-plan -j 1`` plans, the output quantum) of a print or a
+    path CSV (placed as the e2e test places it unless ``config`` is given)."""
     from cdpr_slice2traj import pipeline
     from cdpr_slice2traj.config import load_config
-    from cdpr_slice2traj.mtts.planner import plan_subpaths
 
     path = Path(src)
     if path.suffix == ".csv":
@@ -63,6 +61,14 @@ def _plan_child(src: str, config: str | None, rate: float, repeat: int, out: Pat
     chunks = [w[0] for w in pipeline._work(tp, cfg, tp.points_after_resampling(
         cfg.planner.segment_length_m), pipeline._STREAM_CHUNK_POINTS, quantum, False,
         pipeline._Tally())]
+    return cfg, chunks, quantum
+
+
+def _plan_child(src: str, config: str | None, rate: float, repeat: int, out: Path) -> None:
+    """In the child: plan the print with a cold cache, then write the kernels' addresses."""
+    from cdpr_slice2traj.mtts.planner import plan_subpaths
+
+    cfg, chunks, quantum = planned_chunks(src, config, rate)
     plan_subpaths(chunks[0], cfg, quantum_s=quantum)          # compiles every kernel
     t0 = time.clock_gettime(time.CLOCK_MONOTONIC)
     cpu0 = time.process_time()
@@ -71,6 +77,15 @@ def _plan_child(src: str, config: str | None, rate: float, repeat: int, out: Pat
             plan_subpaths(part, cfg, quantum_s=quantum)
     cpu = time.process_time() - cpu0
     t1 = time.clock_gettime(time.CLOCK_MONOTONIC)
+    out.write_text(json.dumps({"t0": t0, "t1": t1, "cpu": cpu, "chunks": len(chunks),
+                               "funcs": compiled_functions()}))
+
+
+def compiled_functions() -> list[tuple[int, str]]:
+    """(address, symbol) of every function compiled in this process for the package's
+    kernels (their callees and numba's helpers included), by address."""
+    import numba
+
     funcs = {}
     for mod in [m for name, m in sys.modules.items() if name.startswith("cdpr_slice2traj")]:
         for obj in vars(mod).values():
@@ -87,8 +102,7 @@ def _plan_child(src: str, config: str | None, rate: float, repeat: int, out: Pat
                         continue
                     if addr:
                         funcs[fn.name] = addr
-    out.write_text(json.dumps({"t0": t0, "t1": t1, "cpu": cpu, "chunks": len(chunks),
-                               "funcs": sorted((a, n) for n, a in funcs.items())}))
+    return sorted((a, n) for n, a in funcs.items())
 
 
 def readable(symbol: str) -> str:
