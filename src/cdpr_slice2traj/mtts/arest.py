@@ -56,7 +56,7 @@ CATCH_UP_JERK = 0.98
 MAX_SWEEP_STEPS = 20_000_000
 
 
-@nb.njit(cache=True, inline="always")
+@reader
 def _grid_index(s_grid, a, b, i, sg):
     while i < b - 2 and s_grid[i + 1] <= sg:
         i += 1
@@ -65,8 +65,7 @@ def _grid_index(s_grid, a, b, i, sg):
     return i
 
 
-# inlined: most callers use x or the slope, and the other one's division then drops out
-@nb.njit(cache=True, inline="always")
+@reader
 def _ceil(cs, cx, k, sq):
     """Ceiling x and its slope dx/ds at sq; k is a search hint (returned updated)."""
     n = len(cs)
