@@ -2,6 +2,7 @@
 summary last), from the streamed :class:`SampleBlock` s."""
 from __future__ import annotations
 
+import dataclasses
 from typing import BinaryIO, Iterable
 
 import numpy as np
@@ -112,8 +113,10 @@ def _part(block: SampleBlock, lo: int, hi: int) -> SampleBlock:
         paths=tuple(p for p in block.paths if first <= p.start_index <= last))
 
 
-_SAMPLE_COLUMNS = ("index", "t_s", "position_m", "length_m", "e_mm", "feature", "gcode_line",
-                   "speed_mps", "tension_n")
+# the per-sample arrays every block has (motor_counts may be None; events and paths are
+# markers)
+_SAMPLE_COLUMNS = tuple(f.name for f in dataclasses.fields(SampleBlock)
+                        if f.name not in ("motor_counts", "events", "paths"))
 
 
 def _check_block(block: SampleBlock, n_cables: int, last_index: int | None) -> None:
