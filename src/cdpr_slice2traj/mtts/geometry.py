@@ -116,7 +116,9 @@ def _third(s, d2, offsets):
     for p in range(len(offsets) - 1):
         a, b = offsets[p], offsets[p + 1]
         for i in range(a, b - 1):
-            d3[i] = (d2[i + 1] - d2[i]) / (s[i + 1] - s[i])
+            # by element: a row expression makes a temporary array per point
+            for k in range(d2.shape[1]):
+                d3[i, k] = (d2[i + 1, k] - d2[i, k]) / (s[i + 1] - s[i])
     return d3
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .intervals import NORM, binding_interval, u_interval
+from .intervals import NORM, binding_interval, reader, u_interval
 from .bounds import Bounds
 
 
@@ -51,37 +51,43 @@ def _with_acceleration(A, B, C, Q, R, xcap, x0):
     the bounds only at the midpoints inside _bracket's bracket (the same steps and the
     same answer, a few reads in place of BISECTION_STEPS).
     """
-    n = len(x0)
     x = x0.copy()
-    for i in range(n):
-        lo_x = x0[i]
-        hi_x = xcap[i]
-        if not (hi_x > lo_x * (1.0 + 1e-9)):
-            continue
-        if not np.isfinite(hi_x):
-            hi_x = 4.0 * lo_x + 1.0
-        l, h = u_interval(A, B, C, Q, R, i, lo_x)
-        if l > h:
-            continue
-        l, h = u_interval(A, B, C, Q, R, i, hi_x)
-        if l <= h:
-            x[i] = hi_x if np.isfinite(xcap[i]) else lo_x
-            continue
-        held, over = _bracket(A, B, C, Q, R, i, lo_x, hi_x)
-        for _ in range(BISECTION_STEPS):
-            mid = 0.5 * (lo_x + hi_x)
-            if mid <= held:
-                lo_x = mid
-            elif mid >= over:
-                hi_x = mid
-            else:
-                l, h = u_interval(A, B, C, Q, R, i, mid)
-                if l <= h:
-                    lo_x = mid
-                else:
-                    hi_x = mid
-        x[i] = lo_x
+    for i in range(len(x0)):
+        x[i] = _top_x(A, B, C, Q, R, i, xcap[i], x0[i])
     return x
+
+
+@reader
+def _top_x(A, B, C, Q, R, i, cap, x_rest):
+    """_with_acceleration at point i, between its u = 0 value x_rest and its velocity-level
+    cap: a reader, so that the rows are not counted in and out (numba's reference
+    counts) at every point."""
+    lo_x = x_rest
+    hi_x = cap
+    if not (hi_x > lo_x * (1.0 + 1e-9)):
+        return x_rest
+    if not np.isfinite(hi_x):
+        hi_x = 4.0 * lo_x + 1.0
+    l, h = u_interval(A, B, C, Q, R, i, lo_x)
+    if l > h:
+        return x_rest
+    l, h = u_interval(A, B, C, Q, R, i, hi_x)
+    if l <= h:
+        return hi_x if np.isfinite(cap) else lo_x
+    held, over = _bracket(A, B, C, Q, R, i, lo_x, hi_x)
+    for _ in range(BISECTION_STEPS):
+        mid = 0.5 * (lo_x + hi_x)
+        if mid <= held:
+            lo_x = mid
+        elif mid >= over:
+            hi_x = mid
+        else:
+            l, h = u_interval(A, B, C, Q, R, i, mid)
+            if l <= h:
+                lo_x = mid
+            else:
+                hi_x = mid
+    return lo_x
 
 
 # _with_acceleration's bisection steps; the relative width of the bracket _bracket
@@ -91,7 +97,7 @@ BRACKET_WIDTH = 1e-14
 ROOT_STEPS = 12
 
 
-@nb.njit(cache=True)
+@reader
 def _bracket(A, B, C, Q, R, i, lo_x, hi_x):
     """(an x with an interval of u, an x above x* without one) in [lo_x, hi_x], about
     BRACKET_WIDTH apart, so that the bisection reads the bounds only at the midpoints
@@ -137,7 +143,7 @@ def _norm_limit(Q, R, i):
     return np.sqrt(4.0 * Q[i, 0] * R[i] / k)
 
 
-@nb.njit(cache=True)
+@reader
 def _pair_root(A, B, C, Q, R, i, up, down, x):
     """The largest x' <= x at which the rows ``up`` (u_max) and ``down`` (u_min) of point
     i meet (-inf: none): a row is u = (C - B x) / A, the norm's edges are
