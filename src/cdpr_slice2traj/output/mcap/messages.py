@@ -11,6 +11,7 @@ patches the position's 3 doubles.
 """
 from __future__ import annotations
 
+import functools
 import struct
 from typing import NamedTuple
 
@@ -102,6 +103,24 @@ def path_scene(path_id: int, kind: int, points_m: np.ndarray, time_ns: int) -> b
     its feature's colour. Byte for byte what protobuf writes for it; the points are encoded
     here from the array, since building them as protobuf objects takes about 250 B and
     3 us a point (a spiral vase is one path of 10^5..10^6 points)."""
+    before, after = _line_around_points(kind)
+    points = _point_pieces(points_m)
+    ent = SceneEntity(frame_id=FRAME_WORLD, id=f"path/{path_id}")
+    _stamp(ent.timestamp, time_ns)
+    ent.metadata.add(key="feature", value=FEATURE_NAMES[kind])
+    # lines is the entity's last field that is set: protobuf writes fields in number order
+    head = ent.SerializeToString()
+    n_line = len(before) + len(after) + sum(len(p) for p in points)
+    lines = _LINES_TAG + _varint(n_line)
+    n_entity = len(head) + len(lines) + n_line
+    # joined once: the path's bytes are copied a single time
+    return b"".join([_ENTITIES_TAG, _varint(n_entity), head, lines, before, *points, after])
+
+
+@functools.cache
+def _line_around_points(kind: int) -> tuple[bytes, bytes]:
+    """A path's LinePrimitive of this feature kind serialized by protobuf with one
+    sentinel point: its bytes before and after that point's field."""
     line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=1.5, scale_invariant=True)
     line.pose.orientation.w = 1.0
     line.color.r, line.color.g, line.color.b, line.color.a = FEATURE_COLORS[kind]
@@ -111,18 +130,7 @@ def path_scene(path_id: int, kind: int, points_m: np.ndarray, time_ns: int) -> b
     at = marked.find(one)
     if at < 0 or marked.find(one, at + 1) >= 0:
         raise RuntimeError("protobuf line layout not understood")  # pragma: no cover
-    points = _point_pieces(points_m)
-    ent = SceneEntity(frame_id=FRAME_WORLD, id=f"path/{path_id}")
-    _stamp(ent.timestamp, time_ns)
-    ent.metadata.add(key="feature", value=FEATURE_NAMES[kind])
-    # lines is the entity's last field that is set: protobuf writes fields in number order
-    head = ent.SerializeToString()
-    n_line = len(marked) - len(one) + sum(len(p) for p in points)
-    lines = _LINES_TAG + _varint(n_line)
-    n_entity = len(head) + len(lines) + n_line
-    # joined once: the path's bytes are copied a single time
-    return b"".join([_ENTITIES_TAG, _varint(n_entity), head, lines, marked[:at], *points,
-                     marked[at + len(one):]])
+    return marked[:at], marked[at + len(one):]
 
 
 # tags (field number << 3 | 2: length-delimited) of LinePrimitive.points,
