@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from cdpr_slice2traj.mtts.bounds import build_bounds
+from cdpr_slice2traj.mtts.bounds import build_bounds, static_tensions_npkg
 from cdpr_slice2traj.config import Limits, load_config, load_config_text
 from cdpr_slice2traj.errors import ConfigError
 from cdpr_slice2traj.mtts.geometry import fit_geometry
@@ -166,7 +166,7 @@ def test_absent_limit_builds_no_bound(helpers):
     bd = build_bounds(g, np.full(201, np.inf), cfg)
     assert np.all(np.isinf(bd.xcap))
     assert np.all(np.isinf(bd.C[:, 3:]))          # tension max rows: inf
-    assert np.allclose(bd.C[:, :3], bd.static_npkg)   # tension min 0: C = f - 0
+    assert np.allclose(bd.C[:, :3], static_tensions_npkg(pts, cfg))   # tension min 0: C = f - 0
     assert np.all(bd.R == 9.0)
 
 
@@ -217,13 +217,14 @@ def test_planner_bounds_use_the_torque_limit():
     """The tension-maximum rows of the bounds are those of the equivalent N/kg limit."""
     pts = np.c_[np.zeros(101), np.linspace(-0.05, 0.05, 101), np.full(101, 4.6)]
     g = fit_geometry(pts, np.array([0, 101]))
-    by_torque = build_bounds(g, np.full(101, np.inf), load_config_text(
-        with_section("limits", "tension_min_npkg: 2.0", TORQUE)))
+    torque = load_config_text(with_section("limits", "tension_min_npkg: 2.0", TORQUE))
+    by_torque = build_bounds(g, np.full(101, np.inf), torque)
     by_npkg = build_bounds(g, np.full(101, np.inf), load_config_text(
         with_section("limits", "tension_min_npkg: 2.0\ntension_max_npkg: 6.0",
                      MINIMAL.replace("mass_kg: 1.0", "mass_kg: 2.0"))))
     assert np.allclose(by_torque.C, by_npkg.C, rtol=0, atol=1e-12)
-    assert np.allclose(by_torque.C[:, 3:], 6.0 - by_torque.static_npkg, atol=1e-12)
+    at_rest = static_tensions_npkg(pts, torque)
+    assert np.allclose(by_torque.C[:, 3:], 6.0 - at_rest, atol=1e-12)
 
 
 # --------------------------------------------------- line stiffness and spool buildup

@@ -89,7 +89,7 @@ def test_rows_near_their_limit_in_blocks_are_the_whole_formula(block, monkeypatc
 def test_the_light_plan_keeps_what_sampling_reads_and_samples_the_same(chunk):
     args, full = chunk
     light = pipeline._plan_chunk_light(args)
-    assert light.bounds is None and light.geom.d1 is None and light.geom.d2 is None
+    assert light.bounds is None
     assert light.active == pipeline.active_limits(full)
     for a, b in zip(chunk_samples(full, 1000.0), chunk_samples(light, 1000.0)):
         assert np.array_equal(a, b)

@@ -1,6 +1,6 @@
 """build_bounds makes its rows BLOCK_POINTS points at a time (bounds.py). The rows are
 per point, but two caps read a neighbour: the geometric jerk reads the interval before a
-point (before the first point, the last one's), the cable jerk the next point's rho''.
+point (none before the first), the cable jerk the next point's rho''.
 Made in blocks of 7 points, so that block edges fall inside subpaths, at their ends and
 next to sharp corners, every array is bit for bit the one made in a single block, for
 three cables and for four (the wrench polygon), with every limit set. The three-cable
@@ -10,6 +10,7 @@ solved by numpy, and central differences of the cable lengths along the path.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from cdpr_slice2traj.mtts.geometry import evaluate, fit_geometry
 LIMITS = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
           "tension_min_npkg": 2.0, "tension_max_npkg": 8.0, "total_jerk_mps3": 80.0,
           "cable_speed_mps": 1.5, "cable_accel_mps2": 5.0, "cable_jerk_mps3": 60.0}
-ARRAYS = ("A", "B", "C", "xcap", "Q", "R", "static_npkg", "cap_source")
+ARRAYS = ("A", "B", "C", "xcap", "Q", "R", "cap_source")
 
 
 def _path():
@@ -71,14 +72,16 @@ def test_tension_rows_are_newtons_law(helpers):
     x = rng.uniform(0.0, 1.0, len(g.s_m))
     d = g.points_m[:, None, :] - cfg.anchors()[None, :, :]
     M = np.transpose(d / np.linalg.norm(d, axis=2, keepdims=True), (0, 2, 1))
-    acc = g.d1 * u[:, None] + g.d2 * x[:, None]
+    d1, d2 = g.knot_derivatives(0, len(g.s_m))
+    acc = d1 * u[:, None] + d2 * x[:, None]
     want = np.linalg.solve(M, (np.array([0.0, 0.0, cfg.gravity_z_mps2]) - acc)[..., None])[..., 0]
     f = bd.C[:, :3] + tau_min
     got = f - (bd.A[:, :3] * u[:, None] + bd.B[:, :3] * x[:, None])
     assert np.allclose(got, want, rtol=0, atol=1e-9)
     assert np.allclose(tau_max - bd.C[:, 3:6], f, rtol=0, atol=1e-12)
     assert np.array_equal(bd.A[:, 3:6], -bd.A[:, :3]) and np.array_equal(bd.B[:, 3:6], -bd.B[:, :3])
-    assert np.allclose(bd.static_npkg, want - np.linalg.solve(M, -acc[..., None])[..., 0], atol=1e-9)
+    at_rest = want - np.linalg.solve(M, -acc[..., None])[..., 0]
+    assert np.allclose(bounds.static_tensions_npkg(g.points_m, cfg), at_rest, rtol=0, atol=1e-9)
 
 
 def test_cable_derivatives_are_the_lengths_derivatives(helpers):
@@ -90,7 +93,9 @@ def test_cable_derivatives_are_the_lengths_derivatives(helpers):
     g = fit_geometry(sub.points_m, sub.offsets)
     assert len(g.offsets) == 2       # one subpath
     an = cfg.anchors()
-    rho, r1, r2 = bounds.cable_derivatives(g, an)
+    d1, d2 = g.knot_derivatives(0, len(g.s_m))
+    rho, r1, r2 = bounds.cable_derivatives(types.SimpleNamespace(points_m=g.points_m, d1=d1,
+                                                                 d2=d2), an)
     inner = slice(5, len(g.s_m) - 5)
     s = g.s_m[inner]
     h = 1e-6
@@ -99,6 +104,6 @@ def test_cable_derivatives_are_the_lengths_derivatives(helpers):
     assert np.allclose(rho[inner], length[1], rtol=0, atol=1e-12)
     assert np.allclose(r1[inner], (length[2] - length[0]) / (2 * h), rtol=0, atol=1e-6)
     d = g.points_m[:, None, :] - an[None]
-    want = (np.sum(g.d1 ** 2, axis=1)[:, None] + np.einsum("mnk,mk->mn", d, g.d2)
+    want = (np.sum(d1 ** 2, axis=1)[:, None] + np.einsum("mnk,mk->mn", d, d2)
             - r1 ** 2) / rho
     assert np.allclose(r2, want, rtol=0, atol=1e-9)

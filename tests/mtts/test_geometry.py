@@ -7,7 +7,8 @@ bisection; on a straight line, circles of 5 and 50 mm radius at 1 mm knots, a fl
 ellipse and a tightening spiral (where the quintic guess fails its test on some segments
 and the Newton step is taken) the points must agree to 1e-12 m and dp/ds be a unit
 vector to 1e-9. Queries in any order give the
-same values as sorted ones.
+same values as sorted ones. The knot derivatives and the third derivative made for a
+range of knots (a block of the bounds) are the rows of the whole's, and the curve's own.
 """
 from __future__ import annotations
 
@@ -72,3 +73,32 @@ def test_query_order_does_not_matter(name):
     order = np.argsort(sq)
     shuffled = evaluate(g, 0, sq)
     assert np.array_equal(shuffled[order], evaluate(g, 0, sq[order]))
+
+
+def test_knot_derivatives_and_d3_of_a_range_are_the_rows_of_the_whole():
+    """The bounds read the knot derivatives a block of knots at a time: any range, across
+    subpath edges (a one-point subpath among them) and past the ends, gives the rows of
+    the whole (zero outside 0:M), and they are the curve's own dp/ds, d2p/ds2 there."""
+    cases = _cases()
+    parts = [cases[k] for k in sorted(cases)[:3]]
+    pts = np.vstack([parts[0], parts[1][:1], parts[1], parts[2]])
+    sizes = [len(parts[0]), 1, len(parts[1]), len(parts[2])]
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    g = fit_geometry(pts, off)
+    M = len(pts)
+    d1, d2 = g.knot_derivatives(0, M)
+    d3 = g.d3(0, M)
+    rng = np.random.default_rng(11)
+    for lo, hi in [(0, 0), (0, 1), (M - 1, M), *np.sort(rng.integers(0, M + 1, (40, 2)))]:
+        b1, b2 = g.knot_derivatives(int(lo), int(hi))
+        assert np.array_equal(b1, d1[lo:hi]) and np.array_equal(b2, d2[lo:hi])
+        assert np.array_equal(g.d3(int(lo), int(hi)), d3[lo:hi])
+    assert np.array_equal(g.d3(-1, 2)[0], np.zeros(3)) and np.array_equal(g.d3(M - 1, M + 1)[1],
+                                                                            np.zeros(3))
+    for j in (0, 2, 3):
+        a, b = off[j], off[j + 1]
+        _, e1, e2 = evaluate(g, j, g.s_m[a:b], with_derivatives=True)
+        assert np.abs(e1 - d1[a:b]).max() <= 1e-9
+        assert np.abs(e2 - d2[a:b]).max() <= 1e-6 * (1.0 + np.abs(d2[a:b]).max())
+    assert not d1[off[1]].any() and not d2[off[1]].any()     # the one-point subpath
+    assert not d3[off[1:] - 1].any()                          # each subpath's last knot

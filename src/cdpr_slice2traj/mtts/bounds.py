@@ -28,8 +28,9 @@ from .geometry import Geometry
 class Bounds:
     """Canonical per-point bounds, ragged like the geometry. See the module docstring.
 
-    A, B, C: (M, m); xcap: (M,); Q: (M, 3); R: (M,); static_npkg: (M, N) static tensions;
-    labels: (m,) names of the linear rows (for reports); cap_labels for xcap sources.
+    A, B, C: (M, m); xcap: (M,); Q: (M, 3); R: (M,); labels: (m,) names of the linear rows
+    (for reports); cap_labels for xcap sources. The tensions at rest the tension rows are
+    made around: static_tensions_npkg.
     """
 
     A: np.ndarray
@@ -38,7 +39,6 @@ class Bounds:
     xcap: np.ndarray
     Q: np.ndarray
     R: np.ndarray
-    static_npkg: np.ndarray
     labels: tuple[str, ...]
     cap_source: np.ndarray   # (M,) int8 index into CAP_NAMES of the binding cap
 
@@ -129,15 +129,26 @@ def _tension_rows3(p, d1, d2, an, g, tau_min, tau_max):
 
 
 def polygon_rows(g, anchors_m, g_z, tension: wrench.Tension):
-    """N > 3 cables: the exact polygon (wrench.zonotope_rows), N (N - 1) rows, and the
-    static tensions f (M, N) the tension distribution commands at rest."""
-    pts = np.ascontiguousarray(g.points_m, float)
-    an = np.ascontiguousarray(anchors_m, float)
-    A, B, C = wrench.zonotope_rows(pts, np.ascontiguousarray(g.d1, float),
-                                   np.ascontiguousarray(g.d2, float), an, float(g_z),
-                                   tension.tau_min, tension.tau_max)
-    f, _ = wrench.distribute(pts, np.zeros_like(pts), an, float(g_z), *tension)
-    return A, B, C, f
+    """N > 3 cables: the exact polygon (wrench.zonotope_rows), N (N - 1) rows."""
+    return wrench.zonotope_rows(np.ascontiguousarray(g.points_m, float),
+                                np.ascontiguousarray(g.d1, float),
+                                np.ascontiguousarray(g.d2, float),
+                                np.ascontiguousarray(anchors_m, float), float(g_z),
+                                tension.tau_min, tension.tau_max)
+
+
+def static_tensions_npkg(points_m: np.ndarray, cfg: Config) -> np.ndarray:
+    """(K, N) the tensions holding each point (K, 3) at rest that the tension rows are made
+    around: W g with three cables, the tension distribution's with more."""
+    pts = np.ascontiguousarray(points_m, float)
+    zero = np.zeros_like(pts)
+    if cfg.n_cables == 3:
+        tau_min, tau_max = cfg.cable_tension_bounds_npkg()
+        return tension_rows(_Knots(pts, zero, zero), cfg.anchors(), cfg.gravity_z_mps2, tau_min,
+                            tau_max)[3]
+    f, _ = wrench.distribute(pts, zero, np.ascontiguousarray(cfg.anchors(), float),
+                             float(cfg.gravity_z_mps2), *wrench.tension_of(cfg))
+    return f
 
 
 def cable_derivatives(g, anchors_m):
@@ -192,28 +203,29 @@ def build_bounds(g: Geometry, speed_cap_mps: np.ndarray, cfg: Config) -> Bounds:
     """All limits of ``cfg`` at every knot of ``g``; ``speed_cap_mps`` (M,) from feedrates.
     Made BLOCK_POINTS points at a time into the full arrays."""
     n_pts = len(g.s_m)
-    d3 = g.d3()
     out = {}
     # (one empty block where there are no points: the arrays and labels still come out)
     for lo in range(0, max(n_pts, 1), BLOCK_POINTS):
         hi = min(lo + BLOCK_POINTS, n_pts)
-        part, labels = _block_bounds(g, d3, speed_cap_mps, cfg, lo, hi)
+        part, labels = _block_bounds(g, speed_cap_mps, cfg, lo, hi)
         for k, v in part.items():
             if k not in out:
                 out[k] = np.empty((n_pts,) + v.shape[1:], v.dtype)
             out[k][lo:hi] = v
-    return Bounds(out["A"], out["B"], out["C"], out["xcap"], out["Q"], out["R"], out["f"],
-                  tuple(labels), out["cap_source"])
+    return Bounds(out["A"], out["B"], out["C"], out["xcap"], out["Q"], out["R"], tuple(labels),
+                  out["cap_source"])
 
 
-def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: int, hi: int):
-    """build_bounds' arrays for the points lo:hi of ``g`` (d3: g.d3()) by name, and the
-    row labels. The caps that read a neighbour (the jerk on the interval before a point,
-    the cable jerk's difference to the next point) read it across the block's edge."""
+def _block_bounds(g: Geometry, speed_cap_mps, cfg: Config, lo: int, hi: int):
+    """build_bounds' arrays for the points lo:hi of ``g`` by name, and the row labels. The
+    caps that read a neighbour (the jerk on the interval before a point, the cable jerk's
+    difference to the next point) read it across the block's edge."""
     lim = cfg.limits
     anchors = cfg.anchors()
     n_pts = hi - lo
-    knots = _Knots(g.points_m[lo:hi], g.d1[lo:hi], g.d2[lo:hi])
+    nxt = min(hi + 1, len(g.s_m))      # one point past the block, for the cable jerk
+    d1, d2 = g.knot_derivatives(lo, nxt)
+    knots = _Knots(g.points_m[lo:hi], d1[:n_pts], d2[:n_pts])
     caps = [np.full(n_pts, np.inf)]
     if lim.speed_mps is not None:
         caps.append(_speed_cap(knots, lim.speed_mps))
@@ -221,17 +233,15 @@ def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: i
         caps.append(np.full(n_pts, np.inf))
     cap = speed_cap_mps[lo:hi]
     caps.append(np.where(np.isfinite(cap), _speed_cap(knots, np.minimum(cap, 1e6)), np.inf))
-    nxt = min(hi + 1, len(g.s_m))      # one point past the block, for the cable jerk
-    rho, r1, r2 = cable_derivatives(_Knots(g.points_m[lo:nxt], g.d1[lo:nxt], g.d2[lo:nxt]),
-                                    anchors)
+    rho, r1, r2 = cable_derivatives(_Knots(g.points_m[lo:nxt], d1, d2), anchors)
     if lim.cable_speed_mps is not None:
         caps.append(np.min(lim.cable_speed_mps ** 2 / np.maximum(r1[:n_pts] ** 2, 1e-300),
                            axis=1))
     else:
         caps.append(np.full(n_pts, np.inf))
-    # the interval before each point; before the first point, the last one's (a roll)
-    prev = d3[lo - 1:hi - 1] if lo > 0 else np.concatenate([d3[-1:], d3[:hi - 1]])
-    d3n = np.linalg.norm(np.maximum(np.abs(d3[lo:hi]), np.abs(prev)), axis=1)
+    # the interval before each point (none before the first: 0)
+    d3 = g.d3(lo - 1, hi)
+    d3n = np.linalg.norm(np.maximum(np.abs(d3[1:]), np.abs(d3[:-1])), axis=1)
     caps.append(_geometric_jerk_cap(d3n, lim.total_jerk_mps3) if lim.total_jerk_mps3 is not None
                 else np.full(n_pts, np.inf))
     if lim.cable_jerk_mps3 is not None:
@@ -250,10 +260,10 @@ def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: i
     nc = anchors.shape[0]
     if nc == 3:
         tau_min, tau_max = cfg.cable_tension_bounds_npkg()
-        A, B, C, f = tension_rows(knots, anchors, cfg.gravity_z_mps2, tau_min, tau_max)
+        A, B, C, _ = tension_rows(knots, anchors, cfg.gravity_z_mps2, tau_min, tau_max)
         labels = [f"tension {k + 1} min" for k in range(nc)] + [f"tension {k + 1} max" for k in range(nc)]
     else:
-        A, B, C, f = polygon_rows(knots, anchors, cfg.gravity_z_mps2, wrench.tension_of(cfg))
+        A, B, C = polygon_rows(knots, anchors, cfg.gravity_z_mps2, wrench.tension_of(cfg))
         labels = ["tension"] * A.shape[1]
     if lim.cable_accel_mps2 is not None:
         A2, B2, C2 = cable_accel_rows(r1, r2, lim.cable_accel_mps2)
@@ -267,5 +277,5 @@ def _block_bounds(g: Geometry, d3: np.ndarray, speed_cap_mps, cfg: Config, lo: i
     else:
         Q = np.zeros((n_pts, 3))
         R = np.full(n_pts, np.inf)
-    arrays.update(A=A, B=B, C=C, Q=Q, R=R, f=f)
+    arrays.update(A=A, B=B, C=C, Q=Q, R=R)
     return arrays, labels

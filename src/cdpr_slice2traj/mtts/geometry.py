@@ -5,13 +5,12 @@ passes through every point (every kept G-code vertex) exactly and is straight wh
 the points are collinear. Planning uses the curve's true arc length ``s`` instead: near a
 small-angle corner |dp/du| varies by about 1 % within a 1 mm segment, and in ``u`` that
 variation would add a geometric term |dp/du|'' s'^3 to the tangential jerk that the
-planner does not see (twice the limit at 7 cm/s). So ``s_m``, ``d1``, ``d2`` are arc
-length and dp/ds, d2p/ds2 at the knots, and evaluation maps s to u (Gauss-Legendre arc
-length per segment, Newton's method within it).
+planner does not see (twice the limit at 7 cm/s). So ``s_m`` is arc length, the knot
+derivatives are dp/ds and d2p/ds2, and evaluation maps s to u (Gauss-Legendre arc length
+per segment, Newton's method within it).
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numba as nb
@@ -20,32 +19,28 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Geometry:
-    """Spline data at the knots, ragged like the subpaths.
-
-    s_m (M,) arc length from 0 at each subpath start; d1 (M, 3) dp/ds; d2 (M, 3) d2p/ds2
-    (both None in a plan's geometry: for_sampling);
-    points_m (M, 3); u_m (M,) the spline's chord-length knots; d2u (M, 3) its knot second
-    derivatives d2p/du2.
+    """Spline data at the knots, ragged like the subpaths: points_m (M, 3); s_m (M,) arc
+    length from 0 at each subpath start; u_m (M,) the spline's chord-length knots; d2u
+    (M, 3) its knot second derivatives d2p/du2. All that evaluation (eval_arcs) reads: the
+    knot derivatives the bounds need are made for a block of knots at a time (a spiral
+    vase's one subpath has 10^5-10^6 points, and whole arrays of them would be held
+    while the bounds are built).
     """
 
     points_m: np.ndarray
     offsets: np.ndarray
     s_m: np.ndarray
-    d1: np.ndarray
-    d2: np.ndarray
     u_m: np.ndarray
     d2u: np.ndarray
 
-    def for_sampling(self) -> "Geometry":
-        """The arcs alone, d1 and d2 None: all the planner reads once the bounds are built
-        from them, and all the writers read (eval_arcs: points_m, u_m, s_m, d2u); a third
-        less to hold while planning and writing, and to send from a worker."""
-        return dataclasses.replace(self, d1=None, d2=None)
+    def knot_derivatives(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """(dp/ds, d2p/ds2) (hi - lo, 3) each at the knots lo:hi."""
+        return _knot_derivatives(self.points_m, self.u_m, self.d2u, self.offsets, lo, hi)
 
-    def d3(self) -> np.ndarray:
-        """(M, 3) third derivative on the interval starting at each knot (0 at ends;
-        d3p/du3, within about 1 % of d3p/ds3)."""
-        return _third(self.u_m, self.d2u, self.offsets)
+    def d3(self, lo: int, hi: int) -> np.ndarray:
+        """(hi - lo, 3) third derivative on the interval starting at each knot lo:hi (0 at
+        ends, and at rows outside 0:M; d3p/du3, within about 1 % of d3p/ds3)."""
+        return _third(self.u_m, self.d2u, self.offsets, lo, hi)
 
 
 @nb.njit(cache=True)
@@ -111,14 +106,22 @@ def _natural_spline(points, offsets):
 
 
 @nb.njit(cache=True)
-def _third(s, d2, offsets):
-    d3 = np.zeros_like(d2)
-    for p in range(len(offsets) - 1):
+def _first_subpath(offsets, lo):
+    """The subpath (offsets (S + 1,)) whose rows hold row lo, or the first after it."""
+    return max(np.searchsorted(offsets, lo, side="right") - 1, 0)
+
+
+@nb.njit(cache=True)
+def _third(s, d2, offsets, lo, hi):
+    d3 = np.zeros((hi - lo, d2.shape[1]))
+    p = _first_subpath(offsets, lo)
+    while p < len(offsets) - 1 and offsets[p] < hi:
         a, b = offsets[p], offsets[p + 1]
-        for i in range(a, b - 1):
+        for i in range(max(a, lo), min(b - 1, hi)):
             # by element: a row expression makes a temporary array per point
             for k in range(d2.shape[1]):
-                d3[i, k] = (d2[i + 1, k] - d2[i, k]) / (s[i + 1] - s[i])
+                d3[i - lo, k] = (d2[i + 1, k] - d2[i, k]) / (s[i + 1] - s[i])
+        p += 1
     return d3
 
 
@@ -347,17 +350,18 @@ def eval_tangents(points, u, s, d2u, a, b, sq, out_p, out_d1):
 
 
 @nb.njit(cache=True)
-def _knot_derivatives(points, u, d2u, offsets):
-    """dp/ds and d2p/ds2 at the knots."""
-    n = len(u)
-    d1 = np.zeros((n, 3))
-    d2 = np.zeros((n, 3))
+def _knot_derivatives(points, u, d2u, offsets, lo, hi):
+    """dp/ds and d2p/ds2 at the knots lo:hi."""
+    d1 = np.zeros((hi - lo, 3))
+    d2 = np.zeros((hi - lo, 3))
     tmp = np.empty(3)
-    for p in range(len(offsets) - 1):
+    p = _first_subpath(offsets, lo)
+    while p < len(offsets) - 1 and offsets[p] < hi:
         a, b = offsets[p], offsets[p + 1]
-        for i in range(a, b):
-            if b - a < 2:
-                continue
+        p += 1
+        if b - a < 2:
+            continue
+        for i in range(max(a, lo), min(b, hi)):
             j = i if i < b - 1 else i - 1
             t = 0.0 if i < b - 1 else u[b - 1] - u[b - 2]
             sp = _du(points, u, d2u, j, t, tmp)
@@ -365,19 +369,23 @@ def _knot_derivatives(points, u, d2u, offsets):
             for k in range(3):
                 pp += tmp[k] * d2u[i, k]
             for k in range(3):
-                d1[i, k] = tmp[k] / sp
-                d2[i, k] = (d2u[i, k] - pp / (sp * sp) * tmp[k]) / (sp * sp)
+                d1[i - lo, k] = tmp[k] / sp
+                d2[i - lo, k] = (d2u[i, k] - pp / (sp * sp) * tmp[k]) / (sp * sp)
     return d1, d2
 
 
 def fit_geometry(points_m: np.ndarray, offsets: np.ndarray) -> Geometry:
     """Natural cubic spline through each subpath's points, in arc length; (M, 3) -> Geometry."""
-    p = np.ascontiguousarray(points_m, dtype=float)
+    # the caller's own array where it is one already: an unpickled array's dtype is an
+    # instance of its own, for which np.ascontiguousarray(.., dtype=float) makes a view,
+    # and a plan sent back from a worker would carry the points twice
+    p = np.asarray(points_m)
+    if not (p.dtype == np.float64 and p.flags.c_contiguous):
+        p = np.ascontiguousarray(p, dtype=float)
     off = np.ascontiguousarray(offsets, dtype=np.int64)
     u, _, d2u = _natural_spline(p, off)
     s = _arc_lengths(p, u, d2u, off)
-    d1, d2 = _knot_derivatives(p, u, d2u, off)
-    return Geometry(p, off, s, d1, d2, u, d2u)
+    return Geometry(p, off, s, u, d2u)
 
 
 def evaluate(geom: Geometry, j: int, s_query_m: np.ndarray, with_derivatives: bool = False):

@@ -23,7 +23,7 @@ import numpy as np
 from ..config import Config
 from ..errors import PlanningError, WorkspaceError
 from .acon import acon
-from .bounds import Bounds, build_bounds
+from .bounds import Bounds, build_bounds, static_tensions_npkg
 from .driver import plan_all
 from .geometry import Geometry, fit_geometry
 from .jcon import JCON_TOL
@@ -43,7 +43,7 @@ class Plan:
     """Planned subpaths. Profiles are ragged (s, v) polylines with their knot times t, the
     time law's (profile.py): rows prof_off[j]:prof_off[j+1].
 
-    geom: the arcs only (Geometry.for_sampling); duration_s (S,) per subpath (a whole
+    geom: the subpaths' arcs; duration_s (S,) per subpath (a whole
     number of steps); stages: per subpath a dict
     stage -> (s (K,), v (K,)) when asked for; unresolved_jerk: output samples still reading
     above the tangential-jerk limit (the safety net found no candidate that reads within
@@ -80,10 +80,10 @@ class Plan:
         return self.prof_t[a:b], self.prof_s[a:b], self.prof_v[a:b]
 
 
-def _workspace_error(sub: Subpaths, bounds: Bounds, bad: np.ndarray, cfg: Config) -> WorkspaceError:
+def _workspace_error(sub: Subpaths, bad: np.ndarray, cfg: Config) -> WorkspaceError:
     idx = np.flatnonzero(bad)
     i = idx[0]
-    f = bounds.static_npkg[i]
+    f = static_tensions_npkg(sub.points_m[i:i + 1], cfg)[0]
     lo_k, hi_k = cfg.cable_tension_bounds_npkg()
     margin = np.minimum(f - lo_k, hi_k - f)
     k = int(np.argmin(margin))
@@ -142,10 +142,11 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     of a subpath it finds an excess in; ``keep_stages``: fill ``Plan.stages``.
     """
     dt = cfg.planner.time_step_s
-    geom, bounds = _arcs_and_bounds(sub, cfg)
+    geom = fit_geometry(sub.points_m, sub.offsets)
+    bounds = planning_bounds(build_bounds(geom, sub.speed_cap_mps, cfg))
     x_env, bad = vcon(bounds, sub.offsets)
     if bad.any():
-        raise _workspace_error(sub, bounds, bad, cfg)
+        raise _workspace_error(sub, bad, cfg)
     # acceleration-level ACON; the jerk is limited at time resolution by the AREST
     # sweeps and JCON (the grid-level jerk ramp of acon() is too coarse near rest).
     # The sweeps' ceiling is ACON's curve (both passes): where the envelope allows only a
@@ -168,16 +169,6 @@ def plan_subpaths(sub: Subpaths, cfg: Config, *, keep_stages: bool = False,
     return Plan(sub, geom, bounds, prof_s, prof_v, prof_t, off, durations, dt, stages,
                 int(jerk_over), int(repaired), fallbacks=int(fallbacks),
                 jcon_windows_left=int(windows_left))
-
-
-def _arcs_and_bounds(sub: Subpaths, cfg: Config) -> tuple[Geometry, Bounds]:
-    """The subpaths' geometry and their bounds (with the planner's margins). The knot
-    derivatives serve the bounds alone: they are let go before the rest is planned (a
-    spiral vase's one subpath can have 10^6 points)."""
-    geom = fit_geometry(sub.points_m, sub.offsets)
-    bounds = build_bounds(geom, sub.speed_cap_mps, cfg)
-    geom = geom.for_sampling()
-    return geom, planning_bounds(bounds)
 
 
 def _stage_curve(t, s, v, dt):
