@@ -56,7 +56,7 @@ CATCH_UP_JERK = 0.98
 MAX_SWEEP_STEPS = 20_000_000
 
 
-@reader
+@nb.njit(cache=True, inline="always")
 def _grid_index(s_grid, a, b, i, sg):
     while i < b - 2 and s_grid[i + 1] <= sg:
         i += 1
@@ -81,7 +81,7 @@ def _ceil(cs, cx, k, sq):
     return cx[k] + f * (cx[k + 1] - cx[k]), slope, k
 
 
-@reader
+@nb.njit(cache=True, inline="always")
 def _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc, v, acc, a_new, r, dt, jmax, L,
                 reverse, floor_max, x_top):
     """Would a step at a_new, then the hardest jerk-limited braking, cross the ceiling?
@@ -194,7 +194,7 @@ def _sub_steps(a0, a1, v0, v1, dt):
     return 8 if m > 8 else m
 
 
-@reader
+@nb.njit(cache=True, inline="always")
 def _next_knot(cs, r, L, reverse):
     """Index of the ceiling's first knot beyond distance r in the sweep's direction, or -1."""
     if reverse:
@@ -438,49 +438,34 @@ def _narrowed(a_lo, g_lo, a_hi, g_hi, u, g):
     return a_lo, g_lo, u, g
 
 
-@nb.njit(cache=True)
-def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, stop_at_stall):
-    """One time-domain sweep from rest: (s, v) with s increasing along the path, the
-    distance r at which it first touched its ceiling (L if never), the distance at which it
-    first came to rest between its ends (-1: nowhere) and the last distance before that
-    at which it was free of a braking that the jerk ramp cannot end before rest. With
-    ``stop_at_stall`` it returns at that rest, with no curve (it is to be run again).
+# what _steps stopped at
+_DONE = 0
+_FULL = 1       # the output buffers: grown, and _steps called again
+_STALLED = 2    # at rest between the ends, with stop_at_stall
 
-    Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
-    (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
-    beyond ``splice_r`` on, the ceiling's own knots are taken to the end.
 
-    A compiled integrator, one time step per pass of its loop: the state it carries from
-    step to step (r, v, the acceleration, the grid and ceiling cursors, the
-    following-the-ceiling flag, the growing output) is what makes it long; the work of a
-    step is in the helpers it calls (_grid_index, _edge_bounds, the look-ahead).
-    """
-    jmax = jmax * SWEEP_JERK_MARGIN
-    first_touch = -1.0
-    following = False
+@nb.njit(cache=True, _nrt=False)
+def _steps(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, stop_at_stall,
+           edges, out_r, out_v, state):
+    """_sweep_pass's time steps, from ``state`` (r, v, the acceleration, the output's length
+    n, the grid and ceiling cursors, the following-the-ceiling flag, the first touch, the
+    stall and safe distances, the steps taken) into out_r, out_v (the sweep's own distance
+    and speed at each knot): (what it stopped at, the state).
+
+    Without numba's reference counting (it makes no array). A call passes each array as
+    its 7 or 9 words on the stack (the bounds' five arrays alone are 43), so the helpers
+    called in the loop of _overshoots are inlined (_grid_index; u_interval already is),
+    and _overshoots itself: a sixth of the vase's planning time. The others stay calls:
+    inlining _ahead_clear or _bounds_on too costs numba more to compile (9-17 s) than it
+    saves. ``edges``: _edge_bounds' (floor_max, up_min) for x up to x_top, and x_top."""
+    floor_max, up_min, x_top = edges
+    r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count = state
     L = s_grid[b - 1] - s_grid[a]
-    # grown as needed: a buffer sized for MAX_SWEEP_STEPS costs more to map than a short
-    # subpath takes to plan
-    out_r = np.empty(1024)
-    out_v = np.empty(1024)
-    out_r[0] = 0.0
-    out_v[0] = 0.0
-    r = 0.0
-    v = 0.0
-    acc = 0.0
-    n = 1
-    i = b - 2 if reverse else a
-    kc = len(cs) - 2 if reverse else 0
-    x_top = 0.0
-    for q in range(len(cx)):
-        x_top = max(x_top, cx[q])
-    floor_max, up_min = _edge_bounds(A, B, C, Q, R, a, b, x_top, reverse)
-    stall_r = -1.0
-    safe_r = 0.0
-    for _ in range(MAX_SWEEP_STEPS):
+    while count < MAX_SWEEP_STEPS:
         if n + 24 > len(out_r):
-            out_r = _grown(out_r, 2 * len(out_r))
-            out_v = _grown(out_v, 2 * len(out_v))
+            return (_FULL, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
+                    count)
+        count += 1
         sg = s_grid[a] + (L - r if reverse else r)
         i = _grid_index(s_grid, a, b, i, sg)
         # the stretch this step covers (ahead by a little more than it can reach)
@@ -540,7 +525,8 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
             if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
                 # at the end curve's pure stop: take it from here
                 first_touch = r if first_touch < 0.0 else first_touch
-                break
+                return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
+                        count)
         if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
                                                        v, acc, a_new, r, dt, jmax, L, reverse,
                                                        floor_max, x_top):
@@ -625,21 +611,26 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
             out_v[n] = v_new
             n += 1
             r, v, acc = r_new, v_new, a_new
-            break
+            return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
+                    count)
         if r_new >= L - 1e-12:
             out_r[n] = L
             out_v[n] = 0.0 if not reverse else v_new
             n += 1
-            break
+            return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
+                    count)
         if v_new <= 1e-9:
             if not reverse and r >= splice_r:
                 first_touch = r if first_touch < 0.0 else first_touch
-                break   # at the end curve's stop: the splice below takes it from here
+                # at the end curve's stop: _sweep_pass's splice takes it from here
+                return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
+                        count)
             # stalled short of the end: come to rest here and start again from rest
             if stall_r < 0.0:
                 stall_r = r_new
                 if stop_at_stall:
-                    return np.zeros(0), np.zeros(0), L, stall_r, safe_r
+                    return (_STALLED, r, v, acc, n, i, kc, following, first_touch, stall_r,
+                            safe_r, count)
             v_new = 0.0
             a_new = 0.0
             if r_new <= r:
@@ -667,6 +658,59 @@ def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r
         if stall_r < 0.0 and not (a_new < 0.0 and v_new * 2.0 * jmax < a_new * a_new):
             safe_r = r_new
         r, v, acc = r_new, v_new, a_new
+    return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count)
+
+
+@nb.njit(cache=True)
+def _sweep_pass(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, stop_at_stall):
+    """One time-domain sweep from rest: (s, v) with s increasing along the path, the
+    distance r at which it first touched its ceiling (L if never), the distance at which it
+    first came to rest between its ends (-1: nowhere) and the last distance before that
+    at which it was free of a braking that the jerk ramp cannot end before rest. With
+    ``stop_at_stall`` it returns at that rest, with no curve (it is to be run again).
+
+    Works in the sweep's own distance r (= s forward, = L - s in reverse); the ceiling
+    (cs, cx = v^2) is given in forward s. From the first touch of the ceiling at or
+    beyond ``splice_r`` on, the ceiling's own knots are taken to the end.
+
+    A compiled integrator: _steps takes the time steps, into output buffers grown here
+    as they fill; the state it carries from step to step (r, v, the acceleration, the
+    grid and ceiling cursors, the following-the-ceiling flag) is what makes it long.
+    """
+    jmax = jmax * SWEEP_JERK_MARGIN
+    first_touch = -1.0
+    following = False
+    L = s_grid[b - 1] - s_grid[a]
+    # grown as needed: a buffer sized for MAX_SWEEP_STEPS costs more to map than a short
+    # subpath takes to plan
+    out_r = np.empty(1024)
+    out_v = np.empty(1024)
+    out_r[0] = 0.0
+    out_v[0] = 0.0
+    r = 0.0
+    v = 0.0
+    acc = 0.0
+    n = 1
+    i = b - 2 if reverse else a
+    kc = len(cs) - 2 if reverse else 0
+    x_top = 0.0
+    for q in range(len(cx)):
+        x_top = max(x_top, cx[q])
+    floor_max, up_min = _edge_bounds(A, B, C, Q, R, a, b, x_top, reverse)
+    stall_r = -1.0
+    safe_r = 0.0
+    state = (r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, 0)
+    while True:
+        status, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count = _steps(
+            A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, stop_at_stall,
+            (floor_max, up_min, x_top), out_r, out_v, state)
+        if status != _FULL:
+            break
+        out_r = _grown(out_r, 2 * len(out_r))
+        out_v = _grown(out_v, 2 * len(out_v))
+        state = (r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count)
+    if status == _STALLED:
+        return np.zeros(0), np.zeros(0), L, stall_r, safe_r
     if n + len(cs) + 2 > len(out_r):
         out_r = _grown(out_r, max(2 * len(out_r), n + len(cs) + 2))
         out_v = _grown(out_v, max(2 * len(out_v), n + len(cs) + 2))
