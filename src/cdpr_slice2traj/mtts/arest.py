@@ -461,10 +461,11 @@ def _steps(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, sto
     floor_max, up_min, x_top = edges
     r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count = state
     L = s_grid[b - 1] - s_grid[a]
+    status = _DONE
     while count < MAX_SWEEP_STEPS:
         if n + 24 > len(out_r):
-            return (_FULL, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
-                    count)
+            status = _FULL
+            break
         count += 1
         sg = s_grid[a] + (L - r if reverse else r)
         i = _grid_index(s_grid, a, b, i, sg)
@@ -525,8 +526,7 @@ def _steps(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, sto
             if close and (matched or v * v >= (1.0 - 1e-6) * x_here):
                 # at the end curve's pure stop: take it from here
                 first_touch = r if first_touch < 0.0 else first_touch
-                return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
-                        count)
+                break
         if jmax < INF and a_new > amin and _overshoots(A, B, C, Q, R, s_grid, a, b, i, cs, cx, kc,
                                                        v, acc, a_new, r, dt, jmax, L, reverse,
                                                        floor_max, x_top):
@@ -611,26 +611,23 @@ def _steps(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, sto
             out_v[n] = v_new
             n += 1
             r, v, acc = r_new, v_new, a_new
-            return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
-                    count)
+            break
         if r_new >= L - 1e-12:
             out_r[n] = L
             out_v[n] = 0.0 if not reverse else v_new
             n += 1
-            return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
-                    count)
+            break
         if v_new <= 1e-9:
             if not reverse and r >= splice_r:
                 first_touch = r if first_touch < 0.0 else first_touch
                 # at the end curve's stop: _sweep_pass's splice takes it from here
-                return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r,
-                        count)
+                break
             # stalled short of the end: come to rest here and start again from rest
             if stall_r < 0.0:
                 stall_r = r_new
                 if stop_at_stall:
-                    return (_STALLED, r, v, acc, n, i, kc, following, first_touch, stall_r,
-                            safe_r, count)
+                    status = _STALLED
+                    break
             v_new = 0.0
             a_new = 0.0
             if r_new <= r:
@@ -658,7 +655,7 @@ def _steps(A, B, C, Q, R, s_grid, a, b, cs, cx, dt, jmax, reverse, splice_r, sto
         if stall_r < 0.0 and not (a_new < 0.0 and v_new * 2.0 * jmax < a_new * a_new):
             safe_r = r_new
         r, v, acc = r_new, v_new, a_new
-    return (_DONE, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count)
+    return (status, r, v, acc, n, i, kc, following, first_touch, stall_r, safe_r, count)
 
 
 @nb.njit(cache=True)
