@@ -41,7 +41,11 @@ def band_excess4(p, acc, anchors, g_z, lo, hi):
     w = np.array([0.0, 0.0, g_z]) - acc
     y = np.linalg.solve(M @ np.transpose(M, (0, 2, 1)), w[:, :, None])[:, :, 0]
     tp = np.einsum("kji,kj->ki", M, y)
-    nu = np.linalg.svd(M)[2][:, 3, :]                                           # (K, 4)
+    # the null vector by cofactors: nu_k = (-1)^k det(M without column k), (K, 4)
+    col = [M[:, :, k] for k in range(4)]
+    nu = np.column_stack([(-1.0) ** k * np.einsum("ki,ki->k", col[a], np.cross(col[b], col[e]))
+                          for k, (a, b, e) in enumerate(((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)))])
+    nu /= np.linalg.norm(nu, axis=1, keepdims=True)
     lo, hi = np.broadcast_to(lo, (4,)), np.broadcast_to(hi, (4,))
     a = np.abs(nu)
     free = a > 1e-12

@@ -114,8 +114,8 @@ def test_a_chunk_is_let_go_once_it_is_planned(tmp_path):
     """Neither the pool nor the serial loop keeps a chunk's arguments once its plan is
     taken (a chunk can be a whole spiral vase's points): the weak reference to each is dead
     by the time the plan of the chunk after it comes back (the pool's task handler may
-    hold the last one it sent)."""
-    import gc
+    hold the last one it sent). No gc.collect: reference counting alone frees it, as it
+    must, since a chunk held in a cycle would wait for a collection."""
     import weakref
     n = 8
     for jobs in (1, 2):
@@ -128,7 +128,6 @@ def test_a_chunk_is_let_go_once_it_is_planned(tmp_path):
 
         work = ((chunk(k), str(tmp_path)) for k in range(n))
         for k in pipeline._run_chunks(work, jobs, _mark):
-            gc.collect()
             if k >= 1:
                 assert refs[k - 1]() is None, (jobs, k)
 

@@ -55,13 +55,20 @@ def lp_slack(M, w, lo, hi):
 def lp_slack_batch(Ms, ws, lo, hi):
     """lp_slack of many (M, w) at once: one block-diagonal LP (its blocks are independent,
     so each block's part of the optimum is that probe's least residual). lo, hi: scalars
-    or per cable (N,)."""
-    from scipy.sparse import block_diag, csr_matrix
+    or per cable (N,); hi None: no upper bound."""
+    from scipy.sparse import coo_array
     n = Ms[0].shape[1]
-    A_eq = block_diag([csr_matrix(np.hstack([M, np.eye(3), -np.eye(3)])) for M in Ms])
+    hi = np.inf if hi is None else hi
+    blocks = np.concatenate([np.asarray(Ms), np.broadcast_to(np.hstack([np.eye(3), -np.eye(3)]),
+                                                             (len(Ms), 3, 6))], axis=2)
+    # block b's entry (i, j) at row 3 b + i, column (n + 6) b + j
+    b, i, j = np.indices(blocks.shape)
+    A_eq = coo_array((blocks.ravel(), ((3 * b + i).ravel(), ((n + 6) * b + j).ravel())),
+                     shape=(3 * len(Ms), (n + 6) * len(Ms))).tocsr()
     c = np.tile(np.concatenate([np.zeros(n), np.ones(6)]), len(Ms))
-    box = [*zip(np.broadcast_to(lo, (n,)).tolist(), np.broadcast_to(hi, (n,)).tolist())]
-    bounds = (box + [(0, None)] * 6) * len(Ms)
+    box = np.column_stack([np.concatenate([np.broadcast_to(lo, (n,)), np.zeros(6)]),
+                           np.concatenate([np.broadcast_to(hi, (n,)), np.full(6, np.inf)])])
+    bounds = np.tile(box, (len(Ms), 1))
     r = linprog(c, A_eq=A_eq, b_eq=np.concatenate(ws), bounds=bounds, method="highs")
     assert r.status == 0
     x = r.x.reshape(len(Ms), n + 6)

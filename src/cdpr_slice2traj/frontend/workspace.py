@@ -39,34 +39,40 @@ def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray
 
 @nb.njit(cache=True)
 def _f_at(qx, qy, qz, an, g):
-    """Static tensions (3,) at one point, Cramer's rule on M f = (0, 0, g); nan if singular."""
-    e = np.empty((3, 3))
-    out = np.empty(3)
-    for k in range(3):
-        dx, dy, dz = qx - an[k, 0], qy - an[k, 1], qz - an[k, 2]
-        n = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if not n > 0:                                   # on the anchor: no cable direction
-            out[:] = np.nan
-            return out
-        e[k, 0], e[k, 1], e[k, 2] = dx / n, dy / n, dz / n
-    c0 = e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]          # (e2 x e3)_z
-    c1 = e[2, 0] * e[0, 1] - e[2, 1] * e[0, 0]          # (e3 x e1)_z
-    c2 = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]          # (e1 x e2)_z
-    det = (e[0, 0] * (e[1, 1] * e[2, 2] - e[1, 2] * e[2, 1])
-           - e[0, 1] * (e[1, 0] * e[2, 2] - e[1, 2] * e[2, 0])
-           + e[0, 2] * (e[1, 0] * e[2, 1] - e[1, 1] * e[2, 0]))
+    """Static tensions (f1, f2, f3) at one point, Cramer's rule on M f = (0, 0, g); nan if
+    singular. Scalars, not an array: it runs once per grid point."""
+    nan = (np.nan, np.nan, np.nan)
+    dx, dy, dz = qx - an[0, 0], qy - an[0, 1], qz - an[0, 2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not n > 0:                                       # on the anchor: no cable direction
+        return nan
+    ax, ay, az = dx / n, dy / n, dz / n
+    dx, dy, dz = qx - an[1, 0], qy - an[1, 1], qz - an[1, 2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not n > 0:
+        return nan
+    bx, by, bz = dx / n, dy / n, dz / n
+    dx, dy, dz = qx - an[2, 0], qy - an[2, 1], qz - an[2, 2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not n > 0:
+        return nan
+    cx, cy, cz = dx / n, dy / n, dz / n
+    c0 = bx * cy - by * cx                              # (e2 x e3)_z
+    c1 = cx * ay - cy * ax                              # (e3 x e1)_z
+    c2 = ax * by - ay * bx                              # (e1 x e2)_z
+    det = (ax * (by * cz - bz * cy)
+           - ay * (bx * cz - bz * cx)
+           + az * (bx * cy - by * cx))
     if abs(det) < 1e-14:
-        out[:] = np.nan
-        return out
-    out[0], out[1], out[2] = g * c0 / det, g * c1 / det, g * c2 / det
-    return out
+        return nan
+    return g * c0 / det, g * c1 / det, g * c2 / det
 
 
 @nb.njit(cache=True)
 def _cramer(points, an, g):
     f = np.empty((len(points), 3))
     for i in range(len(points)):
-        f[i] = _f_at(points[i, 0], points[i, 1], points[i, 2], an, g)
+        f[i, 0], f[i, 1], f[i, 2] = _f_at(points[i, 0], points[i, 1], points[i, 2], an, g)
     return f
 
 
@@ -115,11 +121,20 @@ def static_workspace_violations(points_m, anchors_m, tau_min_npkg: float, tau_ma
 
 
 def _margins(points_m, anchors_m, lo, hi, g) -> np.ndarray:
-    """Least tension margin per point (N/kg, > 0 inside); the same f = W g, in numba."""
-    f = _cramer(np.ascontiguousarray(points_m, float), np.ascontiguousarray(anchors_m, float), g)
-    with np.errstate(invalid="ignore"):
-        m = np.minimum(f - lo, hi - f).min(axis=1)
-    return np.where(np.isnan(m), -np.inf, m)
+    """Least tension margin per point (N/kg, > 0 inside, -inf where singular); the same
+    f = W g, in numba."""
+    return _least_margins(np.ascontiguousarray(points_m, float),
+                          np.ascontiguousarray(anchors_m, float), float(lo), float(hi), g)
+
+
+@nb.njit(cache=True)
+def _least_margins(points, an, lo, hi, g):
+    out = np.empty(len(points))
+    for i in range(len(points)):
+        f0, f1, f2 = _f_at(points[i, 0], points[i, 1], points[i, 2], an, g)
+        m = min(min(f0 - lo, hi - f0), min(f1 - lo, hi - f1), min(f2 - lo, hi - f2))
+        out[i] = m if m == m else -np.inf
+    return out
 
 
 def _fibonacci_dirs(n: int) -> np.ndarray:
