@@ -81,7 +81,7 @@ def test_a_law_played_faster_is_slowed_back_within_the_limit(arc_plan):
     over, worst = _read(geom, phys, task, (s, fv, ft))
     assert over > 0 and worst > 1.1 * phys.jerk
 
-    sv, st, d = sn._stretched.py_func(geom, phys, steps, task, (s, fv, ft), worst)
+    sv, st, d = sn._stretched(geom, phys, steps, task, (s, fv, ft), worst)
     # the cube root of the reading, rounded up to a quantum (and one more, should a
     # second try be needed): no more than the planner's own law
     assert T < d <= np.ceil(T * (worst / phys.jerk) ** (1 / 3) / Q) * Q + Q <= t[-1]
@@ -110,7 +110,7 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
     assert cv[-1] > 0.05
     over, worst = _read(geom, phys, task, (s[:half], cv, ct))
     assert over > 0
-    _, _, d = sn._stretched.py_func(geom, phys, Steps(Q, Q, JCON_TOL, 3), task,
+    _, _, d = sn._stretched(geom, phys, Steps(Q, Q, JCON_TOL, 3), task,
                                     (s[:half], cv, ct), worst)
     assert d == np.inf
 
@@ -155,7 +155,7 @@ def test_a_reading_that_falls_as_k_squared_is_met_in_one_more_try(helpers):
         r = _read(geom, phys, task, (s, v / k, t * k))[1] / phys.jerk
     assert r > 1.0
 
-    sv, st, d = sn._stretched.py_func(geom, phys, Steps(Q, Q, JCON_TOL, 3), task, law, worst)
+    sv, st, d = sn._stretched(geom, phys, Steps(Q, Q, JCON_TOL, 3), task, law, worst)
     assert d < np.inf and _read(geom, phys, task, (s, sv, st))[0] == 0
     square_root = t[-1] * np.sqrt(worst / (phys.jerk * (1 - sn.STRETCH_AIM)))
     assert square_root * 0.99 < d <= square_root * 1.01 + Q
@@ -344,7 +344,7 @@ def test_a_kink_mid_cruise_is_slowed_where_it_is_and_nowhere_else(kinked):
     np.testing.assert_array_equal(ws[:n], s[:n])
     np.testing.assert_allclose(wt[:n], t[:n] * r, rtol=1e-12)
     np.testing.assert_allclose(wv[:n], v[:n] / r, rtol=1e-12, atol=1e-15)
-    _, _, sd = sn._stretched.py_func(geom, phys, steps, task, law, worst)
+    _, _, sd = sn._stretched(geom, phys, steps, task, law, worst)
     assert wd < sd
 
 
