@@ -27,7 +27,7 @@ from cdpr_slice2traj.mtts.secondary import _use_secondary
 from cdpr_slice2traj.mtts.shape import SWEEPS
 from cdpr_slice2traj.mtts.timelaw import sample
 from cdpr_slice2traj.mtts.vcon import vcon
-from cdpr_slice2traj.mtts.verify import CHECK_TOL, sampled_jerk
+from cdpr_slice2traj.mtts.verify import CHECK_TOL
 
 from test_sampled_jerk import LAVAL, team_reading
 
@@ -51,11 +51,8 @@ def _jerk_only(cfg):
 
 
 def _read(geom, phys, task, law):
-    """(samples over the jerk limit, worst reading) of law (s, v, t), the planner's way
-    (safety_net.jerk_reading's kernel, called as test_sampled_jerk calls it: one compile)."""
-    s, v, t = law
-    worst, over, _ = sampled_jerk(geom.points, geom.u, geom.s, geom.d2u, task.a, task.b, t, s, v,
-                               Q, phys.jerk)
+    """(samples over the jerk limit, worst reading) of law (s, v, t), the planner's way."""
+    over, worst, _ = sn.jerk_reading(geom, task.a, task.b, law, Q, phys.jerk)
     return over, worst
 
 

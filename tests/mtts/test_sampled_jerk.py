@@ -32,7 +32,8 @@ from cdpr_slice2traj.mtts.kinematics import cable_lengths
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
 from cdpr_slice2traj.mtts.sampled_jerk import own_share, stride, stride_reading
-from cdpr_slice2traj.mtts.verify import sampled_jerk
+from cdpr_slice2traj.mtts.kernel_args import geom_of
+from cdpr_slice2traj.mtts.safety_net import jerk_reading
 from cdpr_slice2traj.types import Toolpaths
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,
@@ -132,16 +133,16 @@ def test_written_samples_keep_the_tangential_jerk_limit(helpers, name):
 
 def test_the_planners_reading_is_the_teams(helpers):
     """sampled_jerk reads a subpath's samples as docs/model.md defines the reading (within the
-    written digits' noise), and holds the 1-sample reading to ONE_SAMPLE_TOL."""
+    written digits' noise), and holds the 1-sample reading to ONE_SAMPLE_TOL. (Called as the
+    safety net calls it, through safety_net.jerk_reading: the suite compiles it once.)"""
     from cdpr_slice2traj.mtts.sampled_jerk import ONE_SAMPLE_TOL
     cfg, p = plan(helpers, cura_curl(), 0.025)
     P = written_positions(p, cfg)
     worst_check = max(team_reading(P, 0.001).max(),
                       team_reading(P, 0.001, h=1).max() / (1 + ONE_SAMPLE_TOL))
-    g = p.geom
     a, b = int(p.sub.offsets[0]), int(p.sub.offsets[1])
     t_law, s, v = p.law(0)
-    worst, over, _ = sampled_jerk(g.points_m, g.u_m, g.s_m, g.d2u, a, b, t_law, s, v, 0.001, 50.0)
+    over, worst, _ = jerk_reading(geom_of(p.geom), a, b, (s, v, t_law), 0.001, 50.0)
     assert over == 0
     assert worst == pytest.approx(worst_check, abs=2.0)   # the 1-sample reading: 1 nm noise
 
