@@ -107,8 +107,8 @@ def test_a_law_no_stretch_can_fix_gives_no_candidate(arc_plan):
     assert cv[-1] > 0.05
     over, worst = _read(geom, phys, task, (s[:half], cv, ct))
     assert over > 0
-    _, _, d = sn._stretched(geom, phys, Steps(Q, Q, JCON_TOL, 3), task,
-                                    (s[:half], cv, ct), worst)
+    _, _, d = sn._stretched(geom, phys, Steps(Q, Q, JCON_TOL, 3), task, (s[:half], cv, ct),
+                            worst)
     assert d == np.inf
 
 

@@ -28,12 +28,12 @@ import pytest
 
 from cdpr_slice2traj.output.assemble import subpath_samples
 from cdpr_slice2traj.check.checker import check_arrays
+from cdpr_slice2traj.mtts.kernel_args import geom_of
 from cdpr_slice2traj.mtts.kinematics import cable_lengths
 from cdpr_slice2traj.mtts.pathsplit import pathsplit
 from cdpr_slice2traj.mtts.planner import plan_subpaths
-from cdpr_slice2traj.mtts.sampled_jerk import own_share, stride, stride_reading
-from cdpr_slice2traj.mtts.kernel_args import geom_of
 from cdpr_slice2traj.mtts.safety_net import jerk_reading
+from cdpr_slice2traj.mtts.sampled_jerk import own_share, stride, stride_reading
 from cdpr_slice2traj.types import Toolpaths
 
 LAVAL = {"speed_mps": 2.0, "accel_mps2": 4.0, "tangential_jerk_mps3": 50.0,

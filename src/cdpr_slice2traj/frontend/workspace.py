@@ -129,6 +129,7 @@ def _margins(points_m, anchors_m, lo, hi, g) -> np.ndarray:
 
 @nb.njit(cache=True)
 def _least_margins(points, an, lo, hi, g):
+    """_margins' kernel: per point (K,), the least of f_k - lo and hi - f_k."""
     out = np.empty(len(points))
     for i in range(len(points)):
         f0, f1, f2 = _f_at(points[i, 0], points[i, 1], points[i, 2], an, g)
