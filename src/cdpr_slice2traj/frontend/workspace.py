@@ -37,26 +37,26 @@ def _static(points_m: np.ndarray, anchors_m: np.ndarray, g: float) -> np.ndarray
                        np.ascontiguousarray(anchors_m, float), g)
 
 
+@nb.njit(cache=True, inline="always")
+def _direction(qx, qy, qz, an, k):
+    """The unit vector from anchor k to the point, and whether there is one (not on it)."""
+    dx, dy, dz = qx - an[k, 0], qy - an[k, 1], qz - an[k, 2]
+    n = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if not n > 0:
+        return 0.0, 0.0, 0.0, False
+    return dx / n, dy / n, dz / n, True
+
+
 @nb.njit(cache=True)
 def _f_at(qx, qy, qz, an, g):
     """Static tensions (f1, f2, f3) at one point, Cramer's rule on M f = (0, 0, g); nan if
     singular. Scalars, not an array: it runs once per grid point."""
     nan = (np.nan, np.nan, np.nan)
-    dx, dy, dz = qx - an[0, 0], qy - an[0, 1], qz - an[0, 2]
-    n = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not n > 0:                                       # on the anchor: no cable direction
+    ax, ay, az, ok0 = _direction(qx, qy, qz, an, 0)
+    bx, by, bz, ok1 = _direction(qx, qy, qz, an, 1)
+    cx, cy, cz, ok2 = _direction(qx, qy, qz, an, 2)
+    if not (ok0 and ok1 and ok2):                       # on an anchor: no cable direction
         return nan
-    ax, ay, az = dx / n, dy / n, dz / n
-    dx, dy, dz = qx - an[1, 0], qy - an[1, 1], qz - an[1, 2]
-    n = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not n > 0:
-        return nan
-    bx, by, bz = dx / n, dy / n, dz / n
-    dx, dy, dz = qx - an[2, 0], qy - an[2, 1], qz - an[2, 2]
-    n = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not n > 0:
-        return nan
-    cx, cy, cz = dx / n, dy / n, dz / n
     c0 = bx * cy - by * cx                              # (e2 x e3)_z
     c1 = cx * ay - cy * ax                              # (e3 x e1)_z
     c2 = ax * by - ay * bx                              # (e1 x e2)_z
