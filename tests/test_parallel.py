@@ -138,10 +138,10 @@ def _slow_mark(args):
     return _mark(args)
 
 
-def test_the_parent_gives_its_free_heap_back_while_it_waits(tmp_path, monkeypatch):
-    """Waiting for a worker's plan, the parent trims its heap (glibc's malloc_trim, found
-    wherever glibc is the C library), so a large plan it then receives does not come on
-    top of what the chunks before it left free; a plan already there is taken at once."""
+def test_the_parent_gives_its_free_heap_back_before_each_plan(tmp_path, monkeypatch):
+    """Before it takes each worker's plan, the parent trims its heap (glibc's malloc_trim,
+    found wherever glibc is the C library), so a large plan it then receives does not come
+    on top of what the chunks before it left free."""
     import platform
     if platform.libc_ver()[0] == "glibc":
         assert pipeline._malloc_trim() is not None
@@ -149,5 +149,5 @@ def test_the_parent_gives_its_free_heap_back_while_it_waits(tmp_path, monkeypatc
     monkeypatch.setattr(pipeline, "_trim_heap", lambda: calls.append(1))
     work = [(_Chunk(k), str(tmp_path)) for k in range(6)]
     assert list(pipeline._run_chunks(work, 2, _slow_mark)) == list(range(6))
-    assert 1 <= len(calls) <= 6
+    assert len(calls) == 6
 

@@ -4,6 +4,7 @@ serve the bounds alone), the one handed to the writers no bounds either, and it 
 exactly as the full plan does."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,22 @@ def chunk():
     est = tp.points_after_resampling(cfg.planner.segment_length_m)
     args = next(pipeline._work(tp, cfg, est, 20_000, 1e-3, False, pipeline._Tally()))
     return args, pipeline._plan_chunk(args)
+
+
+def test_arc_length_in_blocks_is_the_whole_cumulative_sum(monkeypatch):
+    """Toolpaths' arc length made three steps at a time is, bit for bit, the one cumulative
+    sum over all of them (and the points' estimate after resampling with it)."""
+    from cdpr_slice2traj import types
+
+    pts = np.random.default_rng(5).normal(size=(1001, 3))
+    whole = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    assert np.array_equal(types.arc_length_m(pts), whole)
+    tp = dataclasses.replace(types.Toolpaths.single(pts), offsets=np.array([0, 400, 401, 1001]))
+    est = tp.points_after_resampling(1e-3)
+    monkeypatch.setattr(types, "ARC_BLOCK_ROWS", 3)
+    assert np.array_equal(types.arc_length_m(pts), whole)
+    assert np.array_equal(tp.points_after_resampling(1e-3), est)
+    assert types.arc_length_m(pts[:1]).tolist() == [0.0] and len(types.arc_length_m(pts[:0])) == 0
 
 
 def _active_whole(plan, rel=0.01):

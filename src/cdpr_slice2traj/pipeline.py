@@ -161,8 +161,7 @@ def _run_chunks(work, jobs, fn):
             pending = collections.deque(pool.apply_async(fn, (args,)) for args in
                                         itertools.islice(todo, n * CHUNKS_AHEAD_PER_WORKER))
             while pending:
-                if not pending[0].ready():
-                    _trim_heap()
+                _trim_heap()
                 plan = pending.popleft().get()
                 nxt = next(todo, None)
                 if nxt is not None:
@@ -183,10 +182,12 @@ def _malloc_trim():
 
 
 def _trim_heap():
-    """Give the heap's free pages back to the system while this process waits for a
-    worker: a plan it receives is read whole and then unpickled (two copies, in fresh
-    pages), and would otherwise come on top of what the chunks before it left free (a
-    long subpath's plan is tens of MiB)."""
+    """Give the heap's free pages back to the system before the next plan is taken: a plan
+    is read whole and then unpickled (two copies, in fresh pages; a long subpath's is tens
+    of MiB), and would otherwise come on top of what the chunks before it left free; and
+    the plans' arrays, freed as they are written, leave the heap's free pages scattered,
+    which over a long print add up (a trim costs milliseconds; a plan takes far longer to
+    write)."""
     trim = _malloc_trim()
     if trim is not None:
         trim(0)
@@ -501,14 +502,18 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
     moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                         arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
     tp = segment(moves, cfg, name)
+    if tp.n_paths == 0:
+        raise InputError(no_motion_text(moves), file=name)
+    info = {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
+    # the parsed records (about as large as the toolpaths) go before the smoothing
+    # makes its copy of them: a long print's front end peaks there
+    del moves
     tp = smooth_fill(tp, cfg)
     # every point the front end made is a kept vertex: G-code vertices, arc points and
     # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
     tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))
-    if tp.n_paths == 0:
-        raise InputError(no_motion_text(moves), file=name)
     check_toolpaths_workspace(tp, cfg, name)
-    return tp, {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
+    return tp, info
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,

@@ -91,8 +91,7 @@ class Toolpaths:
         """(P,) about how many points each path has once PATHSPLIT resamples it at
         ``segment_length_m``: its vertices and one per segment length."""
         off = np.asarray(self.offsets, np.int64)
-        step = np.linalg.norm(np.diff(self.points_m, axis=0), axis=1)
-        along = np.concatenate([[0.0], np.cumsum(step)])
+        along = arc_length_m(self.points_m)
         length = along[np.maximum(off[1:] - 1, off[:-1])] - along[off[:-1]]
         return np.diff(off) + length / segment_length_m
 
@@ -106,6 +105,26 @@ class Toolpaths:
         return Toolpaths(p, np.array([0, n], np.int64), np.array([kind], np.int8),
                          np.zeros(n), np.arange(1, n + 1, dtype=np.int64), cap,
                          np.zeros(n, bool))
+
+
+# arc_length_m's steps are made this many at a time (a print's points are millions)
+ARC_BLOCK_ROWS = 1 << 16
+
+
+def arc_length_m(points_m: np.ndarray) -> np.ndarray:
+    """(N,) the length along the points (N, 3) from the first, a block of steps at a time:
+    the running total is carried into each block's sum, so every value is the one a
+    single cumulative sum over all the steps gives."""
+    n = len(points_m)
+    along = np.zeros(n)
+    total = 0.0
+    for lo in range(0, n - 1, ARC_BLOCK_ROWS):
+        hi = min(lo + ARC_BLOCK_ROWS, n - 1)
+        step = np.linalg.norm(points_m[lo + 1:hi + 1] - points_m[lo:hi], axis=1)
+        run = np.cumsum(np.concatenate([[total], step]))
+        along[lo + 1:hi + 1] = run[1:]
+        total = run[-1]
+    return along
 
 
 class PathMarker(NamedTuple):

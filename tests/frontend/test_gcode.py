@@ -459,6 +459,13 @@ def test_prusaslicer_and_cura_type_tags():
     np.testing.assert_array_equal(m.feature, [0, 1, 1, 2, 1])
 
 
+def test_of_tags_before_one_move_the_last_applies_and_a_last_tag_tags_nothing():
+    m = P("G28\n;TYPE:Skirt\n;TYPE:Perimeter\nG1 X1 E1\nG1 X2 E2\n;TYPE:Infill\n")
+    assert m.feature_names == ("skirt", "perimeter", "infill")
+    assert m.feature.dtype == np.int32
+    np.testing.assert_array_equal(m.feature, [1, 1])
+
+
 def test_feature_before_first_tag_is_minus_one_and_simplify3d_orca():
     m = P("G28\nG1 X1\n; feature outer perimeter\nG1 X2\n; FEATURE: Outer wall\nG1 X3\n"
           "; features of this file\nG1 X4\n")

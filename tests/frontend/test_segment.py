@@ -5,6 +5,7 @@ import importlib
 import dataclasses
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -265,6 +266,24 @@ def test_exact_flags():
 
 
 # --------------------------------------------------------------------------- real files
+
+def test_the_toolpaths_do_not_depend_on_the_block_size(monkeypatch):
+    """segment makes its per-record temporaries BLOCK_ROWS rows at a time: blocks of three
+    rows, across which steps, path heads and dwells fall, give what one block gives."""
+    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / "cura_excerpt.gcode")
+    cfg = cfg_with(bed=Bed(origin_m=(-0.1, -0.1, 5.0), rotation_deg=30.0, flip_z=True))
+    whole = segment(mv, cfg, "excerpt")
+    assert len(mv) > 300 and whole.n_paths > 10 and len(whole.dwells.duration_s) > 10
+    monkeypatch.setattr(seg, "BLOCK_ROWS", 3)
+    small = segment(mv, cfg, "excerpt")
+    for name in ("points_m", "offsets", "kind", "e_mm", "line", "speed_cap_mps", "exact"):
+        a, b = getattr(whole, name), getattr(small, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    for name in ("after_path", "duration_s", "e_start_mm", "e_end_mm", "line"):
+        assert np.array_equal(getattr(whole.dwells, name), getattr(small.dwells, name)), name
+    assert np.array_equal(whole.events.after_path, small.events.after_path)
+    assert whole.warnings == small.warnings
+
 
 def test_constants_match_the_parser():
     gcode = importlib.import_module("cdpr_slice2traj.frontend.gcode")

@@ -189,9 +189,11 @@ def _features(data, notes, ntype, line, nrec):
     tag_id = hash_id[inverse.reshape(-1)]
     if nrec:
         if modal:
-            # tag k applies from record tags[k, 2] on, until the next tag
-            k = np.searchsorted(tags[:, 2], np.arange(nrec), side="right") - 1
-            feature = np.where(k >= 0, tag_id[np.maximum(k, 0)], -1).astype(np.int32)
+            # tag k applies from record tags[k, 2] on, until the next tag (of tags at the
+            # same record the last): each tag's run of records, and none before the first
+            edges = np.concatenate([[0], np.minimum(tags[:, 2], nrec), [nrec]])
+            ids = np.concatenate([[-1], tag_id]).astype(np.int32)
+            feature = np.repeat(ids, np.diff(edges))
         else:
             # trailing comments tag only the records of their own line
             tl = tags[:, 1]

@@ -49,6 +49,10 @@ FLAG_VERTEX, FLAG_ARC, FLAG_G0 = 1, 2, 4
 MIN_SEGMENT_MM = 1e-6        # shorter motion records are zero-length (1 nm)
 MIN_DE_MM = 1e-9             # smaller extruder changes are no extrusion
 DEFAULT_E_FEED_MMPS = 25.0   # E-only move without a usable feedrate
+# segment's per-record temporaries (steps between records, rows gathered for the output)
+# are made this many rows at a time, so that a long print's front end holds little more
+# than its records and its toolpaths
+BLOCK_ROWS = 1 << 16
 
 
 def bed_matrix(bed: Bed) -> np.ndarray:
@@ -69,6 +73,13 @@ def bed_to_robot(points_mm, bed: Bed) -> np.ndarray:
     for r in range(3):          # explicit columns: BLAS on (N, 3) x (3, 3) is slower
         out[:, r] = bed.origin_m[r] + a[r, 0] * p[:, 0] + a[r, 1] * p[:, 1] + a[r, 2] * p[:, 2]
     return out
+
+
+def _to_robot_in_place(points_mm: np.ndarray, bed: Bed) -> None:
+    """bed_to_robot of the (N, 3) rows, written over them a block at a time: the rows and
+    their copy in metres are not both held whole."""
+    for lo in range(0, len(points_mm), BLOCK_ROWS):
+        points_mm[lo:lo + BLOCK_ROWS] = bed_to_robot(points_mm[lo:lo + BLOCK_ROWS], bed)
 
 
 def robot_to_bed(points_m, bed: Bed) -> np.ndarray:
@@ -103,7 +114,7 @@ def _record_kinds(moves, gc, moving, extruding, line, name: str, warnings: list)
     of its feature tag for extruding ones (BOUNDARY when the tag is missing or unknown,
     with a warning appended to ``warnings``), -1 for records that do not move."""
     m = len(moving)
-    feature = np.asarray(moves.feature, dtype=np.int64).reshape(m)
+    feature = np.asarray(moves.feature).reshape(m)
     # feature tag -> kind; slot n_names stands for "no tag"
     names = tuple(moves.feature_names)
     table = np.full(len(names) + 1, BOUNDARY, np.int8)
@@ -150,32 +161,26 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     m = len(pos)
     e = np.asarray(moves.e_mm, dtype=float).reshape(m)
     rkind = np.asarray(moves.kind).reshape(m)
-    flags = np.asarray(moves.flags).astype(np.int64).reshape(m)
+    flags = np.asarray(moves.flags).reshape(m)
     feed = np.asarray(moves.feed_mmps, dtype=float).reshape(m)
     line = np.asarray(moves.line, dtype=np.int64).reshape(m)
     dwell_s = np.asarray(moves.dwell_s, dtype=float).reshape(m)
     start = np.asarray(moves.start_mm, dtype=float).reshape(3)
+    start_e = float(moves.start_e_mm)
     warnings = list(moves.warnings)
 
-    prev_pos = np.empty_like(pos)
-    prev_e = np.empty_like(e)
-    if m:
-        prev_pos[0], prev_pos[1:] = start, pos[:-1]
-        prev_e[0], prev_e[1:] = float(moves.start_e_mm), e[:-1]
-    d = pos - prev_pos
-    seg2 = np.einsum("ij,ij->i", d, d)
-    de = e - prev_e
+    seg2 = _squared_steps(pos, start)
+    de = _steps(e, start_e)
 
     motion = rkind == MOTION
     moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
+    del seg2
     # An E change without (measurable) motion is an E-only move at rest.
     e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
     dwell = rkind == DWELL
     extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
 
     rec_kind = _record_kinds(moves, gc, moving, extruding, line, name, warnings)
-
-    cap = speed_caps_mps(feed, gc.feedrate, gc.feedrate_scale)
 
     # Records that matter, in order: moves (code = kind) and breaks (code 3).
     sel = np.flatnonzero(moving | e_rest | dwell)
@@ -184,9 +189,12 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     is_move = code != 3
     mv = sel[is_move]                                  # moving records, in order
     is_start = (code != prev_code)[is_move]
+    br = sel[~is_move]                                 # breaks: E-only moves and dwells
+    del sel, code, prev_code, is_move
     pid = np.cumsum(is_start) - 1
     n_paths = int(is_start.sum())
     start_ord = np.flatnonzero(is_start)
+    del is_start
     first_rec = mv[start_ord]
     last_rec = mv[np.concatenate([start_ord[1:] - 1, [len(mv) - 1]])] if n_paths else mv[:0]
 
@@ -196,27 +204,30 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     offsets[-1] = n_pts
     at = np.arange(len(mv)) + pid + 1                  # output row of each move's end point
     heads = offsets[:-1]
+    path_kind = rec_kind[first_rec].astype(np.int8)
+    caps = speed_caps_mps(feed, gc.feedrate, gc.feedrate_scale)
 
-    pts_mm = np.empty((n_pts, 3))
-    pts_mm[at] = pos[mv]
-    pts_mm[heads] = prev_pos[first_rec]
+    pts = np.empty((n_pts, 3))
+    _gather(pts, at, pos, mv)
+    pts[heads] = _before(pos, start, first_rec)
     e_out = np.empty(n_pts)
-    e_out[at] = e[mv]
-    e_out[heads] = prev_e[first_rec]
+    _gather(e_out, at, e, mv)
+    e_out[heads] = _before(e, start_e, first_rec)
     line_out = np.empty(n_pts, np.int64)
-    line_out[at] = line[mv]
+    _gather(line_out, at, line, mv)
     line_out[heads] = line[first_rec]
     cap_out = np.empty(n_pts)
-    cap_out[at] = cap[mv]
-    cap_out[heads] = cap[first_rec]
-    path_kind = rec_kind[first_rec].astype(np.int8)
+    _gather(cap_out, at, caps, mv)
+    cap_out[heads] = caps[first_rec]
+    del caps
     exact = np.zeros(n_pts, bool)
     exact[at] = (path_kind[pid] == BOUNDARY) & ((flags[mv] & (FLAG_VERTEX | FLAG_ARC)) != 0)
     exact[heads] = True
     exact[offsets[1:] - 1] = True
+    del at, pid, mv
+    _to_robot_in_place(pts, gc.bed)
 
     # Dwells: E-only moves (|dE| / feed) and G4 (dwell_s), at rest between paths.
-    br = sel[~is_move]
     is_e = e_rest[br]
     f_br = feed[br]
     bad_feed = is_e & ~(np.isfinite(f_br) & (f_br > 0))
@@ -228,15 +239,49 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
         dur = np.where(is_e, np.abs(de[br]) / f_use, dwell_s[br])
     dur = np.where(np.isfinite(dur) & (dur > 0), dur, 0.0)
     dwells = Dwells(np.searchsorted(last_rec, br, side="left").astype(np.int64), dur,
-                    prev_e[br].copy(), e[br].copy(), line[br].copy())
+                    _before(e, start_e, br), e[br].copy(), line[br].copy())
 
     ev_before = np.asarray(moves.event_before, dtype=np.int64)
     events = Events(np.searchsorted(last_rec, ev_before, side="left").astype(np.int64),
                     np.asarray(moves.event_line, dtype=np.int64).copy(), tuple(moves.event_text))
 
-    return Toolpaths(bed_to_robot(pts_mm, gc.bed), offsets, path_kind, e_out, line_out, cap_out,
-                     exact, dwells=dwells, events=events, smoothing_deviation_m=0.0,
-                     warnings=tuple(warnings))
+    return Toolpaths(pts, offsets, path_kind, e_out, line_out, cap_out, exact, dwells=dwells,
+                     events=events, smoothing_deviation_m=0.0, warnings=tuple(warnings))
+
+
+def _squared_steps(pos: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """(M,) the squared length of each record's step from the one before (the first's from
+    ``start`` (3,)), of the records' end points pos (M, 3)."""
+    out = np.empty(len(pos))
+    for lo in range(0, len(pos), BLOCK_ROWS):
+        hi = min(lo + BLOCK_ROWS, len(pos))
+        d = pos[lo:hi] - _before(pos, start, np.arange(lo, hi))
+        out[lo:hi] = np.einsum("ij,ij->i", d, d)
+    return out
+
+
+def _steps(col: np.ndarray, start: float) -> np.ndarray:
+    """(M,) each record's change of ``col`` (M,) from the one before (the first's from
+    ``start``)."""
+    out = np.empty_like(col)
+    if len(col):
+        out[0] = col[0] - start
+        np.subtract(col[1:], col[:-1], out=out[1:])
+    return out
+
+
+def _before(col: np.ndarray, start, rows: np.ndarray) -> np.ndarray:
+    """The values of ``col`` (M, ...) at the records before ``rows`` (``start`` before the
+    first record)."""
+    out = col[np.maximum(rows - 1, 0)]
+    out[rows == 0] = start
+    return out
+
+
+def _gather(dst: np.ndarray, at: np.ndarray, src: np.ndarray, rows: np.ndarray) -> None:
+    """dst[at] = src[rows], a block of rows at a time."""
+    for lo in range(0, len(rows), BLOCK_ROWS):
+        dst[at[lo:lo + BLOCK_ROWS]] = src[rows[lo:lo + BLOCK_ROWS]]
 
 
 __all__ = ["segment", "bed_to_robot", "robot_to_bed", "robot_to_bed_vector", "bed_matrix",

@@ -28,6 +28,10 @@ from .polyline import arclength, compact, max_turn
 from .spline import FLAT_FRACTION, initial_bandwidth, spline
 
 MAX_ROUNDS = 8                       # first try + 7 halvings of the strength
+# smoothed paths get their e, line and speed-cap columns about this many rows at a time,
+# as they are copied into the output (a long print's smoothed points, held whole with
+# them, would be its front end's peak)
+PUT_BLOCK_ROWS = 1 << 16
 METHODS = ("blend", "moving_average", "spline")
 
 
@@ -80,12 +84,24 @@ def _copy_paths(dst_off, dst, paths, src_start, src):
             dst.exact[w + j] = src.exact[r + j]
 
 
-def _rounds(method, tp: Toolpaths, pts, s_all, sel, starts, ends, tol, k):
+class _Part(NamedTuple):
+    """Smoothed paths of one round: which paths (their rows start:end of the toolpaths),
+    and their points and the source arc length at each, path after path (offsets off)."""
+
+    paths: np.ndarray       # (K,) path indices
+    start: np.ndarray       # (K,) first toolpath row of each path
+    end: np.ndarray         # (K,) one past its last
+    off: np.ndarray         # (K + 1,) rows of each path in points_m and s_m
+    points_m: np.ndarray    # (n, 3)
+    s_m: np.ndarray         # (n,)
+
+
+def _rounds(method, pts, s_all, sel, starts, ends, tol, k):
     """Smooth paths sel (starts:ends) in up to MAX_ROUNDS rounds, halving the strength of
-    those over the tolerance. Returns the smoothed parts as (paths, first rows, counts,
-    Columns), the largest accepted deviation, and the paths that never fit."""
+    those over the tolerance. Returns the smoothed paths as _Parts, the largest accepted
+    deviation, and the paths that never fit."""
     param = _initial_param(method, pts, starts, ends, tol, k)
-    parts: list[tuple] = []
+    parts: list[_Part] = []
     worst = 0.0
     todo = np.arange(len(sel))
     for _ in range(MAX_ROUNDS):
@@ -94,18 +110,40 @@ def _rounds(method, tp: Toolpaths, pts, s_all, sel, starts, ends, tol, k):
         dev = deviation(pts, s_all, a, b, q, qs, q_off, reach + 2.0 * tol)
         ok = dev <= tol
         if ok.any():
-            e, ln, cp = attributes(s_all, tp.e_mm, tp.line, tp.speed_cap_mps, a, b, qs, q_off)
-            x = np.zeros(len(q), bool)
-            x[q_off[:-1]] = True
-            x[q_off[1:] - 1] = True
-            parts.append((sel[todo[ok]], q_off[:-1][ok], np.diff(q_off)[ok],
-                          Columns(q, e, ln, cp, x)))
+            n = np.diff(q_off)
+            off = np.zeros(int(ok.sum()) + 1, np.int64)
+            np.cumsum(n[ok], out=off[1:])
+            # only the accepted paths' rows are kept (the others are smoothed again)
+            rows = slice(None) if ok.all() else np.repeat(ok, n)
+            parts.append(_Part(sel[todo[ok]], a[ok], b[ok], off, q[rows], qs[rows]))
             worst = max(worst, float(dev[ok].max()))
         todo = todo[~ok]
         if len(todo) == 0:
             break
         param[todo] *= 0.5
     return parts, worst, todo
+
+
+def _put_part(part: _Part, tp: Toolpaths, s_all, new_off, out: Columns) -> None:
+    """The part's paths into their rows of ``out``, with e, line and speed cap taken from
+    the original paths (deviation.attributes) a block of rows at a time: those columns
+    are made only as they are copied."""
+    lo = 0
+    while lo < len(part.paths):
+        # the paths whose rows end within PUT_BLOCK_ROWS of this block's first (one at least)
+        hi = max(lo + 1, int(np.searchsorted(part.off, part.off[lo] + PUT_BLOCK_ROWS,
+                                             side="right")) - 1)
+        r0, r1 = part.off[lo], part.off[hi]
+        off = part.off[lo:hi + 1] - r0
+        qs = part.s_m[r0:r1]
+        e, ln, cp = attributes(s_all, tp.e_mm, tp.line, tp.speed_cap_mps, part.start[lo:hi],
+                               part.end[lo:hi], qs, off)
+        x = np.zeros(r1 - r0, bool)
+        x[off[:-1]] = True
+        x[off[1:] - 1] = True
+        _copy_paths(new_off, out, part.paths[lo:hi], off[:-1],
+                    Columns(part.points_m[r0:r1], e, ln, cp, x))
+        lo = hi
 
 
 def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
@@ -128,7 +166,7 @@ def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
 
     pts = np.ascontiguousarray(tp.points_m, float)
     s_all = arclength(pts, off)
-    parts, worst, todo = _rounds(method, tp, pts, s_all, sel, off[:-1][sel], off[1:][sel], tol, k)
+    parts, worst, todo = _rounds(method, pts, s_all, sel, off[:-1][sel], off[1:][sel], tol, k)
     warnings = tp.warnings
     if len(todo):
         warnings += (f"{len(todo)} fill paths could not be smoothed within "
@@ -138,9 +176,9 @@ def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
 
     new_counts = counts.copy()
     same = np.ones(len(counts), bool)
-    for paths, _, n, _ in parts:
-        new_counts[paths] = n
-        same[paths] = False
+    for part in parts:
+        new_counts[part.paths] = np.diff(part.off)
+        same[part.paths] = False
     new_off = np.zeros(len(off), np.int64)
     np.cumsum(new_counts, out=new_off[1:])
     n = int(new_off[-1])
@@ -150,8 +188,8 @@ def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
     _copy_paths(new_off, out, keep, off[:-1][keep],
                 Columns(pts, np.asarray(tp.e_mm, float), np.asarray(tp.line, np.int64),
                         np.asarray(tp.speed_cap_mps, float), np.asarray(tp.exact, bool)))
-    for paths, rows, _, cols in parts:
-        _copy_paths(new_off, out, paths, rows, cols)
+    for part in parts:
+        _put_part(part, tp, s_all, new_off, out)
     return dataclasses.replace(tp, points_m=out.points_m, offsets=new_off, e_mm=out.e_mm,
                                line=out.line, speed_cap_mps=out.speed_cap_mps, exact=out.exact,
                                smoothing_deviation_m=worst, warnings=warnings)

@@ -171,4 +171,6 @@ def compact(pts, s, off, keep):
         counts = np.zeros(0, np.int64)
     new_off = np.zeros(len(off), np.int64)
     np.cumsum(counts, out=new_off[1:])
+    if keep.all():      # (blending keeps every point: no copy of a print's fill)
+        return pts, s, new_off
     return pts[keep], s[keep], new_off
