@@ -192,6 +192,29 @@ def test_moving_average_window():
 
 
 @pytest.mark.shared_data
+@pytest.mark.parametrize("method", METHODS)
+def test_the_output_does_not_depend_on_the_copy_block(method, monkeypatch):
+    """The smoothed paths' e, line and speed-cap columns are made PUT_BLOCK_ROWS rows at a
+    time as they are copied out: blocks of 7 rows (a path longer than that is a block of
+    its own) give what one block gives, on a real excerpt's fill."""
+    from pathlib import Path
+    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
+    from cdpr_slice2traj.frontend.segment import segment
+    from cdpr_slice2traj.smooth import fill
+
+    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / "cura_excerpt.gcode")
+    cfg = cfg_for(method)
+    cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
+    tp = segment(mv, cfg)
+    whole = smooth_fill(tp, cfg)
+    assert whole.smoothing_deviation_m > 0 and len(whole.points_m) != len(tp.points_m)
+    monkeypatch.setattr(fill, "PUT_BLOCK_ROWS", 7)
+    small = smooth_fill(tp, cfg)
+    for name in ("points_m", "offsets", "e_mm", "line", "speed_cap_mps", "exact"):
+        assert np.array_equal(getattr(whole, name), getattr(small, name)), name
+    assert small.smoothing_deviation_m == whole.smoothing_deviation_m
+
+
 def test_real_file_fill_within_tolerance():
     importlib.import_module("cdpr_slice2traj.frontend.gcode")
     from cdpr_slice2traj.frontend.gcode import parse_gcode_file
