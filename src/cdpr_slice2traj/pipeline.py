@@ -227,6 +227,7 @@ MAX_DWELL_SAMPLES = 1 << 24       # samples of one dwell (a typo's year of waiti
 _GROUP_POINTS = 50_000            # path points PATHSPLIT makes at a time, about
 _CHUNK_POINTS = 200_000           # path points per planned chunk
 _STREAM_CHUNK_POINTS = 20_000     # the same, streamed
+_STREAM_POOL_CHUNK_POINTS = 10_000   # the same, streamed through workers (their plans wait here)
 
 
 def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, points_per_path: np.ndarray,
@@ -360,8 +361,10 @@ def plan_toolpaths(tp: Toolpaths, cfg: Config, *, rate_hz: float | None = None, 
               min(_CHUNK_POINTS, max(2_000, int(points_per_path.sum()) // (16 * jobs) + 1)))
     if stream:
         # a streamed chunk's plan is what is held in memory (its samples are made a
-        # window at a time): keep it small
-        target = min(target, _STREAM_CHUNK_POINTS)
+        # window at a time): keep it small; with workers up to CHUNKS_AHEAD_PER_WORKER
+        # plans each wait in this process for the writer, so smaller still (in one
+        # process the smaller chunks would cost more planning overhead than they save)
+        target = min(target, _STREAM_CHUNK_POINTS if jobs <= 1 else _STREAM_POOL_CHUNK_POINTS)
     n_paths, tally = int(tp.n_paths), _Tally()
     work = _work(tp, cfg, points_per_path, target, quantum, keep_stages, tally)
     report = progress or (lambda done, total, n: None)

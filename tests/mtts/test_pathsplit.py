@@ -214,3 +214,19 @@ def test_lengths_add_up_to_the_path_length():
     assert sub.lengths_m().sum() == pytest.approx(seg_lengths(pts).sum(), rel=1e-12)
     # free vertices are cut across by the resampling: never longer than the polyline
     assert split(pts).lengths_m().sum() < seg_lengths(pts).sum()
+
+
+def test_a_subpaths_length_is_the_same_in_any_chunk():
+    """lengths_m sums each subpath's own steps: taken from a chunk of many subpaths or alone,
+    a subpath's length is the same, bit for bit (the report's lengths at any -j)."""
+    rng = np.random.default_rng(3)
+    pts = np.cumsum(rng.normal(scale=1e-3, size=(4000, 3)), axis=0)
+    sub = split(pts)
+    assert sub.n > 50
+    whole = sub.lengths_m()
+    for j0, j1 in ((0, 1), (7, 30), (sub.n - 3, sub.n)):
+        assert np.array_equal(sub.take(j0, j1).lengths_m(), whole[j0:j1])
+    steps = np.linalg.norm(np.diff(sub.points_m, axis=0), axis=1)
+    a, b = int(sub.offsets[5]), int(sub.offsets[6])
+    assert whole[5] == pytest.approx(steps[a:b - 1].sum(), rel=1e-14)
+
