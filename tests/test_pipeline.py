@@ -31,20 +31,25 @@ def chunk():
     return args, pipeline._plan_chunk(args)
 
 
-def test_arc_length_in_blocks_is_the_whole_cumulative_sum(monkeypatch):
-    """Toolpaths' arc length made three steps at a time is, bit for bit, the one cumulative
-    sum over all of them (and the points' estimate after resampling with it)."""
+def test_path_lengths_in_blocks_are_each_paths_own_steps(monkeypatch):
+    """Toolpaths' path lengths made three steps at a time are, bit for bit, those made at
+    once, and each is its own steps' sum whatever paths come before it (and so is the
+    points' estimate after resampling made with them)."""
     from cdpr_slice2traj import types
 
     pts = np.random.default_rng(5).normal(size=(1001, 3))
-    whole = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    assert np.array_equal(types.arc_length_m(pts), whole)
-    tp = dataclasses.replace(types.Toolpaths.single(pts), offsets=np.array([0, 400, 401, 1001]))
+    off = np.array([0, 400, 401, 1001, 1001])          # one point alone, one path empty
+    whole = types.path_lengths_m(pts, off)
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    assert whole[1] == 0.0 and whole[3] == 0.0
+    assert whole[0] == pytest.approx(steps[:399].sum(), rel=1e-14)
+    assert np.array_equal(types.path_lengths_m(pts[401:], [0, 600]), whole[2:3])
+    tp = dataclasses.replace(types.Toolpaths.single(pts), offsets=off)
     est = tp.points_after_resampling(1e-3)
-    monkeypatch.setattr(types, "ARC_BLOCK_ROWS", 3)
-    assert np.array_equal(types.arc_length_m(pts), whole)
+    monkeypatch.setattr(types, "LENGTH_BLOCK_ROWS", 3)
+    assert np.array_equal(types.path_lengths_m(pts, off), whole)
     assert np.array_equal(tp.points_after_resampling(1e-3), est)
-    assert types.arc_length_m(pts[:1]).tolist() == [0.0] and len(types.arc_length_m(pts[:0])) == 0
+    assert types.path_lengths_m(pts[:0], [0, 0]).tolist() == [0.0]
 
 
 def _active_whole(plan, rel=0.01):

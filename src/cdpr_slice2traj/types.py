@@ -91,9 +91,7 @@ class Toolpaths:
         """(P,) about how many points each path has once PATHSPLIT resamples it at
         ``segment_length_m``: its vertices and one per segment length."""
         off = np.asarray(self.offsets, np.int64)
-        along = arc_length_m(self.points_m)
-        length = along[np.maximum(off[1:] - 1, off[:-1])] - along[off[:-1]]
-        return np.diff(off) + length / segment_length_m
+        return np.diff(off) + path_lengths_m(self.points_m, off) / segment_length_m
 
     @staticmethod
     def single(points_m: np.ndarray, speed_cap_mps: np.ndarray | None = None,
@@ -107,24 +105,26 @@ class Toolpaths:
                          np.zeros(n, bool))
 
 
-# arc_length_m's steps are made this many at a time (a print's points are millions)
-ARC_BLOCK_ROWS = 1 << 16
+# path_lengths_m's steps are made this many at a time (a print's points are millions)
+LENGTH_BLOCK_ROWS = 1 << 16
 
 
-def arc_length_m(points_m: np.ndarray) -> np.ndarray:
-    """(N,) the length along the points (N, 3) from the first, a block of steps at a time:
-    the running total is carried into each block's sum, so every value is the one a
-    single cumulative sum over all the steps gives."""
+def path_lengths_m(points_m: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(P,) the length of each path (rows offsets[i]:offsets[i+1] of points_m (N, 3)): the
+    sum of its own steps, so the same in whatever set of paths it is; the steps are made
+    a block at a time."""
+    off = np.asarray(offsets, np.int64)
     n = len(points_m)
-    along = np.zeros(n)
-    total = 0.0
-    for lo in range(0, n - 1, ARC_BLOCK_ROWS):
-        hi = min(lo + ARC_BLOCK_ROWS, n - 1)
-        step = np.linalg.norm(points_m[lo + 1:hi + 1] - points_m[lo:hi], axis=1)
-        run = np.cumsum(np.concatenate([[total], step]))
-        along[lo + 1:hi + 1] = run[1:]
-        total = run[-1]
-    return along
+    steps = np.zeros(n)
+    for lo in range(1, n, LENGTH_BLOCK_ROWS):
+        hi = min(lo + LENGTH_BLOCK_ROWS, n)
+        steps[lo:hi] = np.linalg.norm(points_m[lo:hi] - points_m[lo - 1:hi - 1], axis=1)
+    heads = off[:-1][off[:-1] < n]      # (an empty path at the end has no row)
+    steps[heads] = 0.0                  # the step into a path's first point is not its own
+    out = np.zeros(len(off) - 1)
+    if len(heads):
+        out[:len(heads)] = np.add.reduceat(steps, heads)
+    return out
 
 
 class PathMarker(NamedTuple):

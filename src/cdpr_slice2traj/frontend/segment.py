@@ -255,7 +255,8 @@ def _squared_steps(pos: np.ndarray, start: np.ndarray) -> np.ndarray:
     out = np.empty(len(pos))
     for lo in range(0, len(pos), BLOCK_ROWS):
         hi = min(lo + BLOCK_ROWS, len(pos))
-        d = pos[lo:hi] - _before(pos, start, np.arange(lo, hi))
+        prev = pos[lo - 1:hi - 1] if lo else np.vstack([start, pos[:hi - 1]])
+        d = pos[lo:hi] - prev
         out[lo:hi] = np.einsum("ij,ij->i", d, d)
     return out
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from ..types import Toolpaths
+from ..types import Toolpaths, path_lengths_m
 
 
 @dataclass(frozen=True)
@@ -62,14 +62,9 @@ class Subpaths:
                         cat("speed_cap_mps", np.zeros(0)), cat("exact", np.zeros(0, bool)))
 
     def lengths_m(self) -> np.ndarray:
-        """(S,) each subpath's length: the sum of its own steps, so the same in whatever
-        chunk of subpaths it is (the summary adds them up the same way at any -j)."""
-        off = np.asarray(self.offsets, np.int64)
-        steps = np.zeros(len(self.points_m))
-        if len(steps) > 1:
-            steps[1:] = np.linalg.norm(np.diff(self.points_m, axis=0), axis=1)
-        steps[off[:-1]] = 0.0       # the step into a subpath's first point is not its own
-        return np.add.reduceat(steps, off[:-1]) if len(off) > 1 else np.zeros(0)
+        """(S,) each subpath's length (types.path_lengths_m: the same in whatever chunk of
+        subpaths it is, so the summary adds them up the same way at any -j)."""
+        return path_lengths_m(self.points_m, self.offsets)
 
 
 @nb.njit(cache=True)
