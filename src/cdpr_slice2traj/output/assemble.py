@@ -117,6 +117,11 @@ def chunk_samples(plan: Plan, rate_hz: float, g0: int = 0, g1: int | None = None
 @nb.njit(cache=True)
 def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u, s_knots, d2u,
                    offsets, e_mm, line, g0, g1):
+    """chunk_samples. A sample's acceleration is the mean over its interval [t - dt/2,
+    t + dt/2] (within the subpath's time): the velocity change the controller makes while
+    it holds the sample. The writers' tensions come from it: a bend shorter than a sample
+    (a few microns of path at speed) makes the instantaneous acceleration spike at the one
+    sample that lands in it, which the positions around it do not show."""
     n_sub = len(offsets) - 1
     start = np.zeros(n_sub + 1, np.int64)
     for j in range(n_sub):
@@ -141,49 +146,38 @@ def _chunk_samples(prof_s, prof_v, prof_t, prof_off, durations, rate, points, u,
         k0, k1 = prof_off[j], prof_off[j + 1]
         a, b = offsets[j], offsets[j + 1]
         tk = prof_t[k0:k1]
-        tq = np.empty(n)
-        for i in range(n):
-            tq[i] = min(max((i0 + i) / rate, tk[0]), tk[-1])
-        s, sd, _, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], tq)
+        # the ends of each sample's interval and the sample between them, in one sorted
+        # pass: each piece of the time law and each segment of the path is set up once
+        q = np.empty(2 * n + 1)
+        for i in range(n + 1):
+            q[2 * i] = min(max((i0 + i - 0.5) / rate, tk[0]), tk[-1])
+            if i < n:
+                q[2 * i + 1] = min(max((i0 + i) / rate, tk[0]), tk[-1])
+        sq, sdq, _, _ = eval_hermite(tk, prof_s[k0:k1], prof_v[k0:k1], q)
+        pq = np.empty((2 * n + 1, 3))
+        d1 = np.zeros((2 * n + 1, 3))
+        if b - a < 2:
+            pq[:] = points[a]
+        else:
+            eval_tangents(points, u, s_knots, d2u, a, b, sq, pq, d1)
+        s = np.ascontiguousarray(sq[1::2])
         knots = s_knots[a:b]
         e_sub = np.interp(s, knots, e_mm[a:b])
         seg = np.searchsorted(knots, s, side="right")
         r0 = start[j] + i0 - g0
-        d1 = np.zeros((n, 3))
-        if b - a < 2:
-            pos[r0:r0 + n] = points[a]
-        else:
-            eval_tangents(points, u, s_knots, d2u, a, b, s, pos[r0:r0 + n], d1)
-        _interval_accelerations(tk, prof_s[k0:k1], prof_v[k0:k1], rate, points, u, s_knots, d2u,
-                                a, b, i0, acc[r0:r0 + n])
         for i in range(n):
             r = r0 + i
-            speed[r] = np.sqrt(d1[i, 0] ** 2 + d1[i, 1] ** 2 + d1[i, 2] ** 2) * abs(sd[i])
+            m = 2 * i + 1
+            for c in range(3):
+                pos[r, c] = pq[m, c]
+            speed[r] = np.sqrt(d1[m, 0] ** 2 + d1[m, 1] ** 2 + d1[m, 2] ** 2) * abs(sdq[m])
+            h = q[m + 1] - q[m - 1]
+            for c in range(3):
+                acc[r, c] = ((d1[m + 1, c] * sdq[m + 1] - d1[m - 1, c] * sdq[m - 1]) / h
+                             if h > 0.0 else 0.0)
             e[r] = e_sub[i]
             ln[r] = line[a + min(max(seg[i], 1), b - a - 1)]
     return start, pos, speed, acc, e, ln
-
-
-@nb.njit(cache=True)
-def _interval_accelerations(tk, sk, vk, rate, points, u, s_knots, d2u, a, b, i0, out):
-    """The mean acceleration (n, 3) over each sample's interval [t - dt/2, t + dt/2] (within
-    the subpath's time) into ``out``, for the local samples i0 .. i0 + n - 1: the velocity
-    change the controller makes while it holds the sample. The writers' tensions come from
-    it: a bend shorter than a sample (a few microns of path at speed) makes the
-    instantaneous acceleration spike at the one sample that lands in it, which the positions
-    around it do not show."""
-    n = len(out)
-    th = np.empty(n + 1)
-    for i in range(n + 1):
-        th[i] = min(max((i0 + i - 0.5) / rate, tk[0]), tk[-1])
-    sh, sdh, _, _ = eval_hermite(tk, sk, vk, th)
-    d1 = np.zeros((n + 1, 3))
-    if b - a >= 2:
-        eval_tangents(points, u, s_knots, d2u, a, b, sh, np.empty((n + 1, 3)), d1)
-    for i in range(n):
-        h = th[i + 1] - th[i]
-        for c in range(3):
-            out[i, c] = (d1[i + 1, c] * sdh[i + 1] - d1[i, c] * sdh[i]) / h if h > 0.0 else 0.0
 
 
 class _Windows:
