@@ -140,3 +140,40 @@ def test_refuses_non_finite_and_huge(bad):
 def test_wrong_cable_count():
     with pytest.raises(OutputError, match="expected"):
         render([make_block(0, 10, n_cables=4)])
+
+
+def test_a_refused_block_stops_the_writing_at_the_block_before():
+    """Blocks are rendered and written in a thread while the next is made: a value the
+    formatter refuses in the second block is raised, and the output ends with the first
+    block's rows (the second and third are not written)."""
+    blocks = [make_block(0, 10), make_block(10, 10), make_block(20, 10)]
+    blocks[1].e_mm[3] = np.nan
+    buf = io.BytesIO()
+    with pytest.raises(OutputError, match="sample 13"):
+        write_csv(buf, iter(blocks), n_cables=3)
+    _, first = render(blocks[:1])
+    assert buf.getvalue() == first
+
+
+def test_the_callers_error_waits_for_the_block_in_hand():
+    """An error while the next block is made (a planning error) is the one raised, after
+    the block being written is written whole: nothing writes to an output the caller then
+    removes."""
+    written = []
+
+    class Slow(io.BytesIO):
+        def write(self, data):
+            import time
+            time.sleep(0.05)
+            written.append(len(data))
+            return super().write(data)
+
+    def blocks():
+        yield make_block(0, 1000)
+        raise RuntimeError("planning failed")
+
+    out = Slow()
+    with pytest.raises(RuntimeError, match="planning failed"):
+        write_csv(out, blocks(), n_cables=3)
+    _, whole = render([make_block(0, 1000)])
+    assert out.getvalue() == whole and len(written) == 2

@@ -29,10 +29,14 @@ Motor counts are written as integers when ``motor_counts`` has an integer dtype,
 from __future__ import annotations
 
 import math
-from typing import BinaryIO, Iterable, Sequence
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from typing import BinaryIO, Iterable, NamedTuple, Sequence
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from ..errors import OutputError
 from ..types import SampleBlock
@@ -97,32 +101,85 @@ def write_csv(stream: BinaryIO, blocks: Iterable[SampleBlock], *, n_cables: int,
     """
     groups = resolve_columns(columns)
     stream.write(csv_header(n_cables, columns).encode())
-    buf = np.empty(0, np.uint8)
     rows = 0
-    for block in blocks:
-        k = len(block)
-        if k == 0:
-            continue
-        fcols, icols, order, names = _block_columns(block, groups, n_cables)
-        fvals = np.empty((k, len(fcols)), np.float64)
-        for j, col in enumerate(fcols):
-            fvals[:, j] = col
-        ivals = np.empty((k, len(icols)), np.int64)
-        for j, col in enumerate(icols):
-            ivals[:, j] = col
-        need = k * (len(fcols) * _FLOAT_WIDTH + len(icols) * _INT_WIDTH)
-        if len(buf) < need:
-            buf = np.empty(need, np.uint8)
-        n = _render(fvals, ivals, order, buf)
-        if n < 0:
-            row, col = divmod(-n - 1, len(order))
-            v = fvals[row, order[col]]
-            why = "not a finite number" if not math.isfinite(v) else "too large for the CSV writer"
-            raise OutputError(f"{names[col]} = {v!r} is {why}",
-                              where=f"sample {int(block.index[row])}")
-        stream.write(buf[:n].data)
-        rows += k
+    with _Writer(stream) as writer:
+        for block in blocks:
+            k = len(block)
+            if k == 0:
+                continue
+            fcols, icols, order, names = _block_columns(block, groups, n_cables)
+            fvals = np.empty((k, len(fcols)), np.float64)
+            for j, col in enumerate(fcols):
+                fvals[:, j] = col
+            ivals = np.empty((k, len(icols)), np.int64)
+            for j, col in enumerate(icols):
+                ivals[:, j] = col
+            writer.put(_Rows(fvals, ivals, order, names, block.index))
+            rows += k
     return rows
+
+
+class _Rows(NamedTuple):
+    """A block's values to render: floats (K, F), ints (K, I), the interleaving order
+    (_block_columns), the header names, the sample indices (K,)."""
+
+    fvals: np.ndarray
+    ivals: np.ndarray
+    order: np.ndarray
+    names: list
+    index: np.ndarray
+
+
+class _Writer:
+    """Renders and writes each block in a thread of its own while the caller makes the
+    next one (the formatter releases the GIL): where the planner's workers leave a core
+    free, the text costs no wall time. Blocks are written in order, one at a time; an
+    error in one (a value the formatter refuses, a failed write) is raised at the next
+    ``put`` or at the end, and nothing after it is written."""
+
+    def __init__(self, stream: BinaryIO):
+        self._stream = stream
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="csv-writer")
+        self._buf = np.empty(0, np.uint8)
+        self._pending = None
+
+    def put(self, rows: _Rows) -> None:
+        self._wait()                # the last block is written: its buffer is free
+        need = len(rows.index) * (rows.fvals.shape[1] * _FLOAT_WIDTH
+                                  + rows.ivals.shape[1] * _INT_WIDTH)
+        if len(self._buf) < need:
+            self._buf = np.empty(need, np.uint8)
+        self._pending = self._pool.submit(_render_and_write, self._stream, self._buf, rows)
+
+    def _wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def __enter__(self) -> "_Writer":
+        return self
+
+    def __exit__(self, etype, exc, tb) -> None:
+        try:
+            if etype is None:
+                self._wait()
+            elif self._pending is not None:
+                # the caller's error is the one raised; the block in hand is finished
+                # (not abandoned mid-write) before the output is removed
+                self._pending.exception()
+        finally:
+            self._pool.shutdown(wait=True)
+
+
+def _render_and_write(stream: BinaryIO, buf: np.ndarray, rows: _Rows) -> None:
+    n = _render(rows.fvals, rows.ivals, rows.order, buf)
+    if n < 0:
+        row, col = divmod(-n - 1, len(rows.order))
+        v = rows.fvals[row, rows.order[col]]
+        why = "not a finite number" if not math.isfinite(v) else "too large for the CSV writer"
+        raise OutputError(f"{rows.names[col]} = {v!r} is {why}",
+                          where=f"sample {int(rows.index[row])}")
+    stream.write(buf[:n].data)
 
 
 # the groups of one column: (SampleBlock attribute, written as an integer)
@@ -192,9 +249,11 @@ def _scaled(a: float) -> int:
         n += np.int64(ef)
         if er > 0.5 or (er == 0.5 and (n & 1) == 1):
             n += 1
-    elif frac > 0.5 or (frac == 0.5 and (err > 0.0 or (err == 0.0 and (n & 1) == 1))):
-        n += 1
-    return n
+        return n
+    # without branches: a fraction above or below one half is as good as random, and a
+    # branch on it mispredicts every other value (half the formatter's time)
+    up = (frac > 0.5) | ((frac == 0.5) & ((err > 0.0) | ((err == 0.0) & ((n & 1) == 1))))
+    return n + np.int64(up)
 
 
 @njit(cache=True, inline="always")
@@ -229,25 +288,38 @@ def _put_uint(out, pos: int, u) -> int:
     return pos + nd
 
 
+@intrinsic
+def _store8(typingctx, out, pos, word):
+    """Store the uint64 ``word`` at byte ``pos`` of the uint8 array ``out``, its least
+    significant byte first (one unaligned store in place of eight)."""
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = builder.bitcast(builder.gep(ary.data, [args[1]]), ir.IntType(64).as_pointer())
+        value = builder.bswap(args[2]) if sys.byteorder == "big" else args[2]
+        builder.store(value, ptr, align=1)
+        return context.get_dummy_value()
+    return types.void(out, types.int64, types.uint64), codegen
+
+
 @njit(cache=True, inline="always")
 def _put_fraction(out, pos: int, f) -> None:
-    """The 9 digits of the int64 0 <= f < 10**9, zero-padded, at out[pos]: in 32 bits, in two
-    halves whose divisions are independent (they overlap in the pipeline)."""
-    f = np.uint32(f)
-    hi = f // np.uint32(100000)                 # digits 1-4
-    lo = f - hi * np.uint32(100000)             # digits 5-9
-    h1 = hi // np.uint32(100)
-    _put_pair(out, pos, h1)
-    _put_pair(out, pos + 2, hi - np.uint32(100) * h1)
-    l1 = lo // np.uint32(1000)
-    l2 = lo - l1 * np.uint32(1000)
-    l3 = l2 // np.uint32(10)
-    _put_pair(out, pos + 4, l1)
-    _put_pair(out, pos + 6, l3)
-    out[pos + 8] = np.uint8(48) + np.uint8(l2 - np.uint32(10) * l3)
+    """The 9 digits of the int64 0 <= f < 10**9, zero-padded, at out[pos]: the first alone,
+    the other eight in one 64-bit word, a byte per digit (four 4-digit halves split into
+    2-digit lanes, then 1-digit ones, by multiplying by reciprocals: exact below 10**4 and
+    10**2)."""
+    d = f // 100000000
+    out[pos] = np.uint8(48) + np.uint8(d)
+    x = np.uint64(f - d * 100000000)
+    hi = x // np.uint64(10000)
+    v = hi | ((x - hi * np.uint64(10000)) << np.uint64(32))
+    q = ((v * np.uint64(10486)) >> np.uint64(20)) & np.uint64(0x0000007F0000007F)
+    v = q | ((v - q * np.uint64(100)) << np.uint64(16))
+    t = ((v * np.uint64(103)) >> np.uint64(10)) & np.uint64(0x000F000F000F000F)
+    v = t | ((v - t * np.uint64(10)) << np.uint64(8))
+    _store8(out, pos + 1, v + np.uint64(0x3030303030303030))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _render(fvals, ivals, order, out) -> int:
     """Render rows into ``out``; return the byte count, or -1 - (row * ncols + col) at the
     first float that is not finite or too large."""
@@ -261,11 +333,11 @@ def _render(fvals, ivals, order, out) -> int:
                 v = fvals[r, code]
                 if not (abs(v) < _MAX_ABS):         # also catches NaN
                     return -1 - (r * nc + c)
-                if v < 0.0 or (v == 0.0 and math.copysign(1.0, v) < 0.0):
-                    out[pos] = 45                   # '-'
-                    pos += 1
-                    v = -v
-                n = _scaled(v)
+                # '-' on a negative value or -0.0, kept without a branch (x, y, z change
+                # sign as often as not)
+                out[pos] = 45
+                pos += np.int64(math.copysign(1.0, v) < 0.0)
+                n = _scaled(abs(v))
                 ip = n // 1000000000
                 if ip < 10:                         # most values: one digit, no loop
                     out[pos] = np.uint8(48) + np.uint8(ip)
