@@ -139,15 +139,31 @@ def _slow_mark(args):
 
 
 def test_the_parent_gives_its_free_heap_back_before_each_plan(tmp_path, monkeypatch):
-    """Before it takes each worker's plan, the parent trims its heap (glibc's malloc_trim,
-    found wherever glibc is the C library), so a large plan it then receives does not come
-    on top of what the chunks before it left free."""
+    """Before it takes each worker's plan, the parent may trim its heap (glibc's
+    malloc_trim, found wherever glibc is the C library), so a large plan it then receives
+    does not come on top of what the chunks before it left free."""
     import platform
     if platform.libc_ver()[0] == "glibc":
-        assert pipeline._malloc_trim() is not None
+        assert pipeline._malloc_calls()[0] is not None
     calls = []
     monkeypatch.setattr(pipeline, "_trim_heap", lambda: calls.append(1))
     work = [(_Chunk(k), str(tmp_path)) for k in range(6)]
     assert list(pipeline._run_chunks(work, 2, _slow_mark)) == list(range(6))
     assert len(calls) == 6
+
+
+def test_the_heap_is_trimmed_only_once_enough_of_it_is_free(monkeypatch):
+    """A trim gives back every free page, and each one costs a page fault when the next
+    arrays use it again: the parent trims only once TRIM_AT_FREE_BYTES are free (always
+    where the free bytes are not known)."""
+    import platform
+    if platform.libc_ver()[0] == "glibc" and tuple(
+            int(x) for x in platform.libc_ver()[1].split(".")[:2]) >= (2, 33):
+        assert pipeline._heap_free_bytes() >= 0
+    trims = []
+    monkeypatch.setattr(pipeline, "_malloc_calls", lambda: (trims.append, None))
+    for free in (0, pipeline.TRIM_AT_FREE_BYTES - 1, pipeline.TRIM_AT_FREE_BYTES, None):
+        monkeypatch.setattr(pipeline, "_heap_free_bytes", lambda free=free: free)
+        pipeline._trim_heap()
+    assert trims == [0, 0]
 

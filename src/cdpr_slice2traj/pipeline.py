@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import array
 import collections
+import ctypes
 import dataclasses
 import functools
 import hashlib
@@ -171,25 +172,52 @@ def _run_chunks(work, jobs, fn):
         yield from map(fn, _taken(first, work))
 
 
+# the heap's free bytes above which the parent gives them back before it takes a plan:
+# below it the pages stay for the next blocks' arrays. Each page given back costs a page
+# fault when it is used again, about 2.5 us here: trimming at every plan cost the 14 h
+# print 2.1 M faults (5.3 s of system time), for a peak 3 MiB lower than this threshold's
+TRIM_AT_FREE_BYTES = 64 << 20
+
+
+class _Mallinfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in
+                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks",
+                 "uordblks", "fordblks", "keepcost")]
+
+
 @functools.cache
-def _malloc_trim():
-    """glibc's malloc_trim, or None (another C library)."""
-    import ctypes
+def _malloc_calls():
+    """glibc's (malloc_trim, mallinfo2), or None for either where the C library has
+    none (another C library; mallinfo2 is glibc 2.33 and later)."""
     try:
-        return ctypes.CDLL(None).malloc_trim
-    except (OSError, AttributeError):
-        return None
+        libc = ctypes.CDLL(None)
+    except OSError:
+        return None, None
+    trim = getattr(libc, "malloc_trim", None)
+    info = getattr(libc, "mallinfo2", None)
+    if info is not None:
+        info.restype = _Mallinfo2
+    return trim, info
+
+
+def _heap_free_bytes() -> int | None:
+    """Bytes the heap holds free (glibc's mallinfo2, every arena), or None (unknown)."""
+    info = _malloc_calls()[1]
+    return None if info is None else int(info().fordblks)
 
 
 def _trim_heap():
-    """Give the heap's free pages back to the system before the next plan is taken: a plan
-    is read whole and then unpickled (two copies, in fresh pages; a long subpath's is tens
-    of MiB), and would otherwise come on top of what the chunks before it left free; and
-    the plans' arrays, freed as they are written, leave the heap's free pages scattered,
-    which over a long print add up (a trim costs milliseconds; a plan takes far longer to
-    write)."""
-    trim = _malloc_trim()
-    if trim is not None:
+    """Give the heap's free pages back to the system before the next plan is taken, once
+    they add up to TRIM_AT_FREE_BYTES (or always, where the heap's free bytes are not
+    known): a plan is read whole and then unpickled (two copies, in fresh pages; a long
+    subpath's is tens of MiB), and would otherwise come on top of what the chunks before
+    it left free; and the plans' arrays, freed as they are written, leave the heap's free
+    pages scattered, which over a long print add up."""
+    trim = _malloc_calls()[0]
+    if trim is None:
+        return
+    free = _heap_free_bytes()
+    if free is None or free >= TRIM_AT_FREE_BYTES:
         trim(0)
 
 
