@@ -190,17 +190,22 @@ class _Windows:
         self.w0 = self.w1 = 0
         self.cols = ()
 
-    def pieces(self, j: int):
-        """Subpath j's (pos, speed, acc, e, line) in pieces, in order, each within a window."""
-        i, end = int(self.start[j]), int(self.start[j + 1])
-        while i < end:
-            if i >= self.w1:
-                self.w0, self.w1 = i, min(i + self.size, int(self.start[-1]))
-                self.cols = chunk_samples(self.plan, self.rate_hz, self.w0, self.w1)[1:]
-            e = min(end, self.w1)
-            r0, r1 = i - self.w0, e - self.w0
-            yield tuple([c[r0:r1] for c in self.cols])
-            i = e
+    def piece(self, i: int, end: int):
+        """(pos, speed, acc, e, line) of the chunk's samples i .. e - 1, e = min(end, the
+        end of the window holding sample i)."""
+        if i >= self.w1:
+            self.w0, self.w1 = i, min(i + self.size, int(self.start[-1]))
+            self.cols = chunk_samples(self.plan, self.rate_hz, self.w0, self.w1)[1:]
+        r0, r1 = i - self.w0, min(end, self.w1) - self.w0
+        return tuple([c[r0:r1] for c in self.cols])
+
+
+def _path_runs(path_index: np.ndarray):
+    """(j0, j1) of each run of subpaths of one path: their samples follow each other with
+    nothing between them (no dwell, event or path marker)."""
+    cuts = np.flatnonzero(np.diff(path_index)) + 1
+    edges = np.concatenate([[0], cuts, [len(path_index)]]) if len(path_index) else []
+    return zip(edges[:-1], edges[1:])
 
 
 def cable_tension(cfg) -> Tension | None:
@@ -383,20 +388,29 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
     for plan in plans:
         sub = plan.sub
         windows = _Windows(plan, rate_hz, block_size)
-        for j in range(sub.n):
-            p = int(sub.path_index[j])
+        start = windows.start
+        for j0, j1 in _path_runs(np.asarray(sub.path_index)):
+            p = int(sub.path_index[j0])
             if p != last_path:
                 yield from gap(p)
                 a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
                 pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
                 last_path = p
-            for c_pos, c_speed, c_acc, c_e, c_line in windows.pieces(j):
+            # the run's samples in pieces that end where a window does, or where a block
+            # fills (at the end of the subpath in which it does: blocks end on subpaths)
+            ends = start[j0 + 1:j1 + 1]
+            i, end = int(start[j0]), int(start[j1])
+            while i < end:
+                q = int(np.searchsorted(ends, i + block_size - cols.n))
+                c_pos, c_speed, c_acc, c_e, c_line = windows.piece(
+                    i, int(ends[q]) if q < len(ends) else end)
                 n = len(c_e)
-                cols.add(k, c_pos, c_e, sub.kind[j], c_line, c_speed, c_acc)
+                cols.add(k, c_pos, c_e, sub.kind[j0], c_line, c_speed, c_acc)
                 k += n
+                i += n
                 if cols.n >= block_size:
                     yield flush()
-            b = int(sub.offsets[j + 1]) - 1
+            b = int(sub.offsets[j1]) - 1
             last = (sub.points_m[b], sub.e_mm[b], int(sub.line[b]))
     yield from gap(None)
     if last is not None:
