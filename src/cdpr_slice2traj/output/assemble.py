@@ -396,8 +396,8 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
                 a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
                 pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
                 last_path = p
-            # the run's samples in pieces that end where a window does, or where a block
-            # fills (at the end of the subpath in which it does: blocks end on subpaths)
+            # the run's samples in pieces that end where a window does, or at the end of
+            # the subpath in which the block fills (where the block is then written)
             ends = start[j0 + 1:j1 + 1]
             i, end = int(start[j0]), int(start[j1])
             while i < end:

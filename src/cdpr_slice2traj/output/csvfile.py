@@ -251,7 +251,7 @@ def _scaled(a: float) -> int:
             n += 1
         return n
     # without branches: a fraction above or below one half is as good as random, and a
-    # branch on it mispredicts every other value (half the formatter's time)
+    # branch on it mispredicts every other value
     up = (frac > 0.5) | ((frac == 0.5) & ((err > 0.0) | ((err == 0.0) & ((n & 1) == 1))))
     return n + np.int64(up)
 
@@ -304,9 +304,9 @@ def _store8(typingctx, out, pos, word):
 @njit(cache=True, inline="always")
 def _put_fraction(out, pos: int, f) -> None:
     """The 9 digits of the int64 0 <= f < 10**9, zero-padded, at out[pos]: the first alone,
-    the other eight in one 64-bit word, a byte per digit (four 4-digit halves split into
-    2-digit lanes, then 1-digit ones, by multiplying by reciprocals: exact below 10**4 and
-    10**2)."""
+    the other eight in one 64-bit word, a byte per digit (their two 4-digit halves split
+    into 2-digit lanes, then 1-digit ones, each by a multiply and shift that divides
+    exactly below 10**4 and 10**2)."""
     d = f // 100000000
     out[pos] = np.uint8(48) + np.uint8(d)
     x = np.uint64(f - d * 100000000)
