@@ -177,3 +177,30 @@ def test_the_callers_error_waits_for_the_block_in_hand():
         write_csv(out, blocks(), n_cables=3)
     _, whole = render([make_block(0, 1000)])
     assert out.getvalue() == whole and len(written) == 2
+
+
+def test_an_interrupted_wait_still_finishes_the_block_in_hand(monkeypatch):
+    """Ctrl-C while the writer waits for the thread's block: the interrupt is raised once
+    that block is written whole, so nothing writes to an output the CLI then removes."""
+    import concurrent.futures
+    import threading
+    import time
+    written = []
+
+    class Slow(io.BytesIO):
+        def write(self, data):
+            if threading.current_thread() is not threading.main_thread():
+                time.sleep(0.2)
+            written.append(len(data))
+            return super().write(data)
+
+    real = concurrent.futures.Future.result
+
+    def interrupted(self, timeout=None):
+        monkeypatch.setattr(concurrent.futures.Future, "result", real)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_csv(Slow(), iter([make_block(0, 100), make_block(100, 100)]), n_cables=3)
+    assert len(written) == 2        # the header and the first block, whole

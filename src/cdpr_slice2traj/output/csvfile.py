@@ -160,13 +160,12 @@ class _Writer:
         return self
 
     def __exit__(self, etype, exc, tb) -> None:
+        # on the caller's error (a planning error, Ctrl-C) that error is the one raised;
+        # either way the block in hand is written whole before this returns, so nothing
+        # writes to an output the caller then removes
         try:
             if etype is None:
                 self._wait()
-            elif self._pending is not None:
-                # the caller's error is the one raised; the block in hand is finished
-                # (not abandoned mid-write) before the output is removed
-                self._pending.exception()
         finally:
             self._pool.shutdown(wait=True)
 
