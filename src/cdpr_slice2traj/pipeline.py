@@ -175,7 +175,7 @@ def _run_chunks(work, jobs, fn):
 # the heap's free bytes above which the parent gives them back before it takes a plan:
 # below it the pages stay for the next blocks' arrays. Each page given back costs a page
 # fault when it is used again, about 2.5 us here: trimming at every plan cost the 14 h
-# print 2.1 M faults (5.3 s of system time), for a peak 3 MiB lower than this threshold's
+# print 2.1 M faults (5.3 s of system time), and its peak was only 3 MiB lower
 TRIM_AT_FREE_BYTES = 64 << 20
 
 
@@ -297,7 +297,6 @@ def _die_with_parent():
     """A worker ends when the process that forked it does (Linux: PR_SET_PDEATHSIG), so
     none is left behind holding the pool's locks and the parent's pipes open, whatever
     way the parent ended (an interrupted CLI exits at once)."""
-    import ctypes
     import signal
     import sys
     if not sys.platform.startswith("linux"):

@@ -155,45 +155,41 @@ def test_a_refused_block_stops_the_writing_at_the_block_before():
     assert buf.getvalue() == first
 
 
+class _SlowThread(io.BytesIO):
+    """An output whose writes from the writer's thread take 0.2 s; it keeps their sizes."""
+
+    def __init__(self):
+        super().__init__()
+        self.sizes = []
+
+    def write(self, data):
+        import threading
+        import time
+        if threading.current_thread() is not threading.main_thread():
+            time.sleep(0.2)
+        self.sizes.append(len(data))
+        return super().write(data)
+
+
 def test_the_callers_error_waits_for_the_block_in_hand():
     """An error while the next block is made (a planning error) is the one raised, after
     the block being written is written whole: nothing writes to an output the caller then
     removes."""
-    written = []
-
-    class Slow(io.BytesIO):
-        def write(self, data):
-            import time
-            time.sleep(0.05)
-            written.append(len(data))
-            return super().write(data)
-
     def blocks():
         yield make_block(0, 1000)
         raise RuntimeError("planning failed")
 
-    out = Slow()
+    out = _SlowThread()
     with pytest.raises(RuntimeError, match="planning failed"):
         write_csv(out, blocks(), n_cables=3)
     _, whole = render([make_block(0, 1000)])
-    assert out.getvalue() == whole and len(written) == 2
+    assert out.getvalue() == whole and len(out.sizes) == 2
 
 
 def test_an_interrupted_wait_still_finishes_the_block_in_hand(monkeypatch):
     """Ctrl-C while the writer waits for the thread's block: the interrupt is raised once
     that block is written whole, so nothing writes to an output the CLI then removes."""
     import concurrent.futures
-    import threading
-    import time
-    written = []
-
-    class Slow(io.BytesIO):
-        def write(self, data):
-            if threading.current_thread() is not threading.main_thread():
-                time.sleep(0.2)
-            written.append(len(data))
-            return super().write(data)
-
     real = concurrent.futures.Future.result
 
     def interrupted(self, timeout=None):
@@ -201,6 +197,8 @@ def test_an_interrupted_wait_still_finishes_the_block_in_hand(monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(concurrent.futures.Future, "result", interrupted)
+    out = _SlowThread()
     with pytest.raises(KeyboardInterrupt):
-        write_csv(Slow(), iter([make_block(0, 100), make_block(100, 100)]), n_cables=3)
-    assert len(written) == 2        # the header and the first block, whole
+        write_csv(out, iter([make_block(0, 100), make_block(100, 100)]), n_cables=3)
+    _, first = render([make_block(0, 100)])
+    assert out.getvalue() == first and len(out.sizes) == 2   # header, first block whole
