@@ -285,6 +285,72 @@ def test_the_toolpaths_do_not_depend_on_the_block_size(monkeypatch):
     assert whole.warnings == small.warnings
 
 
+def _cuts(mv, cfg):
+    """Record indices where a piece of the records may start: the first move of each
+    path, and the record after each break (an E-only move or a dwell)."""
+    k, e, pos = np.asarray(mv.kind), np.asarray(mv.e_mm), np.asarray(mv.pos_mm)
+    de = seg._steps(e, float(mv.start_e_mm))
+    moving = (k == MOTION) & (seg._squared_steps(pos, np.asarray(mv.start_mm, float))
+                              > seg.MIN_SEGMENT_MM ** 2)
+    rest = ((k == E_ONLY) | ((k == MOTION) & ~moving)) & (np.abs(de) > seg.MIN_DE_MM)
+    extruding = moving & (de > seg.MIN_DE_MM) & ((np.asarray(mv.flags) & FLAG_G0) == 0)
+    kind = seg._record_kinds(mv, cfg.gcode, moving, extruding, np.asarray(mv.line), "", [])
+    sel = np.flatnonzero(moving | rest | (k == DWELL))
+    code = np.where(moving[sel], kind[sel], 3)
+    heads = sel[(code != np.concatenate([[3], code[:-1]])) & (code != 3)]
+    return np.union1d(heads, sel[code == 3] + 1)
+
+
+def _piece(mv, r0, r1):
+    """Records r0:r1 as their own Moves: the record before them as their start, the events
+    before each of them (after the last one, the events at the end too)."""
+    ev = np.asarray(mv.event_before)
+    take = np.flatnonzero((ev >= r0) & ((ev < r1) | (r1 == len(mv))))
+    start = (mv.start_mm, mv.start_e_mm) if r0 == 0 else (mv.pos_mm[r0 - 1], float(mv.e_mm[r0 - 1]))
+    return Moves(mv.pos_mm[r0:r1], mv.e_mm[r0:r1], mv.feed_mmps[r0:r1], mv.line[r0:r1],
+                 mv.kind[r0:r1], mv.flags[r0:r1], mv.dwell_s[r0:r1], mv.feature[r0:r1],
+                 mv.feature_names, *start, ev[take] - r0, np.asarray(mv.event_line)[take],
+                 tuple(mv.event_text[i] for i in take), mv.n_lines, ())
+
+
+def _piece_files():
+    yield Path(__file__).resolve().parents[1] / "data" / "cura_excerpt.gcode", 1
+    d = shared_gcode_dir()
+    for name in ("puzzle_all.gcode", "vase_slic3r-1.3.gcode"):   # many breaks; nearly none
+        if d is not None and (d / name).exists():
+            yield d / name, 5
+
+
+def test_pieces_cut_at_paths_or_breaks_join_to_the_whole_file():
+    """A path depends on its own records and the record before them alone: the records cut
+    where a path starts or after a break, each piece segmented on its own, give the whole
+    file's toolpaths (path, dwell and event numbers counted on), the warnings aside."""
+    cfg = cfg_with(bed=Bed(origin_m=(-0.1, -0.1, 5.0), rotation_deg=30.0, flip_z=True))
+    for path, stride in _piece_files():
+        mv = parse_gcode_file(path)
+        whole = segment(mv, cfg, path.name)
+        cuts = _cuts(mv, cfg)[::stride]
+        assert len(cuts) >= whole.n_paths // stride > 10, path.name
+        edges = np.union1d(cuts, [0, len(mv)])
+        parts = [segment(_piece(mv, int(a), int(b)), cfg, path.name)
+                 for a, b in zip(edges[:-1], edges[1:])]
+        n_paths = np.cumsum([0] + [p.n_paths for p in parts])
+        n_pts = np.cumsum([0] + [len(p.points_m) for p in parts])
+        offsets = np.concatenate([[0]] + [p.offsets[1:] + n for p, n in zip(parts, n_pts)])
+        assert np.array_equal(offsets, whole.offsets), path.name
+        for name in ("points_m", "kind", "e_mm", "line", "speed_cap_mps", "exact"):
+            joined = np.concatenate([getattr(p, name) for p in parts])
+            assert np.array_equal(joined, getattr(whole, name)), (path.name, name)
+        for name in ("duration_s", "e_start_mm", "e_end_mm", "line"):
+            joined = np.concatenate([getattr(p.dwells, name) for p in parts])
+            assert np.array_equal(joined, getattr(whole.dwells, name)), (path.name, name)
+        for group, attr in (("dwells", "after_path"), ("events", "after_path")):
+            joined = np.concatenate([getattr(getattr(p, group), attr) + n
+                                     for p, n in zip(parts, n_paths)])
+            assert np.array_equal(joined, getattr(getattr(whole, group), attr)), (path.name, group)
+        assert sum((p.events.text for p in parts), ()) == whole.events.text
+
+
 def test_constants_match_the_parser():
     gcode = importlib.import_module("cdpr_slice2traj.frontend.gcode")
     assert (gcode.MOTION, gcode.E_ONLY, gcode.DWELL) == (MOTION, E_ONLY, DWELL)

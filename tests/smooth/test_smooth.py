@@ -215,6 +215,34 @@ def test_the_output_does_not_depend_on_the_copy_block(method, monkeypatch):
     assert small.smoothing_deviation_m == whole.smoothing_deviation_m
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_runs_of_paths_smoothed_apart_join_to_the_whole(method):
+    """Each fill path is smoothed on its own: the toolpaths cut into runs of paths (of
+    1, 2, 3, 1, ... paths), each smoothed apart, give the whole's points and columns, and
+    its deviation as the largest of theirs."""
+    from pathlib import Path
+    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
+    from cdpr_slice2traj.frontend.segment import segment
+
+    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / "puzzle_excerpt.gcode")
+    cfg = cfg_for(method)
+    cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
+    tp = segment(mv, cfg)
+    whole = smooth_fill(tp, cfg)
+    assert whole.smoothing_deviation_m > 0 and len(whole.points_m) != len(tp.points_m)
+    edges = np.minimum(np.concatenate([[0], np.cumsum(np.arange(tp.n_paths) % 3 + 1)]), tp.n_paths)
+    edges = np.unique(edges)
+    parts = [smooth_fill(tp.take(int(a), int(b)), cfg) for a, b in zip(edges[:-1], edges[1:])]
+    assert len(parts) > 10
+    n_pts = np.cumsum([0] + [len(p.points_m) for p in parts])
+    offsets = np.concatenate([[0]] + [p.offsets[1:] + n for p, n in zip(parts, n_pts)])
+    assert np.array_equal(offsets, whole.offsets)
+    for name in ("points_m", "kind", "e_mm", "line", "speed_cap_mps", "exact"):
+        assert np.array_equal(np.concatenate([getattr(p, name) for p in parts]),
+                              getattr(whole, name)), name
+    assert max(p.smoothing_deviation_m for p in parts) == whole.smoothing_deviation_m
+
+
 def test_real_file_fill_within_tolerance():
     importlib.import_module("cdpr_slice2traj.frontend.gcode")
     from cdpr_slice2traj.frontend.gcode import parse_gcode_file
