@@ -191,23 +191,31 @@ def test_moving_average_window():
     assert np.array_equal(four.points_m, five.points_m)          # even windows round up
 
 
+def _excerpt_smoothed(name, method):
+    """(toolpaths, config, smoothed toolpaths) of a G-code excerpt of tests/data whose fill
+    the smoothing changes."""
+    from pathlib import Path
+    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
+    from cdpr_slice2traj.frontend.segment import segment
+
+    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / name)
+    cfg = cfg_for(method)
+    cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
+    tp = segment(mv, cfg)
+    whole = smooth_fill(tp, cfg)
+    assert whole.smoothing_deviation_m > 0 and len(whole.points_m) != len(tp.points_m)
+    return tp, cfg, whole
+
+
 @pytest.mark.shared_data
 @pytest.mark.parametrize("method", METHODS)
 def test_the_output_does_not_depend_on_the_copy_block(method, monkeypatch):
     """The smoothed paths' e, line and speed-cap columns are made PUT_BLOCK_ROWS rows at a
     time as they are copied out: blocks of 7 rows (a path longer than that is a block of
     its own) give what one block gives, on a real excerpt's fill."""
-    from pathlib import Path
-    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
-    from cdpr_slice2traj.frontend.segment import segment
     from cdpr_slice2traj.smooth import fill
 
-    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / "cura_excerpt.gcode")
-    cfg = cfg_for(method)
-    cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
-    tp = segment(mv, cfg)
-    whole = smooth_fill(tp, cfg)
-    assert whole.smoothing_deviation_m > 0 and len(whole.points_m) != len(tp.points_m)
+    tp, cfg, whole = _excerpt_smoothed("cura_excerpt.gcode", method)
     monkeypatch.setattr(fill, "PUT_BLOCK_ROWS", 7)
     small = smooth_fill(tp, cfg)
     for name in ("points_m", "offsets", "e_mm", "line", "speed_cap_mps", "exact"):
@@ -220,16 +228,7 @@ def test_runs_of_paths_smoothed_apart_join_to_the_whole(method):
     """Each fill path is smoothed on its own: the toolpaths cut into runs of paths (of
     1, 2, 3, 1, ... paths), each smoothed apart, give the whole's points and columns, and
     its deviation as the largest of theirs."""
-    from pathlib import Path
-    from cdpr_slice2traj.frontend.gcode import parse_gcode_file
-    from cdpr_slice2traj.frontend.segment import segment
-
-    mv = parse_gcode_file(Path(__file__).resolve().parents[1] / "data" / "puzzle_excerpt.gcode")
-    cfg = cfg_for(method)
-    cfg = dataclasses.replace(cfg, gcode=dataclasses.replace(cfg.gcode, bed=Bed(origin_m=(-0.1, -0.1, 5.0))))
-    tp = segment(mv, cfg)
-    whole = smooth_fill(tp, cfg)
-    assert whole.smoothing_deviation_m > 0 and len(whole.points_m) != len(tp.points_m)
+    tp, cfg, whole = _excerpt_smoothed("puzzle_excerpt.gcode", method)
     edges = np.minimum(np.concatenate([[0], np.cumsum(np.arange(tp.n_paths) % 3 + 1)]), tp.n_paths)
     edges = np.unique(edges)
     parts = [smooth_fill(tp.take(int(a), int(b)), cfg) for a, b in zip(edges[:-1], edges[1:])]
