@@ -523,25 +523,23 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths
     Returns the toolpaths (robot frame, SI) and a few figures for the summary.
     """
     from .frontend.gcode import no_motion_text, parse_gcode
-    from .frontend.segment import segment
-    from .smooth.fill import smooth_fill
+    from .frontend.pieces import GcodePieces, joined_toolpaths
     from .frontend.workspace import check_toolpaths_workspace
     from .frontend.bed_check import check_bed_workspace
 
     check_bed_workspace(cfg)
-    moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
-                        arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
-    tp = segment(moves, cfg, name)
-    if tp.n_paths == 0:
+    pieces = GcodePieces(data, cfg, name)
+    parts = list(pieces)
+    if pieces.n_paths == 0:
+        moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
+                            arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
         raise InputError(no_motion_text(moves), file=name)
-    info = {"gcode_lines": int(moves.n_lines), "events": int(len(moves.event_text))}
-    # the parsed records (about as large as the toolpaths) go before the smoothing
-    # makes its copy of them: a long print's front end peaks there
-    del moves
-    tp = smooth_fill(tp, cfg)
+    tp = joined_toolpaths(parts)
+    del parts
+    info = {"gcode_lines": int(pieces.n_lines), "events": int(len(tp.events.text))}
     # every point the front end made is a kept vertex: G-code vertices, arc points and
     # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
-    tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))
+    tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool), warnings=pieces.warnings())
     check_toolpaths_workspace(tp, cfg, name)
     return tp, info
 

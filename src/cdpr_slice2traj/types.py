@@ -53,6 +53,22 @@ class Dwells:
         return Dwells(np.zeros(0, np.int64), z, z, z, np.zeros(0, np.int64))
 
 
+@dataclass
+class FrontTally:
+    """What the front end warns of, counted over the pieces of a file (each piece's
+    segment and smooth_fill add to it), told once at the file's end.
+
+    tags: per feature tag of extruding moves that gcode.features does not name (None: no
+    tag), [moves, first line], in order of first appearance. no_feed: [E-only moves
+    without a feedrate, the first one's line]. unsmoothed: fill paths left as in the
+    G-code.
+    """
+
+    tags: dict = field(default_factory=dict)
+    no_feed: list = field(default_factory=lambda: [0, 0])
+    unsmoothed: int = 0
+
+
 @dataclass(frozen=True)
 class Toolpaths:
     """Polylines to follow, in the robot frame, one per run of same-feature motion.

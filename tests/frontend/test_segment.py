@@ -285,22 +285,6 @@ def test_the_toolpaths_do_not_depend_on_the_block_size(monkeypatch):
     assert whole.warnings == small.warnings
 
 
-def _cuts(mv, cfg):
-    """Record indices where a piece of the records may start: the first move of each
-    path, and the record after each break (an E-only move or a dwell)."""
-    k, e, pos = np.asarray(mv.kind), np.asarray(mv.e_mm), np.asarray(mv.pos_mm)
-    de = seg._steps(e, float(mv.start_e_mm))
-    moving = (k == MOTION) & (seg._squared_steps(pos, np.asarray(mv.start_mm, float))
-                              > seg.MIN_SEGMENT_MM ** 2)
-    rest = ((k == E_ONLY) | ((k == MOTION) & ~moving)) & (np.abs(de) > seg.MIN_DE_MM)
-    extruding = moving & (de > seg.MIN_DE_MM) & ((np.asarray(mv.flags) & FLAG_G0) == 0)
-    kind = seg._record_kinds(mv, cfg.gcode, moving, extruding, np.asarray(mv.line), "", [])
-    sel = np.flatnonzero(moving | rest | (k == DWELL))
-    code = np.where(moving[sel], kind[sel], 3)
-    heads = sel[(code != np.concatenate([[3], code[:-1]])) & (code != 3)]
-    return np.union1d(heads, sel[code == 3] + 1)
-
-
 def _piece(mv, r0, r1):
     """Records r0:r1 as their own Moves: the record before them as their start, the events
     before each of them (after the last one, the events at the end too)."""
@@ -329,7 +313,7 @@ def test_pieces_cut_at_paths_or_breaks_join_to_the_whole_file():
     for path, stride in _piece_files():
         mv = parse_gcode_file(path)
         whole = segment(mv, cfg, path.name)
-        cuts = _cuts(mv, cfg)[::stride]
+        cuts = seg.piece_starts(mv, cfg)[::stride]
         assert len(cuts) >= whole.n_paths // stride > 10, path.name
         edges = np.union1d(cuts, [0, len(mv)])
         parts = [segment(_piece(mv, int(a), int(b)), cfg, path.name)

@@ -29,6 +29,7 @@ so learned, with home for whatever was never given.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -93,50 +94,118 @@ def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 
         data = data.encode("utf-8")
     elif not isinstance(data, bytes):
         data = bytes(data)
-    home = np.array(home_mm, dtype=np.float64).reshape(-1)
-    if home.shape != (3,) or not np.all(np.isfinite(home)):
-        raise ValueError(f"home_mm must be three finite numbers, got {home_mm!r}")
-    if not (arc_segment_mm > 0 and math.isfinite(arc_segment_mm)):
-        raise ValueError(f"arc_segment_mm must be > 0, got {arc_segment_mm!r}")
-    if not 0 < arc_max_angle_deg <= 180:
-        raise ValueError(f"arc_max_angle_deg must be in (0, 180], got {arc_max_angle_deg!r}")
-
+    parser = BlockParser(name, home_mm, arc_segment_mm, arc_max_angle_deg,
+                         has_tag_lines(data))
     problem = text_encoding_problem(data)
     if problem is not None:
         raise GcodeError(problem[0], file=name, line=problem[1])
-    buf = np.frombuffer(data, dtype=np.uint8)
-    nl = data.count(b"\n")
-    cap = nl + min(2 * nl, 1 << 22) + 1024   # room for arc points; untouched pages are free
-    P, S, L, K, nrec, notes, nn, start, n_lines, err, errf = modal.parse_kernel(
-        buf, home, float(arc_segment_mm), math.radians(arc_max_angle_deg), cap)
-    if err[0]:
-        raise gcode_error(data, name, err, errf)
-    notes = notes[:nn]
-    ntype = notes[:, 0]
-    line = L[:nrec]           # views: the unused capacity behind them was never touched
+    moves = parser.parse(data)
+    parser.finish(moves)
+    return dataclasses.replace(moves, warnings=parser.warnings())
 
-    ev = notes[ntype == _k.N_EVENT]
-    event_text = tuple(data[s:e].decode("utf-8", "replace") for s, e in zip(ev[:, 3], ev[:, 4]))
-    feature, feature_names = _features(data, notes, ntype, line, nrec)
 
-    return Moves(
-        pos_mm=P[:nrec],
-        e_mm=S[0, :nrec],
-        feed_mmps=S[1, :nrec],
-        line=line,
-        kind=K[0, :nrec].view(np.int8),
-        flags=K[1, :nrec],
-        dwell_s=S[2, :nrec],
-        feature=feature,
-        feature_names=feature_names,
-        start_mm=start.copy(),
-        start_e_mm=0.0,
-        event_before=np.ascontiguousarray(ev[:, 2]),
-        event_line=np.ascontiguousarray(ev[:, 1]),
-        event_text=event_text,
-        n_lines=int(n_lines),
-        warnings=warnings_text(data, name, notes[ntype >= _k.W_UNKNOWN_G], home),
-    )
+def has_tag_lines(data: bytes, first: bool = True) -> bool:
+    """Whether the G-code (whole lines: the file's first when ``first``) has a
+    comment-only feature tag line (``;TYPE:...``, ``; feature ...``): a file that has
+    one is tagged by such lines alone, one that has none by trailing comments on moves."""
+    return bool(modal.has_tag_lines(np.frombuffer(data, dtype=np.uint8), first))
+
+
+class BlockParser:
+    """The G-code parsed a block of whole lines at a time, in file order: the modal state,
+    the feature tags in force and the warnings are carried from one block to the next.
+
+    ``tag_lines``: whether the file has comment-only tag lines (has_tag_lines of all of
+    it), which decides how its moves are tagged. Records before the first motion hold the
+    position so far: :meth:`start_known` says when the start position is known, and
+    :meth:`finish` puts the records of a file that never moves at its end position.
+    """
+
+    def __init__(self, name: str, home_mm, arc_segment_mm: float, arc_max_angle_deg: float,
+                 tag_lines: bool):
+        home = np.array(home_mm, dtype=np.float64).reshape(-1)
+        if home.shape != (3,) or not np.all(np.isfinite(home)):
+            raise ValueError(f"home_mm must be three finite numbers, got {home_mm!r}")
+        if not (arc_segment_mm > 0 and math.isfinite(arc_segment_mm)):
+            raise ValueError(f"arc_segment_mm must be > 0, got {arc_segment_mm!r}")
+        if not 0 < arc_max_angle_deg <= 180:
+            raise ValueError(f"arc_max_angle_deg must be in (0, 180], got {arc_max_angle_deg!r}")
+        self.name, self.home = name, home
+        self.seg_mm, self.max_ang_rad = float(arc_segment_mm), math.radians(arc_max_angle_deg)
+        self.stf, self.sti = modal.initial_state(home)
+        self.lines = 0          # lines parsed
+        self.bytes = 0          # bytes parsed
+        self.tags = _Tags(tag_lines)
+        # the warning notes, their spans moved into ``snips`` (the rest of their lines)
+        self._warn: list[np.ndarray] = []
+        self._snips = bytearray()
+
+    def start_known(self) -> bool:
+        return modal.started(self.sti)
+
+    def parse(self, block: bytes) -> Moves:
+        """The records of the next block of whole lines (Moves; ``start_mm`` is the start
+        position once known, else the position so far; no warnings: :meth:`warnings`).
+        The block's text encoding is the caller's to check (text_encoding_problem)."""
+        buf = np.frombuffer(block, dtype=np.uint8)
+        nl = block.count(b"\n")
+        cap = nl + min(2 * nl, 1 << 22) + 1024   # room for arc points; untouched pages are free
+        P, S, L, K, nrec, notes, nn, start, n_lines, err, errf = modal.parse_kernel(
+            buf, self.home, self.seg_mm, self.max_ang_rad, cap, self.stf, self.sti, self.lines)
+        if err[0]:
+            raise gcode_error(block, self.name, err, errf, self.lines)
+        notes = notes[:nn]
+        ntype = notes[:, 0]
+        line = L[:nrec]           # views: the unused capacity behind them was never touched
+        ev = notes[ntype == _k.N_EVENT]
+        event_text = tuple(block[s:e].decode("utf-8", "replace") for s, e in zip(ev[:, 3], ev[:, 4]))
+        feature = self.tags.features(block, notes, ntype, line, nrec)
+        self._keep_warnings(block, notes[ntype >= _k.W_UNKNOWN_G])
+        self.lines = int(n_lines)
+        self.bytes += len(block)
+        return Moves(
+            pos_mm=P[:nrec],
+            e_mm=S[0, :nrec],
+            feed_mmps=S[1, :nrec],
+            line=line,
+            kind=K[0, :nrec].view(np.int8),
+            flags=K[1, :nrec],
+            dwell_s=S[2, :nrec],
+            feature=feature,
+            feature_names=tuple(self.tags.names),
+            start_mm=start.copy(),
+            start_e_mm=0.0,
+            event_before=np.ascontiguousarray(ev[:, 2]),
+            event_line=np.ascontiguousarray(ev[:, 1]),
+            event_text=event_text,
+            n_lines=self.lines,
+            warnings=(),
+        )
+
+    def finish(self, moves: Moves) -> None:
+        """At the end of the file: a file that never moved holds its records (``moves``)
+        at its end position."""
+        if not self.start_known():
+            moves.pos_mm[:] = modal.position(self.stf)
+            moves.start_mm[:] = modal.position(self.stf)
+
+    def warnings(self) -> tuple[str, ...]:
+        """The parser's warnings so far, one per kind (messages.warnings_text)."""
+        notes = np.concatenate(self._warn) if self._warn else np.empty((0, 6), np.int64)
+        return warnings_text(bytes(self._snips), self.name, notes, self.home)
+
+    def _keep_warnings(self, block: bytes, notes: np.ndarray) -> None:
+        """The warning notes with their spans in a copy of the rest of their lines."""
+        if not len(notes):
+            return
+        notes = notes.copy()
+        for row in notes:
+            s, e = int(row[3]), int(row[4])
+            eol = block.find(b"\n", s)
+            base = len(self._snips)
+            self._snips += block[s:max(len(block) if eol < 0 else eol + 1, e)]
+            row[3], row[4] = base, base + (e - s)
+        self._warn.append(notes)
 
 
 def parse_gcode_file(path, **kw) -> Moves:
@@ -162,41 +231,43 @@ def no_motion_text(moves: Moves) -> str:
 
 # ---------------------------------------------------------------------------------------
 
-def _features(data, notes, ntype, line, nrec):
-    """Feature index per record, from ;TYPE:/; feature lines, else trailing comments."""
-    tags = notes[ntype == _k.N_TAG]
-    modal = len(tags) > 0
-    if not modal:
-        tags = notes[ntype == _k.N_TRAIL]
-    feature = np.full(nrec, -1, np.int32)
-    if len(tags) == 0:
-        return feature, ()
-    hashes = tags[:, 5]
-    uniq, first, inverse = np.unique(hashes, return_index=True, return_inverse=True)
-    names: list[str] = []
-    index: dict[str, int] = {}
-    hash_id = np.empty(len(uniq), np.int64)
-    for u in np.argsort(first, kind="stable"):       # in order of first appearance
-        t = tags[first[u]]
-        text = data[t[3]:t[4]].decode("utf-8", "replace").strip().lower()
-        if not text:
-            hash_id[u] = -1
-            continue
-        if text not in index:
-            index[text] = len(names)
-            names.append(text)
-        hash_id[u] = index[text]
-    tag_id = hash_id[inverse.reshape(-1)]
-    if nrec:
-        if modal:
-            # tag k applies from record tags[k, 2] on, until the next tag (of tags at the
-            # same record the last): each tag's run of records, and none before the first
-            edges = np.concatenate([[0], np.minimum(tags[:, 2], nrec), [nrec]])
-            ids = np.concatenate([[-1], tag_id]).astype(np.int32)
-            feature = np.repeat(ids, np.diff(edges))
-        else:
+class _Tags:
+    """The feature tags met so far: their names in order of first appearance, and, where
+    the file is tagged by comment-only lines (``lines``), the tag in force."""
+
+    def __init__(self, lines: bool):
+        self.lines = lines
+        self.names: list[str] = []
+        self.index: dict[str, int] = {}
+        self.current = -1
+
+    def features(self, data, notes, ntype, line, nrec):
+        """Feature index per record of a block (its notes), from its ;TYPE:/; feature lines
+        and the tag in force before them, else from trailing comments."""
+        tags = notes[ntype == (_k.N_TAG if self.lines else _k.N_TRAIL)]
+        if len(tags) == 0:
+            return np.full(nrec, self.current if self.lines else -1, np.int32)
+        uniq, first, inverse = np.unique(tags[:, 5], return_index=True, return_inverse=True)
+        hash_id = np.empty(len(uniq), np.int64)
+        for u in np.argsort(first, kind="stable"):       # in order of first appearance
+            t = tags[first[u]]
+            text = data[t[3]:t[4]].decode("utf-8", "replace").strip().lower()
+            if not text:
+                hash_id[u] = -1
+                continue
+            if text not in self.index:
+                self.index[text] = len(self.names)
+                self.names.append(text)
+            hash_id[u] = self.index[text]
+        tag_id = hash_id[inverse.reshape(-1)]
+        if not self.lines:
             # trailing comments tag only the records of their own line
             tl = tags[:, 1]
             k = np.minimum(np.searchsorted(tl, line), len(tl) - 1)
-            feature = np.where(tl[k] == line, tag_id[k], -1).astype(np.int32)
-    return feature, tuple(names)
+            return np.where(tl[k] == line, tag_id[k], -1).astype(np.int32)
+        # tag k applies from record tags[k, 2] on, until the next tag (of tags at the same
+        # record the last): each tag's run of records, the one in force before the first
+        edges = np.concatenate([[0], np.minimum(tags[:, 2], nrec), [nrec]])
+        ids = np.concatenate([[self.current], tag_id]).astype(np.int32)
+        self.current = int(tag_id[-1])
+        return np.repeat(ids, np.diff(edges))

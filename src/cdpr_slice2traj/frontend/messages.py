@@ -41,9 +41,11 @@ def _word_at(data: bytes, pos: int) -> str:
     return data[pos:e].decode("utf-8", "replace")
 
 
-def gcode_error(data: bytes, name: str, err, errf) -> GcodeError:
+def gcode_error(data: bytes, name: str, err, errf, line0: int = 0) -> GcodeError:
+    """The kernel's error (err, errf) in the lines of ``data``, which follow ``line0``
+    lines of the file."""
     code, lineno, pos, aux = (int(v) for v in err)
-    text = _line_text(data, lineno)
+    text = _line_text(data, lineno - line0)
     if code == _k.E_NUMBER:
         msg = f"malformed number in word {shown(_word_at(data, pos))}"
     elif code == _k.E_CHAR:

@@ -16,7 +16,7 @@ from .lexer import (SE, SF, SP, SS, command_word, ends_number, event_end, is_let
                     skip_blank, skip_line_number, strip_span, tag_hash, tag_start, upper)
 from .records import (DWELL, E_DWELL_NEG, E_ONLY, E_PLANE, E_UNKNOWN_POS, FLAG_G0, FLAG_VERTEX,
                       MOTION, N_EVENT, N_TAG, N_TRAIL, W_BAD_CHECKSUM, W_BARE, W_CHECKSUM, W_FEED,
-                      W_POSITION, W_UNKNOWN_G, W_WORD, backfill, note, put, reserve)
+                      W_POSITION, W_UNKNOWN_G, W_WORD, note, put, reserve)
 
 # state vectors shared by the kernel and the command executors
 # stf: pos 0-2, G92 offset 3-5, e 6, e offset 7, units 8, feed 9, start 10-12
@@ -290,12 +290,55 @@ def _line_end(buf, i, n):
     return le, j + 1
 
 
+def initial_state(home):
+    """(stf, sti) of the modal machine at the start of a file: at ``home`` (3,) mm with
+    nothing known, absolute, millimetres, no feedrate."""
+    stf = np.zeros(13)
+    stf[_POS:_POS + 3] = home
+    stf[_START:_START + 3] = home
+    stf[_UNITS] = 1.0
+    stf[_FEED] = np.nan
+    sti = np.zeros(8, np.int64)
+    sti[_ABS] = 1
+    sti[_ABSE] = 1
+    return stf, sti
+
+
+def started(sti) -> bool:
+    """Whether a motion record has been made (the start position is then known)."""
+    return bool(sti[_STARTED])
+
+
+def position(stf) -> np.ndarray:
+    """(3,) the machine's position in the state (mm)."""
+    return stf[_POS:_POS + 3].copy()
+
+
 @njit(cache=True, nogil=True)
-def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
-    """Parse the whole buffer (read-only uint8), with room for ``cap`` records to start
-    with. Returns (P, S, L, K, n records, notes, n notes, start position, n lines, err,
-    errf), the record arrays as described in :mod:`.records`. ``err[0] != 0`` means an
-    error at line ``err[1]`` (byte ``err[2]``, detail ``err[3]``, floats in ``errf``)."""
+def has_tag_lines(buf, first):
+    """Whether the whole lines in ``buf`` (the file's first when ``first``: after its
+    UTF-8 mark) hold a comment-only feature tag line, as parse_kernel reads them."""
+    n = buf.shape[0]
+    i = 3 if first and n >= 3 and buf[0] == 0xEF and buf[1] == 0xBB and buf[2] == 0xBF else 0
+    while i < n:
+        ls = i
+        le, i = _line_end(buf, i, n)
+        k = skip_blank(buf, ls, le)
+        if k < le and buf[k] == 59 and tag_start(buf, k + 1, le) >= 0:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def parse_kernel(buf, home, seg_mm, max_ang_rad, cap, stf, sti, line):
+    """Parse the buffer (read-only uint8: whole lines, the file's or the next of them),
+    with room for ``cap`` records to start with, from the modal state (stf, sti) after
+    ``line`` lines (initial_state at the file's start), which it carries on. Returns
+    (P, S, L, K, n records, notes, n notes, start position, lines so far, err, errf), the
+    record arrays and notes of this buffer as described in :mod:`.records`. Before the
+    first motion the records hold the position so far (the caller puts them at the start
+    position once it is known). ``err[0] != 0`` means an error at line ``err[1]`` (byte
+    ``err[2]`` of the buffer, detail ``err[3]``, floats in ``errf``)."""
     n = buf.shape[0]
     cap = max(cap, 16)
     P = np.empty((cap, 3))
@@ -312,18 +355,10 @@ def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
     wstart = np.zeros(10, np.int64)
     oth_s = np.zeros(32, np.int64)
     oth_e = np.zeros(32, np.int64)
-    stf = np.zeros(13)
-    for ax in range(3):
-        stf[_POS + ax] = home[ax]
-        stf[_START + ax] = home[ax]
-    stf[_UNITS] = 1.0
-    stf[_FEED] = np.nan
-    sti = np.zeros(8, np.int64)
-    sti[_ABS] = 1
-    sti[_ABSE] = 1
+    sti[_NREC] = 0
+    sti[_NN] = 0
 
-    i = 3 if n >= 3 and buf[0] == 0xEF and buf[1] == 0xBB and buf[2] == 0xBF else 0
-    line = 0
+    i = 3 if line == 0 and n >= 3 and buf[0] == 0xEF and buf[1] == 0xBB and buf[2] == 0xBF else 0
     while i < n:
         ls = i
         le, i = _line_end(buf, i, n)
@@ -382,9 +417,5 @@ def parse_kernel(buf, home, seg_mm, max_ang_rad, cap):
 
     start = np.empty(3)
     for ax in range(3):
-        start[ax] = stf[_START + ax]
-    if not sti[_STARTED] and not err[0]:
-        for ax in range(3):
-            start[ax] = stf[_POS + ax]
-        backfill(P, sti[_NREC], start)
+        start[ax] = stf[_START + ax] if sti[_STARTED] else stf[_POS + ax]
     return P, S, L, K, sti[_NREC], notes, sti[_NN], start, line, err, errf

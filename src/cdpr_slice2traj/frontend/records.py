@@ -113,13 +113,3 @@ def put(P, S, L, K, k, x, y, z, e, f, d, line, kind, flags):
     L[k] = line
     K[0, k] = kind
     K[1, k] = flags
-
-
-@njit(cache=True)
-def backfill(P, nrec, start):
-    for q in range(nrec):
-        P[q, 0] = start[0]
-        P[q, 1] = start[1]
-        P[q, 2] = start[2]
-    return 0
-

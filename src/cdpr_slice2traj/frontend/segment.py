@@ -37,7 +37,7 @@ import numpy as np
 
 from ..config import Bed, Config
 from ..errors import shown
-from ..types import BOUNDARY, FEATURE_CODES, TRAVEL, Dwells, Events, Toolpaths
+from ..types import BOUNDARY, FEATURE_CODES, TRAVEL, Dwells, Events, FrontTally, Toolpaths
 
 if TYPE_CHECKING:  # pragma: no cover
     from .gcode import Moves
@@ -109,10 +109,10 @@ def speed_caps_mps(feed_mmps: np.ndarray, mode: str, scale: float = 1.0) -> np.n
     return np.where(ok, f * k / 1000.0, np.inf)
 
 
-def _record_kinds(moves, gc, moving, extruding, line, name: str, warnings: list) -> np.ndarray:
+def _record_kinds(moves, gc, moving, extruding, line, tally: FrontTally) -> np.ndarray:
     """Path kind of each record (M,) int8: TRAVEL for moves without extrusion, the kind
     of its feature tag for extruding ones (BOUNDARY when the tag is missing or unknown,
-    with a warning appended to ``warnings``), -1 for records that do not move."""
+    counted in ``tally``), -1 for records that do not move."""
     m = len(moving)
     feature = np.asarray(moves.feature).reshape(m)
     # feature tag -> kind; slot n_names stands for "no tag"
@@ -136,18 +136,64 @@ def _record_kinds(moves, gc, moving, extruding, line, name: str, warnings: list)
         first_rec = np.flatnonzero(unknown)[first]
         for slot, r in sorted(zip(slots, first_rec), key=lambda t: t[1]):
             n = int(np.count_nonzero(unknown & (fidx == slot)))
-            if slot == len(names):
-                warnings.append(f"{name}: {n} extruding moves have no feature tag (first at line "
-                                f"{line[r]}); they are treated as boundary (followed exactly)")
-            else:
-                warnings.append(f"{name}: feature tag {shown(names[slot])} is not in gcode.features "
-                                f"({n} moves, first at line {line[r]}); treated as boundary "
-                                f"(followed exactly)")
-
+            count = tally.tags.setdefault(None if slot == len(names) else names[slot],
+                                          [0, int(line[r])])
+            count[0] += n
     return rec_kind
 
 
-def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
+def tag_warnings(name: str, tally: FrontTally) -> list[str]:
+    """The warnings of the counts segment added to ``tally``: untagged and unknown tags of
+    extruding moves (by first line), then E-only moves without a feedrate."""
+    out = []
+    for tag, (n, first) in sorted(tally.tags.items(), key=lambda kv: kv[1][1]):
+        if tag is None:
+            out.append(f"{name}: {n} extruding moves have no feature tag (first at line "
+                       f"{first}); they are treated as boundary (followed exactly)")
+        else:
+            out.append(f"{name}: feature tag {shown(tag)} is not in gcode.features ({n} moves, "
+                       f"first at line {first}); treated as boundary (followed exactly)")
+    n, first = tally.no_feed
+    if n:
+        out.append(f"{name}: {n} E-only moves have no feedrate (first at line {first}); timed "
+                   f"at {DEFAULT_E_FEED_MMPS:g} mm/s")
+    return out
+
+
+def _codes(moves, gc, tally: FrontTally):
+    """The records that matter, in order, as segment sees them: (steps of e (M,), E-only
+    at rest (M,) bool, kind of each record (M,), the rows that matter (moves, E-only moves
+    at rest and dwells), their codes (the path kind, 3 for a break))."""
+    pos = np.asarray(moves.pos_mm, dtype=float).reshape(-1, 3)
+    m = len(pos)
+    rkind = np.asarray(moves.kind).reshape(m)
+    flags = np.asarray(moves.flags).reshape(m)
+    seg2 = _squared_steps(pos, np.asarray(moves.start_mm, dtype=float).reshape(3))
+    de = _steps(np.asarray(moves.e_mm, dtype=float).reshape(m), float(moves.start_e_mm))
+    motion = rkind == MOTION
+    moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
+    del seg2
+    # An E change without (measurable) motion is an E-only move at rest.
+    e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
+    extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
+    rec_kind = _record_kinds(moves, gc, moving, extruding,
+                             np.asarray(moves.line, dtype=np.int64).reshape(m), tally)
+    sel = np.flatnonzero(moving | e_rest | (rkind == DWELL))
+    code = np.where(moving[sel], rec_kind[sel], 3)
+    return de, e_rest, rec_kind, sel, code
+
+
+def piece_starts(moves: "Moves", cfg: Config) -> np.ndarray:
+    """Records where the moves may be cut into pieces that segment gives, joined, the
+    toolpaths of the whole (each piece with the record before it as its start): the first
+    move of each path, and the record after each break (an E-only move or a dwell)."""
+    _, _, _, sel, code = _codes(moves, cfg.gcode, FrontTally())
+    heads = sel[(code != np.concatenate([[3], code[:-1]])) & (code != 3)]
+    return np.union1d(heads, sel[code == 3] + 1)
+
+
+def segment(moves: "Moves", cfg: Config, name: str = "<gcode>",
+            tally: FrontTally | None = None) -> Toolpaths:
     """Cut parsed moves into boundary / fill / travel paths in the robot frame (m, z down).
 
     Fills every field of :class:`Toolpaths`: points, offsets, kind, e_mm, line (the
@@ -157,34 +203,19 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     every path's end points), dwells, events and warnings (the parser's first).
     """
     gc = cfg.gcode
+    own = tally is None
+    tally = FrontTally() if own else tally
     pos = np.asarray(moves.pos_mm, dtype=float).reshape(-1, 3)
     m = len(pos)
     e = np.asarray(moves.e_mm, dtype=float).reshape(m)
-    rkind = np.asarray(moves.kind).reshape(m)
     flags = np.asarray(moves.flags).reshape(m)
     feed = np.asarray(moves.feed_mmps, dtype=float).reshape(m)
     line = np.asarray(moves.line, dtype=np.int64).reshape(m)
     dwell_s = np.asarray(moves.dwell_s, dtype=float).reshape(m)
     start = np.asarray(moves.start_mm, dtype=float).reshape(3)
     start_e = float(moves.start_e_mm)
-    warnings = list(moves.warnings)
 
-    seg2 = _squared_steps(pos, start)
-    de = _steps(e, start_e)
-
-    motion = rkind == MOTION
-    moving = motion & (seg2 > MIN_SEGMENT_MM ** 2)
-    del seg2
-    # An E change without (measurable) motion is an E-only move at rest.
-    e_rest = ((rkind == E_ONLY) | (motion & ~moving)) & (np.abs(de) > MIN_DE_MM)
-    dwell = rkind == DWELL
-    extruding = moving & (de > MIN_DE_MM) & ((flags & FLAG_G0) == 0)
-
-    rec_kind = _record_kinds(moves, gc, moving, extruding, line, name, warnings)
-
-    # Records that matter, in order: moves (code = kind) and breaks (code 3).
-    sel = np.flatnonzero(moving | e_rest | dwell)
-    code = np.where(moving[sel], rec_kind[sel], 3)
+    de, e_rest, rec_kind, sel, code = _codes(moves, gc, tally)
     prev_code = np.concatenate([[3], code[:-1]]) if len(code) else code
     is_move = code != 3
     mv = sel[is_move]                                  # moving records, in order
@@ -232,8 +263,9 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     f_br = feed[br]
     bad_feed = is_e & ~(np.isfinite(f_br) & (f_br > 0))
     if bad_feed.any():
-        warnings.append(f"{name}: {int(bad_feed.sum())} E-only moves have no feedrate (first at "
-                        f"line {line[br[bad_feed][0]]}); timed at {DEFAULT_E_FEED_MMPS:g} mm/s")
+        if not tally.no_feed[0]:
+            tally.no_feed[1] = int(line[br[bad_feed][0]])
+        tally.no_feed[0] += int(bad_feed.sum())
     f_use = np.where(bad_feed, DEFAULT_E_FEED_MMPS, f_br)
     with np.errstate(invalid="ignore", divide="ignore"):
         dur = np.where(is_e, np.abs(de[br]) / f_use, dwell_s[br])
@@ -245,8 +277,9 @@ def segment(moves: "Moves", cfg: Config, name: str = "<gcode>") -> Toolpaths:
     events = Events(np.searchsorted(last_rec, ev_before, side="left").astype(np.int64),
                     np.asarray(moves.event_line, dtype=np.int64).copy(), tuple(moves.event_text))
 
+    warnings = tuple(moves.warnings) + (tuple(tag_warnings(name, tally)) if own else ())
     return Toolpaths(pts, offsets, path_kind, e_out, line_out, cap_out, exact, dwells=dwells,
-                     events=events, smoothing_deviation_m=0.0, warnings=tuple(warnings))
+                     events=events, smoothing_deviation_m=0.0, warnings=warnings)
 
 
 def _squared_steps(pos: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -286,5 +319,5 @@ def _gather(dst: np.ndarray, at: np.ndarray, src: np.ndarray, rows: np.ndarray) 
 
 
 __all__ = ["segment", "bed_to_robot", "robot_to_bed", "robot_to_bed_vector", "bed_matrix",
-           "speed_caps_mps", "normalise_tag", "MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX",
+           "speed_caps_mps", "normalise_tag", "piece_starts", "tag_warnings", "MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX",
            "FLAG_ARC", "FLAG_G0"]

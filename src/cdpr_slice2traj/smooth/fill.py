@@ -20,7 +20,7 @@ import numba as nb
 import numpy as np
 
 from ..config import Config
-from ..types import FILL, Toolpaths
+from ..types import FILL, FrontTally, Toolpaths
 from .blend import blend, initial_tolerance
 from .deviation import attributes, deviation
 from .moving_average import initial_step, moving_average
@@ -146,11 +146,19 @@ def _put_part(part: _Part, tp: Toolpaths, s_all, new_off, out: Columns) -> None:
         lo = hi
 
 
-def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
+def unsmoothed_warning(n: int, cfg: Config) -> str:
+    """The warning of ``n`` fill paths smooth_fill left as in the G-code."""
+    return (f"{n} fill paths could not be smoothed within {cfg.gcode.smoothing.tolerance_mm:g} "
+            "mm and are followed as in the G-code")
+
+
+def smooth_fill(tp: Toolpaths, cfg: Config, tally: FrontTally | None = None) -> Toolpaths:
     """Smooth the fill paths of ``tp`` (see the module docstring); others are unchanged.
 
     Returns a new :class:`Toolpaths` whose ``smoothing_deviation_m`` is the largest
     measured deviation of a smoothed fill path from its G-code polyline (<= tolerance).
+    The fill paths it leaves as in the G-code are a warning of its own, or counted in
+    ``tally`` (a file smoothed a piece at a time: unsmoothed_warning at its end).
     """
     sm = cfg.gcode.smoothing
     method = sm.method
@@ -168,9 +176,10 @@ def smooth_fill(tp: Toolpaths, cfg: Config) -> Toolpaths:
     s_all = arclength(pts, off)
     parts, worst, todo = _rounds(method, pts, s_all, sel, off[:-1][sel], off[1:][sel], tol, k)
     warnings = tp.warnings
-    if len(todo):
-        warnings += (f"{len(todo)} fill paths could not be smoothed within "
-                     f"{sm.tolerance_mm:g} mm and are followed as in the G-code",)
+    if tally is not None:
+        tally.unsmoothed += len(todo)
+    elif len(todo):
+        warnings += (unsmoothed_warning(len(todo), cfg),)
     if not parts:
         return dataclasses.replace(tp, smoothing_deviation_m=0.0, warnings=warnings)
 

@@ -1,0 +1,148 @@
+"""The G-code front end a piece at a time.
+
+The G-code is parsed a block of whole lines at a time (:class:`.gcode.BlockParser`). Its
+records are cut where a path starts or after a break (:func:`.segment.piece_starts`), and
+each piece is segmented and its fill smoothed on its own, with the record before it as
+its start. Joined, the pieces are the toolpaths of the whole file, path for path
+(tests/frontend/test_segment.py, tests/smooth/test_smooth.py); the warnings are counted
+over the pieces and told once, at the end.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Iterator
+
+import numpy as np
+
+from ..config import Config
+from ..errors import GcodeError
+from ..smooth.fill import smooth_fill, unsmoothed_warning
+from ..types import Dwells, Events, FrontTally, Toolpaths
+from .encoding import text_encoding_problem
+from .gcode import BlockParser, Moves, has_tag_lines
+from .segment import piece_starts, segment, tag_warnings
+
+BLOCK_BYTES = 1 << 22       # G-code parsed at a time: whole lines, about this many bytes
+
+
+def line_blocks(data: bytes, size: int = BLOCK_BYTES) -> Iterator[bytes]:
+    """``data`` in blocks of whole lines, each of about ``size`` bytes or one line."""
+    i, n = 0, len(data)
+    while i < n:
+        j = data.find(b"\n", i + size - 1) if i + size < n else n - 1
+        end = n if j < 0 else j + 1
+        yield data[i:end]
+        i = end
+
+
+class GcodePieces:
+    """The toolpaths of a G-code file, piece by piece (iterate once, in order): each a
+    :class:`Toolpaths` of whole paths whose dwells and events count the paths of the piece
+    (``path0``: the paths before it). Once iterated, ``n_lines``, ``warnings()`` and the
+    events and dwells seen are those of the whole file."""
+
+    def __init__(self, data: bytes, cfg: Config, name: str, block_bytes: int | None = None):
+        problem = text_encoding_problem(data)
+        if problem is not None:
+            raise GcodeError(problem[0], file=name, line=problem[1])
+        self.data, self.cfg, self.name = data, cfg, name
+        self.block_bytes = block_bytes or BLOCK_BYTES
+        self.parser = BlockParser(name, cfg.gcode.home_mm, cfg.planner.segment_length_m * 1000.0,
+                                  5.0, has_tag_lines(data))
+        self.tally = FrontTally()
+        self.n_lines = 0
+        self.n_paths = 0
+
+    def __iter__(self) -> Iterator[tuple[int, Toolpaths]]:
+        """(path0, piece) in file order."""
+        pending = None
+        start = np.zeros(3), 0.0        # the record before the pending ones (pos mm, e mm)
+        for block in line_blocks(self.data, self.block_bytes):
+            known = self.parser.start_known()
+            mv = self.parser.parse(block)
+            if pending is not None and not known and self.parser.start_known():
+                pending.pos_mm[:] = mv.start_mm     # before the first motion: at its start
+                start = mv.start_mm.copy(), 0.0
+            pending = mv if pending is None else _joined(pending, mv)
+            if pending is mv:
+                start = mv.start_mm.copy(), 0.0
+            if not self.parser.start_known():
+                continue
+            cuts = piece_starts(dataclasses.replace(pending, start_mm=start[0],
+                                                    start_e_mm=start[1]), self.cfg)
+            cut = int(cuts[-1]) if len(cuts) else 0
+            if cut <= 0:
+                continue
+            head, pending = _split(pending, cut)
+            yield self._piece(head, start)
+            start = head.pos_mm[-1].copy(), float(head.e_mm[-1])
+        if pending is None:
+            return
+        self.parser.finish(pending)
+        if not self.parser.start_known():
+            start = pending.start_mm.copy(), 0.0
+        self.n_lines = self.parser.lines
+        yield self._piece(pending, start)
+
+    def _piece(self, mv: Moves, start) -> tuple[int, Toolpaths]:
+        tp = segment(dataclasses.replace(mv, start_mm=start[0], start_e_mm=start[1]), self.cfg,
+                     self.name, self.tally)
+        tp = smooth_fill(tp, self.cfg, self.tally)
+        path0 = self.n_paths
+        self.n_paths += tp.n_paths
+        return path0, tp
+
+    def warnings(self) -> tuple[str, ...]:
+        """The file's warnings: the parser's, then segment's and the smoothing's."""
+        out = self.parser.warnings() + tuple(tag_warnings(self.name, self.tally))
+        if self.tally.unsmoothed:
+            out += (unsmoothed_warning(self.tally.unsmoothed, self.cfg),)
+        return out
+
+
+def _joined(a: Moves, b: Moves) -> Moves:
+    """The records of ``a`` then ``b`` (b's events counted on)."""
+    cols = {f: np.concatenate([getattr(a, f), getattr(b, f)])
+            for f in ("pos_mm", "e_mm", "feed_mmps", "line", "kind", "flags", "dwell_s", "feature")}
+    return dataclasses.replace(
+        b, **cols, start_mm=a.start_mm,
+        event_before=np.concatenate([a.event_before, b.event_before + len(a)]),
+        event_line=np.concatenate([a.event_line, b.event_line]),
+        event_text=a.event_text + b.event_text)
+
+
+def _split(mv: Moves, cut: int) -> tuple[Moves, Moves]:
+    """The records before ``cut`` (with the events before them) and from it on."""
+    ev = np.asarray(mv.event_before)
+    k = int(np.searchsorted(ev, cut, side="left"))
+    cols = ("pos_mm", "e_mm", "feed_mmps", "line", "kind", "flags", "dwell_s", "feature")
+    head = dataclasses.replace(mv, **{f: getattr(mv, f)[:cut] for f in cols},
+                               event_before=ev[:k], event_line=mv.event_line[:k],
+                               event_text=mv.event_text[:k])
+    tail = dataclasses.replace(mv, **{f: getattr(mv, f)[cut:] for f in cols},
+                               event_before=ev[k:] - cut, event_line=mv.event_line[k:],
+                               event_text=mv.event_text[k:])
+    return head, tail
+
+
+def joined_toolpaths(pieces) -> Toolpaths:
+    """The pieces ((path0, Toolpaths), in order) as one Toolpaths (its warnings and
+    smoothing deviation are the caller's to set)."""
+    pieces = [tp for _, tp in pieces]
+    if len(pieces) == 1:
+        return pieces[0]
+    n_pts = np.cumsum([0] + [len(tp.points_m) for tp in pieces])
+    n_paths = np.cumsum([0] + [tp.n_paths for tp in pieces])
+    offsets = np.concatenate([[0]] + [tp.offsets[1:] + n for tp, n in zip(pieces, n_pts)])
+    cols = {f: np.concatenate([getattr(tp, f) for tp in pieces])
+            for f in ("points_m", "kind", "e_mm", "line", "speed_cap_mps", "exact")}
+    dw = [tp.dwells for tp in pieces]
+    dwells = Dwells(np.concatenate([d.after_path + n for d, n in zip(dw, n_paths)]),
+                    *(np.concatenate([getattr(d, f) for d in dw])
+                      for f in ("duration_s", "e_start_mm", "e_end_mm", "line")))
+    ev = [tp.events for tp in pieces]
+    events = Events(np.concatenate([e.after_path + n for e, n in zip(ev, n_paths)]),
+                    np.concatenate([e.line for e in ev]), sum((e.text for e in ev), ()))
+    return Toolpaths(offsets=offsets.astype(np.int64), dwells=dwells, events=events,
+                     smoothing_deviation_m=max(tp.smoothing_deviation_m for tp in pieces),
+                     **cols)
