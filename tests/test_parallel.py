@@ -167,3 +167,58 @@ def test_the_heap_is_trimmed_only_once_enough_of_it_is_free(monkeypatch):
         pipeline._trim_heap()
     assert trims == [0, 0]
 
+
+
+def _written(job):
+    """Every column, path and event marker of a job's samples, and its summary (timings
+    aside)."""
+    blocks = list(pipeline.iter_samples(job))
+    cols = {f: np.concatenate([getattr(b, f) for b in blocks])
+            for f in ("index", "position_m", "length_m", "e_mm", "feature", "gcode_line",
+                      "speed_mps", "tension_n")}
+    paths = [(m.path_id, m.start_index, m.kind, m.points_m.tobytes())
+             for b in blocks for m in b.paths]
+    events = [tuple(m) for b in blocks for m in b.events]
+    summ = {k: v for k, v in pipeline.summary(job).items() if not k.endswith("_time_s")
+            and k != "plan_cpu_s"}
+    return cols, paths, events, summ
+
+
+@pytest.mark.parametrize("keep", [True, False], ids=["kept", "made-again"])
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_job_streamed_in_pieces_writes_what_the_whole_job_writes(small_chunks, monkeypatch,
+                                                                  keep, jobs):
+    """The G-code parsed 400 bytes at a time and planned a piece at a time, the pieces
+    kept from the first pass or made again in the second: the samples, markers and summary
+    of the job planned whole; the pieces are let go as their paths are written."""
+    from cdpr_slice2traj.frontend import pieces
+
+    cfg = load_config(CONFIG)
+    ref = _written(pipeline.plan_file(str(GCODE), cfg, jobs=1))
+    monkeypatch.setattr(pieces, "BLOCK_BYTES", 400)
+    monkeypatch.setattr(pieces, "KEEP_PIECES_BYTES", 1 << 30 if keep else 0)
+    job = pipeline.plan_file(str(GCODE), cfg, jobs=jobs, stream=True)
+    assert len(job.toolpaths.piece_sizes()) > 5
+    assert (job.toolpaths._kept is not None) == keep
+    got = _written(job)
+    for name, col in ref[0].items():
+        assert np.array_equal(col, got[0][name]), name
+    assert got[1:] == ref[1:]
+    # held at the end: the last path's piece and the one after it (the file's last lines)
+    assert len(job.toolpaths._held) <= 2
+
+
+def test_a_streamed_job_outside_the_workspace_late_says_what_the_whole_one_says(monkeypatch):
+    """A point outside the workspace in the last piece: the whole print's message (every
+    failing line, the translation that fits all of it), before anything is planned."""
+    from cdpr_slice2traj.errors import WorkspaceError
+    from cdpr_slice2traj.frontend import pieces
+
+    cfg = load_config(CONFIG)
+    data = GCODE.read_bytes() + b"G1 X1500 Y1500 E100000\n"
+    with pytest.raises(WorkspaceError) as whole:
+        pipeline.plan_file("far.gcode", cfg, data=data)
+    monkeypatch.setattr(pieces, "BLOCK_BYTES", 400)
+    with pytest.raises(WorkspaceError) as streamed:
+        pipeline.plan_file("far.gcode", cfg, data=data, stream=True)
+    assert str(streamed.value) == str(whole.value) and streamed.value.line == whole.value.line

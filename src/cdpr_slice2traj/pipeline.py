@@ -72,7 +72,7 @@ class Job:
 
     name: str
     cfg: Config
-    toolpaths: Toolpaths
+    toolpaths: Toolpaths        # or, streamed, frontend.pieces.StreamedToolpaths
     plans: list
     rate_hz: float
     tally: _Tally
@@ -150,7 +150,7 @@ def _run_chunks(work, jobs, fn):
     """fn over the chunks (an iterable, taken as needed), in order: in a pool of ``jobs``
     worker processes when there is more than one of each (at most
     CHUNKS_AHEAD_PER_WORKER per worker submitted beyond the one taken last), else in
-    this process."""
+    this process; the heap trimmed before each (_trim_heap)."""
     work = iter(work)
     first = list(itertools.islice(work, max(jobs, 1)))     # no more workers than chunks
     n = len(first)
@@ -169,7 +169,9 @@ def _run_chunks(work, jobs, fn):
                     pending.append(pool.apply_async(fn, (nxt,)))
                 yield plan
     else:
-        yield from map(fn, _taken(first, work))
+        for args in _taken(first, work):
+            _trim_heap()
+            yield fn(args)
 
 
 # the heap's free bytes above which the parent gives them back before it takes a plan:
@@ -211,8 +213,8 @@ def _trim_heap():
     they add up to TRIM_AT_FREE_BYTES (or always, where the heap's free bytes are not
     known): a plan is read whole and then unpickled (two copies, in fresh pages; a long
     subpath's is tens of MiB), and would otherwise come on top of what the chunks before
-    it left free; and the plans' arrays, freed as they are written, leave the heap's free
-    pages scattered, which over a long print add up."""
+    it left free; and the plans' arrays (made here too, in one process), freed as they are
+    written, leave the heap's free pages scattered, which over a long print add up."""
     trim = _malloc_calls()[0]
     if trim is None:
         return
@@ -264,13 +266,14 @@ def check_size(tp: Toolpaths, cfg: Config, rate_hz: float, name: str, points_per
     or whose dwells would not fit the bounds above; ``rows``: the input is a path file (its
     locations are rows, not G-code lines)."""
     seg = cfg.planner.segment_length_m
-    est = float(points_per_path.sum())
-    length = (est - len(tp.points_m)) * seg
-    if not est <= MAX_PATH_POINTS:
-        raise InputError(f"the path is {length:.4g} m long: about {est:.3g} points at "
-                         f"planner.segment_length_m = {seg:g} m, more than the limit of "
-                         f"{MAX_PATH_POINTS} held at once; plan the print in parts or raise "
-                         "planner.segment_length_m", file=name)
+    for p0, p1, n_vertices in tp.piece_sizes():
+        est = float(points_per_path[p0:p1].sum())
+        length = (est - n_vertices) * seg
+        if not est <= MAX_PATH_POINTS:
+            raise InputError(f"the path is {length:.4g} m long: about {est:.3g} points at "
+                             f"planner.segment_length_m = {seg:g} m, more than the limit of "
+                             f"{MAX_PATH_POINTS} held at once; plan the print in parts or "
+                             "raise planner.segment_length_m", file=name)
     dw = tp.dwells
     if len(dw.duration_s):
         n = np.asarray(dw.duration_s, float) * rate_hz
@@ -342,17 +345,18 @@ def _ranges(sizes: np.ndarray, target: float):
 def _work(tp: Toolpaths, cfg: Config, points_per_path: np.ndarray, target_points: int,
           quantum_s: float, keep: bool, tally: _Tally):
     """The chunks to plan, (subpaths, cfg, quantum, keep) each, made as they are taken:
-    PATHSPLIT splits a group of paths at a time (``points_per_path``: their estimated
-    sizes), so only that group's subpaths are held however long the print (paths are
-    split independently of each other). Its CPU time goes to the tally's."""
+    PATHSPLIT splits a group of paths of a piece of ``tp`` at a time (``points_per_path``:
+    their estimated sizes), so only that group's subpaths are held however long the print
+    (paths are split independently of each other). Its CPU time goes to the tally's."""
     beta, seg = math.radians(cfg.planner.beta_max_deg), cfg.planner.segment_length_m
-    for p0, p1 in _ranges(points_per_path, _GROUP_POINTS):
-        t0 = time.process_time()
-        sub = pathsplit(tp.take(p0, p1), beta, seg)
-        sub = dataclasses.replace(sub, path_index=sub.path_index + p0)
-        tally.cpu_s += time.process_time() - t0
-        for a, b in _ranges(np.diff(sub.offsets), target_points):
-            yield sub.take(a, b), cfg, quantum_s, keep
+    for path0, piece in tp.pieces():
+        for p0, p1 in _ranges(points_per_path[path0:path0 + piece.n_paths], _GROUP_POINTS):
+            t0 = time.process_time()
+            sub = pathsplit(piece.take(p0, p1), beta, seg)
+            sub = dataclasses.replace(sub, path_index=sub.path_index + path0 + p0)
+            tally.cpu_s += time.process_time() - t0
+            for a, b in _ranges(np.diff(sub.offsets), target_points):
+                yield sub.take(a, b), cfg, quantum_s, keep
 
 
 def output_quantum_s(cfg: Config, rate_hz: float) -> float:
@@ -516,32 +520,31 @@ def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
-def toolpaths_from_gcode(data: bytes, cfg: Config, name: str) -> tuple[Toolpaths, dict]:
+def toolpaths_from_gcode(data: bytes, cfg: Config, name: str, stream: bool = False):
     """The G-code front end: the bed in the workspace (a config error if not), parse,
-    segment into paths, smooth fill, check the workspace.
+    segment into paths, smooth fill, check the workspace, a piece of the file at a time.
 
-    Returns the toolpaths (robot frame, SI) and a few figures for the summary.
+    Returns the toolpaths (robot frame, SI; with ``stream`` a StreamedToolpaths, which
+    gives them a piece at a time) and a few figures for the summary.
     """
     from .frontend.gcode import no_motion_text, parse_gcode
-    from .frontend.pieces import GcodePieces, joined_toolpaths
+    from .frontend.pieces import GcodePieces, StreamedToolpaths, all_exact, joined_toolpaths
     from .frontend.workspace import check_toolpaths_workspace
     from .frontend.bed_check import check_bed_workspace
 
     check_bed_workspace(cfg)
-    pieces = GcodePieces(data, cfg, name)
-    parts = list(pieces)
-    if pieces.n_paths == 0:
+    if stream:
+        tp = front = StreamedToolpaths(data, cfg, name, cfg.planner.segment_length_m)
+    else:
+        front = GcodePieces(data, cfg, name)
+        tp = all_exact(dataclasses.replace(joined_toolpaths(front), warnings=front.warnings()))
+    if tp.n_paths == 0:
         moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
                             arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
         raise InputError(no_motion_text(moves), file=name)
-    tp = joined_toolpaths(parts)
-    del parts
-    info = {"gcode_lines": int(pieces.n_lines), "events": int(len(tp.events.text))}
-    # every point the front end made is a kept vertex: G-code vertices, arc points and
-    # smoothed fill points are all on the intended path; PATHSPLIT only subdivides
-    tp = dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool), warnings=pieces.warnings())
-    check_toolpaths_workspace(tp, cfg, name)
-    return tp, info
+    if not stream:
+        check_toolpaths_workspace(tp, cfg, name)
+    return tp, {"gcode_lines": int(front.n_lines), "events": int(len(tp.events.text))}
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
@@ -565,7 +568,7 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
     else:
         if data is None:
             data, _ = read_input(path, "G-code")
-        tp, info = toolpaths_from_gcode(data, cfg, str(path))
+        tp, info = toolpaths_from_gcode(data, cfg, str(path), stream)
         sha = hashlib.sha256(data).hexdigest()
     front = time.perf_counter() - t0
     job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),

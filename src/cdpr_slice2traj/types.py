@@ -109,6 +109,28 @@ class Toolpaths:
         off = np.asarray(self.offsets, np.int64)
         return np.diff(off) + path_lengths_m(self.points_m, off) / segment_length_m
 
+    # what a job reads of its toolpaths, whole here, a piece at a time in a streamed job
+    # (frontend.pieces.StreamedToolpaths)
+
+    def pieces(self):
+        """(paths before it, Toolpaths) of each piece, in order: here one, the whole."""
+        return iter([(0, self)])
+
+    def piece_sizes(self) -> list[tuple[int, int, int]]:
+        """(first path, end path, vertices) of each piece."""
+        return [(0, self.n_paths, len(self.points_m))]
+
+    def first_point(self):
+        """(position (3,), e, line) of the first vertex, or None without any."""
+        if not len(self.points_m):
+            return None
+        return self.points_m[0], float(self.e_mm[0]) if len(self.e_mm) else 0.0, int(self.line[0])
+
+    def path(self, p: int) -> tuple[int, np.ndarray]:
+        """(kind, vertices (n, 3)) of path ``p``."""
+        a, b = int(self.offsets[p]), int(self.offsets[p + 1])
+        return int(self.kind[p]), self.points_m[a:b]
+
     @staticmethod
     def single(points_m: np.ndarray, speed_cap_mps: np.ndarray | None = None,
                kind: int = BOUNDARY) -> "Toolpaths":

@@ -15,7 +15,7 @@ from typing import Iterator
 import numpy as np
 
 from ..config import Config
-from ..errors import GcodeError
+from ..errors import GcodeError, WorkspaceError
 from ..smooth.fill import smooth_fill, unsmoothed_warning
 from ..types import Dwells, Events, FrontTally, Toolpaths
 from .encoding import text_encoding_problem
@@ -131,6 +131,9 @@ def joined_toolpaths(pieces) -> Toolpaths:
     pieces = [tp for _, tp in pieces]
     if len(pieces) == 1:
         return pieces[0]
+    if not pieces:
+        return Toolpaths(np.zeros((0, 3)), np.zeros(1, np.int64), np.zeros(0, np.int8),
+                         np.zeros(0), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool))
     n_pts = np.cumsum([0] + [len(tp.points_m) for tp in pieces])
     n_paths = np.cumsum([0] + [tp.n_paths for tp in pieces])
     offsets = np.concatenate([[0]] + [tp.offsets[1:] + n for tp, n in zip(pieces, n_pts)])
@@ -146,3 +149,117 @@ def joined_toolpaths(pieces) -> Toolpaths:
     return Toolpaths(offsets=offsets.astype(np.int64), dwells=dwells, events=events,
                      smoothing_deviation_m=max(tp.smoothing_deviation_m for tp in pieces),
                      **cols)
+
+
+# a streamed job keeps the pieces its first pass made while they add up to at most this
+# many bytes (prints of a few hours); past it its second pass makes them again
+KEEP_PIECES_BYTES = 48 << 20
+
+
+def _nbytes(tp: Toolpaths) -> int:
+    return sum(getattr(tp, f).nbytes for f in ("points_m", "offsets", "kind", "e_mm", "line",
+                                               "speed_cap_mps", "exact"))
+
+
+class StreamedToolpaths:
+    """The toolpaths of a G-code file for a job that plans and writes them a piece at a
+    time (the front end's stages as pipeline.toolpaths_from_gcode runs them, on each
+    piece).
+
+    A first pass over the pieces checks the workspace (a piece outside it makes the whole
+    file's message) and keeps what the job needs of the whole file: its paths, their
+    estimated resampled points (``segment_length_m``), its dwells, events and warnings,
+    the largest smoothing deviation and the first point. :meth:`pieces` then gives the
+    pieces once, kept from that pass while they add up to at most KEEP_PIECES_BYTES, made
+    again from the G-code past it; :meth:`path` reads the paths of the pieces given so
+    far, in order, each piece dropped once a later one's path is read.
+    """
+
+    def __init__(self, data: bytes, cfg: Config, name: str, segment_length_m: float):
+        from .workspace import check_toolpaths_workspace
+
+        self._data, self._cfg, self._name = data, cfg, name
+        front = GcodePieces(data, cfg, name)
+        kept, size = [], 0
+        est, sizes, dwells, events = [], [], [], []
+        self._first = None
+        self.smoothing_deviation_m = 0.0
+        for path0, tp in front:
+            tp = all_exact(tp)
+            try:
+                check_toolpaths_workspace(tp, cfg, name)
+            except WorkspaceError:
+                self._whole_workspace_error()
+                raise
+            est.append(tp.points_after_resampling(segment_length_m))
+            sizes.append((path0, path0 + tp.n_paths, len(tp.points_m)))
+            dwells.append(dataclasses.replace(tp.dwells, after_path=tp.dwells.after_path + path0))
+            events.append(Events(tp.events.after_path + path0, tp.events.line, tp.events.text))
+            self.smoothing_deviation_m = max(self.smoothing_deviation_m, tp.smoothing_deviation_m)
+            if self._first is None:
+                self._first = tp.first_point()
+            if kept is not None:
+                size += _nbytes(tp)
+                kept = None if size > KEEP_PIECES_BYTES else kept
+            if kept is not None:
+                kept.append((path0, tp))
+        self._kept = kept
+        self.n_paths = front.n_paths
+        self.n_lines = front.n_lines
+        self.warnings = front.warnings()
+        self._est = np.concatenate(est) if est else np.zeros(0)
+        self._sizes = sizes
+        self.dwells = Dwells(*(np.concatenate([getattr(d, f) for d in dwells])
+                               for f in ("after_path", "duration_s", "e_start_mm", "e_end_mm",
+                                         "line"))) if dwells else Dwells.empty()
+        self.events = Events(np.concatenate([e.after_path for e in events]),
+                             np.concatenate([e.line for e in events]),
+                             sum((e.text for e in events), ())) if events else Events.empty()
+        self._held: list = []
+
+    def _whole_workspace_error(self):
+        """Check the whole file's toolpaths, joined, for the workspace message about all of
+        them (the smallest translation that fits the whole print)."""
+        from .workspace import check_toolpaths_workspace
+        check_toolpaths_workspace(all_exact(joined_toolpaths(GcodePieces(self._data, self._cfg,
+                                                                       self._name))),
+                                  self._cfg, self._name)
+
+    def points_after_resampling(self, segment_length_m: float) -> np.ndarray:
+        """(P,) Toolpaths.points_after_resampling of every path (at the segment length
+        given when made)."""
+        return self._est
+
+    def piece_sizes(self) -> list[tuple[int, int, int]]:
+        return self._sizes
+
+    def first_point(self):
+        return self._first
+
+    def pieces(self) -> Iterator[tuple[int, Toolpaths]]:
+        """(paths before it, Toolpaths) of each piece, once, in order."""
+        if self._kept is not None:
+            kept, self._kept = self._kept, None
+            kept.reverse()
+            while kept:
+                piece = kept.pop()
+                self._held.append(piece)
+                yield piece
+            return
+        for path0, tp in GcodePieces(self._data, self._cfg, self._name):
+            piece = (path0, all_exact(tp))
+            self._held.append(piece)
+            yield piece
+
+    def path(self, p: int) -> tuple[int, np.ndarray]:
+        """Toolpaths.path of path ``p`` of a piece given by :meth:`pieces` (read in order)."""
+        while self._held[0][0] + self._held[0][1].n_paths <= p:
+            self._held.pop(0)
+        path0, tp = self._held[0]
+        return tp.path(p - path0)
+
+
+def all_exact(tp: Toolpaths) -> Toolpaths:
+    """Every point the front end made is a kept vertex: G-code vertices, arc points and
+    smoothed fill points are all on the intended path; PATHSPLIT only subdivides."""
+    return dataclasses.replace(tp, exact=np.ones(len(tp.exact), bool))

@@ -298,7 +298,8 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
             mass_kg: float, gravity_mps2: float, *, block_size: int = 65536,
             totals: Totals | None = None, lines: Lines | None = None,
             tension: Tension | None = None) -> Iterator[SampleBlock]:
-    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``.
+    """Stream SampleBlocks for the planned chunks ``plans`` (in order) of toolpaths ``tp``
+    (a Toolpaths, or a job's StreamedToolpaths: their dwells, events, first_point, path).
 
     ``gravity_mps2``: gravity's z component in the robot frame (Config.gravity_z_mps2).
     Tensions: three cables the unique W (g - a); more the distribution closest to
@@ -317,9 +318,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
     last_path = -1
     # (pos, e, line) of the last sample emitted; dwells before the first move hold the
     # print's first point, so the sample count always matches the planned duration
-    last = None
-    if len(tp.points_m):
-        last = (tp.points_m[0], float(tp.e_mm[0]) if len(tp.e_mm) else 0.0, int(tp.line[0]))
+    last = tp.first_point()
 
     def flush(final=False):
         nonlocal cols, pending_events, pending_paths
@@ -393,8 +392,7 @@ def samples(plans: Iterator[Plan], tp: Toolpaths, rate_hz: float, anchors_m: np.
             p = int(sub.path_index[j0])
             if p != last_path:
                 yield from gap(p)
-                a, b = int(tp.offsets[p]), int(tp.offsets[p + 1])
-                pending_paths.append(PathMarker(p, k, int(tp.kind[p]), tp.points_m[a:b]))
+                pending_paths.append(PathMarker(p, k, *tp.path(p)))
                 last_path = p
             # the run's samples in pieces that end where a window does, or at the end of
             # the subpath in which the block fills (where the block is then written)
