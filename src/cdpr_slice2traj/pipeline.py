@@ -27,7 +27,7 @@ from . import __version__
 from .output.assemble import Totals, cable_tension, lines_of, samples as _samples
 from .config import Config, check_rate_hz
 from .errors import CdprError, InputError
-from .frontend.encoding import read_input
+from .frontend.encoding import InputLines, read_input
 from .frontend.pathcsv import read_path_rows
 from .mtts.pathsplit import Subpaths, pathsplit
 from .mtts.planner import Plan, plan_subpaths
@@ -520,12 +520,14 @@ def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
-def toolpaths_from_gcode(data: bytes, cfg: Config, name: str, stream: bool = False):
+def toolpaths_from_gcode(source: bytes | InputLines, cfg: Config, name: str,
+                         stream: bool = False):
     """The G-code front end: the bed in the workspace (a config error if not), parse,
     segment into paths, smooth fill, check the workspace, a piece of the file at a time.
 
     Returns the toolpaths (robot frame, SI; with ``stream`` a StreamedToolpaths, which
-    gives them a piece at a time) and a few figures for the summary.
+    gives them a piece at a time) and a few figures for the summary (and the input's
+    sha256).
     """
     from .frontend.gcode import no_motion_text, parse_gcode
     from .frontend.pieces import GcodePieces, StreamedToolpaths, all_exact, joined_toolpaths
@@ -533,18 +535,20 @@ def toolpaths_from_gcode(data: bytes, cfg: Config, name: str, stream: bool = Fal
     from .frontend.bed_check import check_bed_workspace
 
     check_bed_workspace(cfg)
+    source = source if isinstance(source, InputLines) else InputLines(source, "G-code")
     if stream:
-        tp = front = StreamedToolpaths(data, cfg, name, cfg.planner.segment_length_m)
+        tp = front = StreamedToolpaths(source, cfg, name, cfg.planner.segment_length_m)
     else:
-        front = GcodePieces(data, cfg, name)
+        front = GcodePieces(source, cfg, name)
         tp = all_exact(dataclasses.replace(joined_toolpaths(front), warnings=front.warnings()))
     if tp.n_paths == 0:
-        moves = parse_gcode(data, name, home_mm=cfg.gcode.home_mm,
+        moves = parse_gcode(source.read(), name, home_mm=cfg.gcode.home_mm,
                             arc_segment_mm=cfg.planner.segment_length_m * 1000.0)
         raise InputError(no_motion_text(moves), file=name)
     if not stream:
         check_toolpaths_workspace(tp, cfg, name)
-    return tp, {"gcode_lines": int(front.n_lines), "events": int(len(tp.events.text))}
+    return tp, {"gcode_lines": int(front.n_lines), "events": int(len(tp.events.text)),
+                "input_sha256": front.sha256}
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
@@ -566,10 +570,10 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
         check_toolpaths_workspace(tp, cfg, str(path), rows=True)
         sha = hashlib.sha256(data).hexdigest()
     else:
-        if data is None:
-            data, _ = read_input(path, "G-code")
-        tp, info = toolpaths_from_gcode(data, cfg, str(path), stream)
-        sha = hashlib.sha256(data).hexdigest()
+        # a G-code file is read a block of lines at a time (once per pass over it)
+        tp, info = toolpaths_from_gcode(InputLines(path if data is None else data, "G-code"),
+                                        cfg, str(path), stream)
+        sha = info.pop("input_sha256")
     front = time.perf_counter() - t0
     job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),
                          progress=progress, stream=stream)

@@ -11,7 +11,8 @@ import pytest
 from cdpr_slice2traj.config import Bed
 from cdpr_slice2traj.errors import GcodeError
 from cdpr_slice2traj.frontend.gcode import parse_gcode
-from cdpr_slice2traj.frontend.pieces import GcodePieces, joined_toolpaths, line_blocks
+from cdpr_slice2traj.frontend.encoding import line_blocks
+from cdpr_slice2traj.frontend.pieces import GcodePieces, joined_toolpaths
 from cdpr_slice2traj.frontend.segment import segment
 from cdpr_slice2traj.smooth.fill import smooth_fill
 from shared_data import shared_gcode_dir
@@ -142,3 +143,66 @@ def test_shared_prints_in_blocks_give_the_whole_files_toolpaths(name):
     assert n > 20
     assert_same(tp, ref, name)
     assert pieces.warnings() == ref.warnings
+
+
+# ---------------------------------------------------------------------------- the input
+
+def test_a_file_is_read_in_blocks_of_whole_lines_as_often_as_asked(tmp_path):
+    from cdpr_slice2traj.frontend.encoding import InputLines
+
+    data = (DATA / "cura_excerpt.gcode").read_bytes()
+    path = tmp_path / "p.gcode"
+    path.write_bytes(data)
+    src = InputLines(str(path), "G-code")
+    for size in (1, 100, 1 << 20):
+        blocks = list(src.blocks(size))
+        assert b"".join(blocks) == data == src.read()
+        assert all(b.endswith(b"\n") for b in blocks[:-1])
+    # the pieces of the file are those of its bytes
+    ref, pieces, _ = in_pieces(data, "p.gcode", 300)
+    got = joined_toolpaths(GcodePieces(src, CFG, "p.gcode", 300))
+    assert_same(got, ref, "file")
+    assert pieces.sha256 == GcodePieces(src, CFG, "p.gcode").sha256
+
+
+def test_a_file_that_changes_between_passes_is_refused(tmp_path):
+    import os
+
+    from cdpr_slice2traj.errors import InputError
+    from cdpr_slice2traj.frontend.encoding import InputLines
+
+    path = tmp_path / "p.gcode"
+    path.write_bytes(b"G1 X1\n")
+    src = InputLines(str(path), "G-code")
+    assert list(src.blocks(4)) == [b"G1 X1\n"]
+    path.write_bytes(b"G1 X2 Y2\n")
+    os.utime(path, ns=(1, 1))
+    with pytest.raises(InputError, match="changed while it was read"):
+        list(src.blocks(4))
+
+
+def test_a_pipe_given_by_name_is_read_once_whole(tmp_path):
+    import os
+    import threading
+
+    from cdpr_slice2traj.frontend.encoding import InputLines
+
+    fifo = tmp_path / "f.gcode"
+    os.mkfifo(fifo)
+    data = b"G28\nG1 X10 Y10 E1\n" * 100
+    writer = threading.Thread(target=fifo.write_bytes, args=(data,))
+    writer.start()
+    src = InputLines(str(fifo), "G-code")
+    writer.join()
+    assert b"".join(src.blocks(64)) == data == b"".join(src.blocks(1000))
+
+
+def test_a_nul_byte_in_a_later_block_is_told_at_its_offset_and_line():
+    data = (DATA / "cura_excerpt.gcode").read_bytes()
+    bad = data + b"G1 X1\x00\n"
+    with pytest.raises(GcodeError) as ref:
+        GcodePieces(bad, CFG, "b.gcode", 1 << 30)
+    with pytest.raises(GcodeError) as err:
+        GcodePieces(bad, CFG, "b.gcode", 500)
+    assert str(err.value) == str(ref.value) and err.value.line == ref.value.line
+    assert f"offset {len(data) + 5}" in str(err.value)

@@ -8,7 +8,9 @@ first NUL byte, which no text file has.
 from __future__ import annotations
 
 import os
+import stat
 import sys
+from typing import Iterator
 
 from ..errors import InputError
 
@@ -25,25 +27,97 @@ _MAGIC = ((b"GCDE", "binary G-code (Prusa .bgcode)"),
 _SNIFF = 4096              # bytes looked at for UTF-16 without a byte order mark
 
 
-def text_encoding_problem(data: bytes) -> tuple[str, int] | None:
+def text_encoding_problem(data: bytes, offset: int = 0, lines: int = 0) -> tuple[str, int] | None:
     """``(what the file is, 1-based line of the evidence)`` if ``data`` is not ASCII /
     UTF-8 text, else None. Checks: byte order marks of UTF-16 and UTF-32, a few binary
     formats by their magic bytes, UTF-16 without a mark (NUL at every other byte), and
-    any NUL byte."""
-    for mark, what in _BOMS:
-        if data.startswith(mark):
-            return f"is {what}, not UTF-8; convert it (iconv -f UTF-16 -t UTF-8)", 1
-    for magic, what in _MAGIC:
-        if data.startswith(magic):
-            return f"is {what}, not text", 1
+    any NUL byte. ``data`` may be a block of the file after ``offset`` bytes and ``lines``
+    lines (the marks and the magic bytes are then not looked for: they open a file)."""
+    if offset == 0:
+        for mark, what in _BOMS:
+            if data.startswith(mark):
+                return f"is {what}, not UTF-8; convert it (iconv -f UTF-16 -t UTF-8)", 1
+        for magic, what in _MAGIC:
+            if data.startswith(magic):
+                return f"is {what}, not text", 1
     nul = data.find(b"\x00")
     if nul < 0:
         return None
     head = data[:_SNIFF]
-    if len(head) >= 4 and (head[1::2].count(0) > 0.9 * (len(head) // 2)
-                           or head[0::2].count(0) > 0.9 * ((len(head) + 1) // 2)):
+    if offset == 0 and len(head) >= 4 and (head[1::2].count(0) > 0.9 * (len(head) // 2)
+                                           or head[0::2].count(0) > 0.9 * ((len(head) + 1) // 2)):
         return "looks like UTF-16 text (a NUL byte every other byte), not UTF-8; convert it", 1
-    return f"is not a text file (binary data: a NUL byte at offset {nul})", data.count(b"\n", 0, nul) + 1
+    return (f"is not a text file (binary data: a NUL byte at offset {offset + nul})",
+            lines + data.count(b"\n", 0, nul) + 1)
+
+
+def line_blocks(data: bytes, size: int) -> Iterator[bytes]:
+    """``data`` in blocks of whole lines, each of about ``size`` bytes or one line."""
+    i, n = 0, len(data)
+    while i < n:
+        j = data.find(b"\n", i + size - 1) if i + size < n else n - 1
+        end = n if j < 0 else j + 1
+        yield data[i:end]
+        i = end
+
+
+class InputLines:
+    """A text input read a block of whole lines at a time, as often as asked: bytes
+    already read (standard input), or a file, opened again for each pass and refused if
+    it is not the file the first pass read (``what`` names it in errors)."""
+
+    def __init__(self, source: bytes | str, what: str):
+        self.what = what
+        if isinstance(source, (bytes, bytearray)):
+            self.data, self.path, self.name = bytes(source), None, "<stdin>"
+            return
+        self.data, self.path, self.name = None, str(source), str(source)
+        with self._open() as fh:
+            st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            # a pipe or a device cannot be read twice: read once, whole
+            self.data = read_input(self.path, what)[0]
+            return
+        if st.st_size > MAX_INPUT_BYTES:
+            raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split "
+                             "it", file=self.name)
+        self._stat = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+    def _open(self):
+        try:
+            return open(self.path, "rb")
+        except OSError as exc:
+            raise InputError(f"cannot read {self.what}: {exc.strerror or exc}",
+                             file=self.name) from None
+
+    def read(self) -> bytes:
+        """The whole input."""
+        return self.data if self.data is not None else b"".join(self.blocks(_READ_CHUNK_BYTES))
+
+    def blocks(self, size: int) -> Iterator[bytes]:
+        """The input in blocks of whole lines, each of about ``size`` bytes or one line."""
+        if self.data is not None:
+            yield from line_blocks(self.data, size)
+            return
+        with self._open() as fh:
+            st = os.fstat(fh.fileno())
+            if (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns) != self._stat:
+                raise InputError(f"the {self.what} changed while it was read", file=self.name)
+            rest = b""
+            try:
+                while chunk := fh.read(size):
+                    chunk = rest + chunk
+                    cut = chunk.rfind(b"\n") + 1
+                    if cut == 0:
+                        rest = chunk
+                        continue
+                    yield chunk[:cut]
+                    rest = chunk[cut:]
+            except OSError as exc:
+                raise InputError(f"cannot read {self.what}: {exc.strerror or exc}",
+                                 file=self.name) from None
+            if rest:
+                yield rest
 
 
 def read_input(path, what: str) -> tuple[bytes, str]:

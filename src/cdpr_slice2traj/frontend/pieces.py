@@ -10,6 +10,7 @@ over the pieces and told once, at the end.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from typing import Iterator
 
 import numpy as np
@@ -18,21 +19,11 @@ from ..config import Config
 from ..errors import GcodeError, WorkspaceError
 from ..smooth.fill import smooth_fill, unsmoothed_warning
 from ..types import Dwells, Events, FrontTally, Toolpaths
-from .encoding import text_encoding_problem
+from .encoding import InputLines, text_encoding_problem
 from .gcode import BlockParser, Moves, has_tag_lines
 from .segment import piece_starts, segment, tag_warnings
 
 BLOCK_BYTES = 1 << 22       # G-code parsed at a time: whole lines, about this many bytes
-
-
-def line_blocks(data: bytes, size: int = BLOCK_BYTES) -> Iterator[bytes]:
-    """``data`` in blocks of whole lines, each of about ``size`` bytes or one line."""
-    i, n = 0, len(data)
-    while i < n:
-        j = data.find(b"\n", i + size - 1) if i + size < n else n - 1
-        end = n if j < 0 else j + 1
-        yield data[i:end]
-        i = end
 
 
 class GcodePieces:
@@ -41,23 +32,39 @@ class GcodePieces:
     (``path0``: the paths before it). Once iterated, ``n_lines``, ``warnings()`` and the
     events and dwells seen are those of the whole file."""
 
-    def __init__(self, data: bytes, cfg: Config, name: str, block_bytes: int | None = None):
-        problem = text_encoding_problem(data)
-        if problem is not None:
-            raise GcodeError(problem[0], file=name, line=problem[1])
-        self.data, self.cfg, self.name = data, cfg, name
+    def __init__(self, source: bytes | InputLines, cfg: Config, name: str,
+                 block_bytes: int | None = None):
+        self.source = source if isinstance(source, InputLines) else InputLines(source, "G-code")
+        self.cfg, self.name = cfg, name
         self.block_bytes = block_bytes or BLOCK_BYTES
         self.parser = BlockParser(name, cfg.gcode.home_mm, cfg.planner.segment_length_m * 1000.0,
-                                  5.0, has_tag_lines(data))
+                                  5.0, self._scan())
         self.tally = FrontTally()
         self.n_lines = 0
         self.n_paths = 0
+
+    def _scan(self) -> bool:
+        """A first read of the file: its text encoding checked (a GcodeError), its sha256
+        taken; whether it has comment-only tag lines (how its moves are tagged)."""
+        offset = lines = 0
+        tags = False
+        sha = hashlib.sha256()
+        for block in self.source.blocks(self.block_bytes):
+            problem = text_encoding_problem(block, offset, lines)
+            if problem is not None:
+                raise GcodeError(problem[0], file=self.name, line=problem[1])
+            tags = tags or has_tag_lines(block, offset == 0)
+            sha.update(block)
+            offset += len(block)
+            lines += block.count(b"\n")
+        self.sha256 = sha.hexdigest()
+        return tags
 
     def __iter__(self) -> Iterator[tuple[int, Toolpaths]]:
         """(path0, piece) in file order."""
         pending = None
         start = np.zeros(3), 0.0        # the record before the pending ones (pos mm, e mm)
-        for block in line_blocks(self.data, self.block_bytes):
+        for block in self.source.blocks(self.block_bytes):
             known = self.parser.start_known()
             mv = self.parser.parse(block)
             if pending is not None and not known and self.parser.start_known():
@@ -175,11 +182,12 @@ class StreamedToolpaths:
     far, in order, each piece dropped once a later one's path is read.
     """
 
-    def __init__(self, data: bytes, cfg: Config, name: str, segment_length_m: float):
+    def __init__(self, source: InputLines, cfg: Config, name: str, segment_length_m: float):
         from .workspace import check_toolpaths_workspace
 
-        self._data, self._cfg, self._name = data, cfg, name
-        front = GcodePieces(data, cfg, name)
+        self._source, self._cfg, self._name = source, cfg, name
+        front = GcodePieces(source, cfg, name)
+        self.sha256 = front.sha256
         kept, size = [], 0
         est, sizes, dwells, events = [], [], [], []
         self._first = None
@@ -221,7 +229,7 @@ class StreamedToolpaths:
         """Check the whole file's toolpaths, joined, for the workspace message about all of
         them (the smallest translation that fits the whole print)."""
         from .workspace import check_toolpaths_workspace
-        check_toolpaths_workspace(all_exact(joined_toolpaths(GcodePieces(self._data, self._cfg,
+        check_toolpaths_workspace(all_exact(joined_toolpaths(GcodePieces(self._source, self._cfg,
                                                                        self._name))),
                                   self._cfg, self._name)
 
@@ -246,7 +254,7 @@ class StreamedToolpaths:
                 self._held.append(piece)
                 yield piece
             return
-        for path0, tp in GcodePieces(self._data, self._cfg, self._name):
+        for path0, tp in GcodePieces(self._source, self._cfg, self._name):
             piece = (path0, all_exact(tp))
             self._held.append(piece)
             yield piece
