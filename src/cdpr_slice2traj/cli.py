@@ -221,12 +221,11 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
                         and not (output == "-" and _stdout_is_tty()), quiet=quiet)
         bar.status(f"reading {name} ...")
         with _compile_note(bar):
-            # streamed: the paths are split, planned, sampled, written and dropped a
-            # chunk at a time, so memory does not grow with the print's length (the bar
-            # counts paths)
+            # streamed: the G-code is read and made into paths a piece at a time, and
+            # the paths split, planned, sampled, written and dropped a chunk at a time,
+            # so memory does not grow with the print's length (the bar counts paths)
             job = pipeline.plan_file(name, cfg, rate_hz=rate_hz, jobs=n_jobs, data=data,
                                      progress=bar.planning, stream=True)
-            data = None         # standard input's bytes: not needed while writing
             blocks = bar.writing(pipeline.iter_samples(job), job)
             if fmt == "csv":
                 from .output.csvfile import with_flex_columns, write_csv
