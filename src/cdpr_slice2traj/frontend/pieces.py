@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 from typing import Iterator
 
 import numpy as np
@@ -152,7 +153,7 @@ def joined_toolpaths(pieces) -> Toolpaths:
                       for f in ("duration_s", "e_start_mm", "e_end_mm", "line")))
     ev = [tp.events for tp in pieces]
     events = Events(np.concatenate([e.after_path + n for e, n in zip(ev, n_paths)]),
-                    np.concatenate([e.line for e in ev]), sum((e.text for e in ev), ()))
+                    np.concatenate([e.line for e in ev]), tuple(itertools.chain.from_iterable(e.text for e in ev)))
     return Toolpaths(offsets=offsets.astype(np.int64), dwells=dwells, events=events,
                      smoothing_deviation_m=max(tp.smoothing_deviation_m for tp in pieces),
                      **cols)
@@ -222,7 +223,7 @@ class StreamedToolpaths:
                                          "line"))) if dwells else Dwells.empty()
         self.events = Events(np.concatenate([e.after_path for e in events]),
                              np.concatenate([e.line for e in events]),
-                             sum((e.text for e in events), ())) if events else Events.empty()
+                             tuple(itertools.chain.from_iterable(e.text for e in events))) if events else Events.empty()
         self._held: list = []
 
     def _whole_workspace_error(self):
