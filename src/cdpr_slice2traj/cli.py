@@ -213,8 +213,11 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         # the planner (numba, half a second to import) once the config and the outputs
         # are known good: a refused config or output says so at once
         from . import pipeline
-        from .frontend.encoding import read_input
-        data, name = read_input("-", "G-code") if input == "-" else (None, input)
+        from .frontend.encoding import InputLines
+        # standard input is copied to a temporary file as it is read, the job's passes
+        # then read that
+        data = InputLines("-", "G-code") if input == "-" else None
+        name = "<stdin>" if input == "-" else input
         n_jobs = _jobs(jobs, pipeline.default_jobs())
         # no bar between the rows of a trajectory written to the terminal (-o -)
         bar = _Progress(enabled=not quiet and _stderr_is_tty()

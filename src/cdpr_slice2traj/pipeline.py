@@ -552,9 +552,10 @@ def toolpaths_from_gcode(source: bytes | InputLines, cfg: Config, name: str,
 
 
 def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int = 1,
-              keep_stages: bool = False, data: bytes | None = None, progress=None,
+              keep_stages: bool = False, data: bytes | InputLines | None = None, progress=None,
               stream: bool = False) -> Job:
-    """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read).
+    """Plan a G-code file or an xyz path CSV (by suffix; ``data`` = bytes already read, or
+    for G-code an InputLines, standard input's).
 
     A G-code file in which nothing moves (a firmware macro, a config file) is an
     :class:`InputError` saying so. ``progress``: see :func:`plan_toolpaths`."""
@@ -571,8 +572,9 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
         sha = hashlib.sha256(data).hexdigest()
     else:
         # a G-code file is read a block of lines at a time (once per pass over it)
-        tp, info = toolpaths_from_gcode(InputLines(path if data is None else data, "G-code"),
-                                        cfg, str(path), stream)
+        source = data if isinstance(data, InputLines) else \
+            InputLines(path if data is None else data, "G-code")
+        tp, info = toolpaths_from_gcode(source, cfg, str(path), stream)
         sha = info.pop("input_sha256")
     front = time.perf_counter() - t0
     job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),

@@ -206,3 +206,23 @@ def test_a_nul_byte_in_a_later_block_is_told_at_its_offset_and_line():
         GcodePieces(bad, CFG, "b.gcode", 500)
     assert str(err.value) == str(ref.value) and err.value.line == ref.value.line
     assert f"offset {len(data) + 5}" in str(err.value)
+
+
+def test_standard_input_is_copied_as_it_is_read_and_read_again_from_the_copy(monkeypatch):
+    import io
+    import sys
+
+    from cdpr_slice2traj.errors import InputError
+    from cdpr_slice2traj.frontend import encoding
+
+    data = (DATA / "cura_excerpt.gcode").read_bytes()
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+    monkeypatch.setattr(encoding, "_READ_CHUNK_BYTES", 1000)
+    src = encoding.InputLines("-", "G-code")
+    assert src.name == "<stdin>" and sys.stdin.buffer.read() == b""     # all read, once
+    for size in (64, 1 << 20):
+        assert b"".join(src.blocks(size)) == data
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+    monkeypatch.setattr(encoding, "MAX_INPUT_BYTES", 5000)
+    with pytest.raises(InputError, match="larger than"):
+        encoding.InputLines("-", "G-code")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import stat
 import sys
+import tempfile
 from typing import Iterator
 
 from ..errors import InputError
@@ -63,13 +64,19 @@ def line_blocks(data: bytes, size: int) -> Iterator[bytes]:
 
 class InputLines:
     """A text input read a block of whole lines at a time, as often as asked: bytes
-    already read (standard input), or a file, opened again for each pass and refused if
-    it is not the file the first pass read (``what`` names it in errors)."""
+    already read, standard input (``"-"``: copied to a temporary file as it is read), or
+    a file, opened again for each pass and refused if it is not the file the first pass
+    read (``what`` names it in errors)."""
 
     def __init__(self, source: bytes | str, what: str):
         self.what = what
+        self._spool = None
         if isinstance(source, (bytes, bytearray)):
             self.data, self.path, self.name = bytes(source), None, "<stdin>"
+            return
+        if str(source) == "-":
+            self.data, self.path, self.name = None, None, "<stdin>"
+            self._spool = _spooled_stdin(what)
             return
         self.data, self.path, self.name = None, str(source), str(source)
         with self._open() as fh:
@@ -99,25 +106,55 @@ class InputLines:
         if self.data is not None:
             yield from line_blocks(self.data, size)
             return
+        if self._spool is not None:
+            self._spool.seek(0)
+            yield from self._lines_of(self._spool, size)
+            return
         with self._open() as fh:
             st = os.fstat(fh.fileno())
             if (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns) != self._stat:
                 raise InputError(f"the {self.what} changed while it was read", file=self.name)
-            rest = b""
-            try:
-                while chunk := fh.read(size):
-                    chunk = rest + chunk
-                    cut = chunk.rfind(b"\n") + 1
-                    if cut == 0:
-                        rest = chunk
-                        continue
-                    yield chunk[:cut]
-                    rest = chunk[cut:]
-            except OSError as exc:
-                raise InputError(f"cannot read {self.what}: {exc.strerror or exc}",
-                                 file=self.name) from None
-            if rest:
-                yield rest
+            yield from self._lines_of(fh, size)
+
+    def _lines_of(self, fh, size: int) -> Iterator[bytes]:
+        """The open file's blocks of whole lines, from where it is."""
+        rest = b""
+        try:
+            while chunk := fh.read(size):
+                chunk = rest + chunk
+                cut = chunk.rfind(b"\n") + 1
+                if cut == 0:
+                    rest = chunk
+                    continue
+                yield chunk[:cut]
+                rest = chunk[cut:]
+        except OSError as exc:
+            raise InputError(f"cannot read {self.what}: {exc.strerror or exc}",
+                             file=self.name) from None
+        if rest:
+            yield rest
+
+
+def _spooled_stdin(what: str):
+    """Standard input copied to an anonymous temporary file (at most MAX_INPUT_BYTES), a
+    chunk at a time: a pipe can be read once, the file as often as a job's passes need."""
+    name = "<stdin>"
+    if sys.stdin is None or getattr(sys.stdin, "closed", False):
+        raise InputError("standard input is closed", file=name)
+    spool = tempfile.TemporaryFile()
+    total = 0
+    try:
+        while chunk := sys.stdin.buffer.read(_READ_CHUNK_BYTES):
+            total += len(chunk)
+            if total > MAX_INPUT_BYTES:
+                spool.close()
+                raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; "
+                                 "split it", file=name)
+            spool.write(chunk)
+    except OSError as exc:
+        spool.close()
+        raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+    return spool
 
 
 def read_input(path, what: str) -> tuple[bytes, str]:
