@@ -217,7 +217,7 @@ def _plan(input, config_path, output, fmt, rate_hz, columns, overwrite, report_p
         # standard input is copied to a temporary file as it is read, the job's passes
         # then read that
         data = InputLines("-", "G-code") if input == "-" else None
-        name = "<stdin>" if input == "-" else input
+        name = input if data is None else data.name
         n_jobs = _jobs(jobs, pipeline.default_jobs())
         # no bar between the rows of a trajectory written to the terminal (-o -)
         bar = _Progress(enabled=not quiet and _stderr_is_tty()

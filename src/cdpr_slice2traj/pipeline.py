@@ -572,9 +572,8 @@ def plan_file(path: str, cfg: Config, *, rate_hz: float | None = None, jobs: int
         sha = hashlib.sha256(data).hexdigest()
     else:
         # a G-code file is read a block of lines at a time (once per pass over it)
-        source = data if isinstance(data, InputLines) else \
-            InputLines(path if data is None else data, "G-code")
-        tp, info = toolpaths_from_gcode(source, cfg, str(path), stream)
+        tp, info = toolpaths_from_gcode(InputLines(path, "G-code") if data is None else data,
+                                        cfg, str(path), stream)
         sha = info.pop("input_sha256")
     front = time.perf_counter() - t0
     job = plan_toolpaths(tp, cfg, rate_hz=rate_hz, jobs=jobs, keep_stages=keep_stages, name=str(path),

@@ -79,23 +79,15 @@ class InputLines:
             self._spool = _spooled_stdin(what)
             return
         self.data, self.path, self.name = None, str(source), str(source)
-        with self._open() as fh:
+        with _opened(self.path, self.name, what) as fh:
             st = os.fstat(fh.fileno())
-        if not stat.S_ISREG(st.st_mode):
-            # a pipe or a device cannot be read twice: read once, whole
-            self.data = read_input(self.path, what)[0]
-            return
+            if not stat.S_ISREG(st.st_mode):
+                # a pipe or a device cannot be read twice: read once, whole, as opened
+                self.data = _read_whole(fh, self.name, what)
+                return
         if st.st_size > MAX_INPUT_BYTES:
-            raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split "
-                             "it", file=self.name)
+            raise _too_large(self.name, what)
         self._stat = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
-
-    def _open(self):
-        try:
-            return open(self.path, "rb")
-        except OSError as exc:
-            raise InputError(f"cannot read {self.what}: {exc.strerror or exc}",
-                             file=self.name) from None
 
     def read(self) -> bytes:
         """The whole input."""
@@ -110,7 +102,7 @@ class InputLines:
             self._spool.seek(0)
             yield from self._lines_of(self._spool, size)
             return
-        with self._open() as fh:
+        with _opened(self.path, self.name, self.what) as fh:
             st = os.fstat(fh.fileno())
             if (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns) != self._stat:
                 raise InputError(f"the {self.what} changed while it was read", file=self.name)
@@ -138,22 +130,21 @@ class InputLines:
 def _spooled_stdin(what: str):
     """Standard input copied to an anonymous temporary file (at most MAX_INPUT_BYTES), a
     chunk at a time: a pipe can be read once, the file as often as a job's passes need."""
-    name = "<stdin>"
-    if sys.stdin is None or getattr(sys.stdin, "closed", False):
-        raise InputError("standard input is closed", file=name)
+    stream, name = _stdin(), "<stdin>"
     spool = tempfile.TemporaryFile()
     total = 0
     try:
-        while chunk := sys.stdin.buffer.read(_READ_CHUNK_BYTES):
+        while chunk := stream.read(_READ_CHUNK_BYTES):
             total += len(chunk)
             if total > MAX_INPUT_BYTES:
-                spool.close()
-                raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; "
-                                 "split it", file=name)
+                raise _too_large(name, what)
             spool.write(chunk)
     except OSError as exc:
         spool.close()
         raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+    except InputError:
+        spool.close()
+        raise
     return spool
 
 
@@ -161,27 +152,40 @@ def read_input(path, what: str) -> tuple[bytes, str]:
     """(the bytes of ``path`` (``"-"`` = standard input), its name for messages), at most
     :data:`MAX_INPUT_BYTES`; ``what`` names it in errors ("G-code", "path file")."""
     if str(path) == "-":
-        name = "<stdin>"
-        if sys.stdin is None or getattr(sys.stdin, "closed", False):
-            raise InputError("standard input is closed", file=name)
-        stream, close = sys.stdin.buffer, False
-    else:
-        name = str(path)
-        try:
-            stream, close = open(path, "rb"), True
-        except OSError as exc:
-            raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+        return _read_whole(_stdin(), "<stdin>", what), "<stdin>"
+    name = str(path)
+    with _opened(path, name, what) as stream:
+        return _read_whole(stream, name, what), name
+
+
+def _stdin():
+    """Standard input's byte stream (an InputError where it is closed)."""
+    if sys.stdin is None or getattr(sys.stdin, "closed", False):
+        raise InputError("standard input is closed", file="<stdin>")
+    return sys.stdin.buffer
+
+
+def _opened(path, name: str, what: str):
+    try:
+        return open(path, "rb")
+    except OSError as exc:
+        raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
+
+
+def _read_whole(stream, name: str, what: str) -> bytes:
+    """The stream's bytes (at most MAX_INPUT_BYTES, else an InputError)."""
     try:
         data = _read_at_most(stream, MAX_INPUT_BYTES)
     except OSError as exc:
         raise InputError(f"cannot read {what}: {exc.strerror or exc}", file=name) from None
-    finally:
-        if close:
-            stream.close()
     if data is None:
-        raise InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split it",
-                         file=name)
-    return data, name
+        raise _too_large(name, what)
+    return data
+
+
+def _too_large(name: str, what: str) -> InputError:
+    return InputError(f"the {what} is larger than {MAX_INPUT_BYTES / 2**30:g} GiB; split it",
+                      file=name)
 
 
 def _read_at_most(stream, limit: int) -> bytes | None:

@@ -94,11 +94,11 @@ def parse_gcode(data: bytes | str, name: str = "<gcode>", *, home_mm=(0.0, 0.0, 
         data = data.encode("utf-8")
     elif not isinstance(data, bytes):
         data = bytes(data)
-    parser = BlockParser(name, home_mm, arc_segment_mm, arc_max_angle_deg,
-                         has_tag_lines(data))
     problem = text_encoding_problem(data)
     if problem is not None:
         raise GcodeError(problem[0], file=name, line=problem[1])
+    parser = BlockParser(name, home_mm, arc_segment_mm, arc_max_angle_deg,
+                         has_tag_lines(data))
     moves = parser.parse(data)
     parser.finish(moves)
     return dataclasses.replace(moves, warnings=parser.warnings())
@@ -134,7 +134,6 @@ class BlockParser:
         self.seg_mm, self.max_ang_rad = float(arc_segment_mm), math.radians(arc_max_angle_deg)
         self.stf, self.sti = modal.initial_state(home)
         self.lines = 0          # lines parsed
-        self.bytes = 0          # bytes parsed
         self.tags = _Tags(tag_lines)
         # the warning notes, their spans moved into ``snips`` (the rest of their lines)
         self._warn: list[np.ndarray] = []
@@ -162,7 +161,6 @@ class BlockParser:
         feature = self.tags.features(block, notes, ntype, line, nrec)
         self._keep_warnings(block, notes[ntype >= _k.W_UNKNOWN_G])
         self.lines = int(n_lines)
-        self.bytes += len(block)
         return Moves(
             pos_mm=P[:nrec],
             e_mm=S[0, :nrec],

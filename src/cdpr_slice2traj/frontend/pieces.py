@@ -108,10 +108,13 @@ class GcodePieces:
         return out
 
 
+# the per-record columns of Moves
+_RECORD_COLUMNS = ("pos_mm", "e_mm", "feed_mmps", "line", "kind", "flags", "dwell_s", "feature")
+
+
 def _joined(a: Moves, b: Moves) -> Moves:
     """The records of ``a`` then ``b`` (b's events counted on)."""
-    cols = {f: np.concatenate([getattr(a, f), getattr(b, f)])
-            for f in ("pos_mm", "e_mm", "feed_mmps", "line", "kind", "flags", "dwell_s", "feature")}
+    cols = {f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in _RECORD_COLUMNS}
     return dataclasses.replace(
         b, **cols, start_mm=a.start_mm,
         event_before=np.concatenate([a.event_before, b.event_before + len(a)]),
@@ -123,40 +126,49 @@ def _split(mv: Moves, cut: int) -> tuple[Moves, Moves]:
     """The records before ``cut`` (with the events before them) and from it on."""
     ev = np.asarray(mv.event_before)
     k = int(np.searchsorted(ev, cut, side="left"))
-    cols = ("pos_mm", "e_mm", "feed_mmps", "line", "kind", "flags", "dwell_s", "feature")
-    head = dataclasses.replace(mv, **{f: getattr(mv, f)[:cut] for f in cols},
+    head = dataclasses.replace(mv, **{f: getattr(mv, f)[:cut] for f in _RECORD_COLUMNS},
                                event_before=ev[:k], event_line=mv.event_line[:k],
                                event_text=mv.event_text[:k])
-    tail = dataclasses.replace(mv, **{f: getattr(mv, f)[cut:] for f in cols},
+    tail = dataclasses.replace(mv, **{f: getattr(mv, f)[cut:] for f in _RECORD_COLUMNS},
                                event_before=ev[k:] - cut, event_line=mv.event_line[k:],
                                event_text=mv.event_text[k:])
     return head, tail
 
 
+_VERTEX_COLUMNS = ("points_m", "kind", "e_mm", "line", "speed_cap_mps", "exact")
+
+
 def joined_toolpaths(pieces) -> Toolpaths:
-    """The pieces ((path0, Toolpaths), in order) as one Toolpaths (its warnings and
-    smoothing deviation are the caller's to set)."""
-    pieces = [tp for _, tp in pieces]
+    """The pieces ((path0, Toolpaths), in order) as one Toolpaths (its warnings are the
+    caller's to set)."""
+    pieces = list(pieces)
     if len(pieces) == 1:
-        return pieces[0]
+        return pieces[0][1]
     if not pieces:
         return Toolpaths(np.zeros((0, 3)), np.zeros(1, np.int64), np.zeros(0, np.int8),
                          np.zeros(0), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool))
-    n_pts = np.cumsum([0] + [len(tp.points_m) for tp in pieces])
-    n_paths = np.cumsum([0] + [tp.n_paths for tp in pieces])
-    offsets = np.concatenate([[0]] + [tp.offsets[1:] + n for tp, n in zip(pieces, n_pts)])
-    cols = {f: np.concatenate([getattr(tp, f) for tp in pieces])
-            for f in ("points_m", "kind", "e_mm", "line", "speed_cap_mps", "exact")}
-    dw = [tp.dwells for tp in pieces]
-    dwells = Dwells(np.concatenate([d.after_path + n for d, n in zip(dw, n_paths)]),
-                    *(np.concatenate([getattr(d, f) for d in dw])
-                      for f in ("duration_s", "e_start_mm", "e_end_mm", "line")))
-    ev = [tp.events for tp in pieces]
-    events = Events(np.concatenate([e.after_path + n for e, n in zip(ev, n_paths)]),
-                    np.concatenate([e.line for e in ev]), tuple(itertools.chain.from_iterable(e.text for e in ev)))
+    tps = [tp for _, tp in pieces]
+    n_pts = np.cumsum([0] + [len(tp.points_m) for tp in tps])
+    offsets = np.concatenate([[0]] + [tp.offsets[1:] + n for tp, n in zip(tps, n_pts)])
+    cols = {f: np.concatenate([getattr(tp, f) for tp in tps]) for f in _VERTEX_COLUMNS}
+    dwells, events = _joined_gaps([(path0, tp.dwells, tp.events) for path0, tp in pieces])
     return Toolpaths(offsets=offsets.astype(np.int64), dwells=dwells, events=events,
-                     smoothing_deviation_m=max(tp.smoothing_deviation_m for tp in pieces),
+                     smoothing_deviation_m=max(tp.smoothing_deviation_m for tp in tps),
                      **cols)
+
+
+def _joined_gaps(gaps) -> tuple[Dwells, Events]:
+    """The dwells and events of pieces ((path0, Dwells, Events), in order), their path
+    numbers counted on."""
+    if not gaps:
+        return Dwells.empty(), Events.empty()
+    dwells = Dwells(np.concatenate([d.after_path + p for p, d, _ in gaps]),
+                    *(np.concatenate([getattr(d, f) for _, d, _ in gaps])
+                      for f in ("duration_s", "e_start_mm", "e_end_mm", "line")))
+    events = Events(np.concatenate([e.after_path + p for p, _, e in gaps]),
+                    np.concatenate([e.line for _, _, e in gaps]),
+                    tuple(itertools.chain.from_iterable(e.text for _, _, e in gaps)))
+    return dwells, events
 
 
 # a streamed job keeps the pieces its first pass made while they add up to at most this
@@ -165,8 +177,7 @@ KEEP_PIECES_BYTES = 48 << 20
 
 
 def _nbytes(tp: Toolpaths) -> int:
-    return sum(getattr(tp, f).nbytes for f in ("points_m", "offsets", "kind", "e_mm", "line",
-                                               "speed_cap_mps", "exact"))
+    return tp.offsets.nbytes + sum(getattr(tp, f).nbytes for f in _VERTEX_COLUMNS)
 
 
 class StreamedToolpaths:
@@ -190,7 +201,7 @@ class StreamedToolpaths:
         front = GcodePieces(source, cfg, name)
         self.sha256 = front.sha256
         kept, size = [], 0
-        est, sizes, dwells, events = [], [], [], []
+        est, sizes, gaps = [], [], []
         self._first = None
         self.smoothing_deviation_m = 0.0
         for path0, tp in front:
@@ -202,28 +213,23 @@ class StreamedToolpaths:
                 raise
             est.append(tp.points_after_resampling(segment_length_m))
             sizes.append((path0, path0 + tp.n_paths, len(tp.points_m)))
-            dwells.append(dataclasses.replace(tp.dwells, after_path=tp.dwells.after_path + path0))
-            events.append(Events(tp.events.after_path + path0, tp.events.line, tp.events.text))
+            gaps.append((path0, tp.dwells, tp.events))
             self.smoothing_deviation_m = max(self.smoothing_deviation_m, tp.smoothing_deviation_m)
             if self._first is None:
                 self._first = tp.first_point()
             if kept is not None:
                 size += _nbytes(tp)
-                kept = None if size > KEEP_PIECES_BYTES else kept
-            if kept is not None:
-                kept.append((path0, tp))
+                if size > KEEP_PIECES_BYTES:
+                    kept = None
+                else:
+                    kept.append((path0, tp))
         self._kept = kept
         self.n_paths = front.n_paths
         self.n_lines = front.n_lines
         self.warnings = front.warnings()
         self._est = np.concatenate(est) if est else np.zeros(0)
         self._sizes = sizes
-        self.dwells = Dwells(*(np.concatenate([getattr(d, f) for d in dwells])
-                               for f in ("after_path", "duration_s", "e_start_mm", "e_end_mm",
-                                         "line"))) if dwells else Dwells.empty()
-        self.events = Events(np.concatenate([e.after_path for e in events]),
-                             np.concatenate([e.line for e in events]),
-                             tuple(itertools.chain.from_iterable(e.text for e in events))) if events else Events.empty()
+        self.dwells, self.events = _joined_gaps(gaps)
         self._held: list = []
 
     def _whole_workspace_error(self):

@@ -318,6 +318,6 @@ def _gather(dst: np.ndarray, at: np.ndarray, src: np.ndarray, rows: np.ndarray) 
         dst[at[lo:lo + BLOCK_ROWS]] = src[rows[lo:lo + BLOCK_ROWS]]
 
 
-__all__ = ["segment", "bed_to_robot", "robot_to_bed", "robot_to_bed_vector", "bed_matrix",
-           "speed_caps_mps", "normalise_tag", "piece_starts", "tag_warnings", "MOTION", "E_ONLY", "DWELL", "FLAG_VERTEX",
-           "FLAG_ARC", "FLAG_G0"]
+__all__ = ["segment", "piece_starts", "tag_warnings", "bed_to_robot", "robot_to_bed",
+           "robot_to_bed_vector", "bed_matrix", "speed_caps_mps", "normalise_tag", "MOTION",
+           "E_ONLY", "DWELL", "FLAG_VERTEX", "FLAG_ARC", "FLAG_G0"]
